@@ -1,0 +1,121 @@
+"""Command line: taichi-sph run | scenes.
+
+    taichi-sph scenes
+    taichi-sph run SCENE [--set key=value ...] --out DIR [--arch cpu] [--quiet]
+
+Bad input (unknown scene or key, wrong type, value out of range) exits with code 2 and
+writes nothing.
+"""
+import argparse
+import ast
+import json
+import os
+import sys
+
+from .errors import SceneError, SimulationError
+
+
+def parse_value(key, text, default):
+    """Convert `text` to the type of `default` (bool, int, float, str, tuple)."""
+    try:
+        if isinstance(default, bool):
+            low = text.lower()
+            if low in ("1", "true", "yes", "on"):
+                return True
+            if low in ("0", "false", "no", "off"):
+                return False
+            raise ValueError
+        if isinstance(default, int):
+            return int(text)
+        if isinstance(default, float):
+            return float(text)
+        if isinstance(default, (tuple, list)):
+            v = ast.literal_eval(text)
+            if not isinstance(v, (tuple, list)) or len(v) != len(default):
+                raise ValueError
+            return tuple(float(a) for a in v)
+        return text
+    except (ValueError, SyntaxError):
+        kind = type(default).__name__
+        raise SceneError(key, text, f"a value of type {kind} (default {default!r})") from None
+
+
+def parse_settings(scene_name, pairs):
+    from .scenes import scene_parameters
+    from .scenes import SCENES
+    import inspect
+    sig = inspect.signature(SCENES[scene_name]).parameters
+    known = {p: (sig[p].default if p in sig else d) for p, d, _, _ in scene_parameters(scene_name)}
+    out = {}
+    for pair in pairs or []:
+        if "=" not in pair:
+            raise SceneError("--set", pair, "key=value")
+        k, v = pair.split("=", 1)
+        k = k.strip()
+        if k not in known:
+            raise SceneError(k, v, f"a parameter of scene {scene_name}: {sorted(known)}")
+        out[k] = parse_value(k, v.strip(), known[k])
+    return out
+
+
+def cmd_scenes(args):
+    from .scenes import SCENES, scene_parameters
+    for name in SCENES:
+        doc = (SCENES[name].__doc__ or "").strip().splitlines()[0]
+        print(f"{name}: {doc}")
+        for p, d, unit, where in scene_parameters(name):
+            print(f"    {p:<22} {str(d):<24} [{unit}]  ({where})")
+        print()
+    return 0
+
+
+def cmd_run(args):
+    from .scenes import build
+    settings = parse_settings(args.scene, args.set)
+    scene = build(args.scene, **settings)
+    scene.validate()
+    out = args.out
+    parent = os.path.abspath(os.path.join(out, os.pardir))
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise SceneError("--out", out, "a folder (this is a file)")
+    if not os.access(parent if not os.path.exists(out) else out, os.W_OK):
+        raise SceneError("--out", out, "a folder that can be written")
+    from .simulation import Simulation
+    sim = Simulation(scene, arch=args.arch)
+    sim.run(out=out, progress=(not args.quiet) and sys.stderr.isatty())
+    if not args.quiet:
+        print(f"wrote {os.path.join(out, 'run.h5')}: {sim.steps} steps, "
+              f"t = {sim.time:.4f} s, {sim.solver.n} particles, {sim.wall_seconds:.1f} s wall, "
+              f"{sim.steps * sim.solver.n / max(sim.wall_seconds, 1e-9) / 1e6:.2f} M "
+              f"particle-steps/s")
+    return 0
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="taichi-sph", description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    sub.add_parser("scenes", help="list scenes with their parameters, defaults and units")
+    r = sub.add_parser("run", help="run a scene, write DIR/run.h5")
+    r.add_argument("scene")
+    r.add_argument("--set", action="append", metavar="KEY=VALUE", default=[],
+                   help="override a scene parameter (repeatable)")
+    r.add_argument("--out", required=True, metavar="DIR")
+    r.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "vulkan"])
+    r.add_argument("--quiet", action="store_true")
+    args = ap.parse_args(argv)
+    try:
+        if args.cmd == "scenes":
+            return cmd_scenes(args)
+        if args.cmd == "run":
+            return cmd_run(args)
+    except SceneError as e:
+        print(f"taichi-sph: error: {e}", file=sys.stderr)
+        return 2
+    except SimulationError as e:
+        print(f"taichi-sph: simulation stopped: {e}", file=sys.stderr)
+        return 3
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,75 @@
+"""Pair interactions: the two discrete formulations, artificial viscosity, delta-SPH.
+
+For a fluid particle i and a neighbour j (fluid of any phase, wall or body particle) the pair
+contributes to dv_i/dt and drho_i/dt:
+
+`standard` (paper eqs. 11-12):
+    dv_i   += -m_j (P_i/rho_i^2 + P_j/rho_j^2) grad_i W_ij
+    drho_i +=  m_j (v_i - v_j) . grad_i W_ij
+`multiphase` (paper eqs. 16-17, Colagrossi & Landrini 2003):
+    dv_i   += -m_j (P_i + P_j) / (rho_i rho_j) grad_i W_ij
+    drho_i +=  rho_i (m_j / rho_j) (v_i - v_j) . grad_i W_ij
+Artificial viscosity (Monaghan 1992), approaching pairs only:
+    dv_i   += -m_j Pi_ij grad_i W_ij,   Pi_ij = -alpha c_ij h_ij mu_ij / rho_ij,
+    mu_ij = (v_ij . r_ij) / (|r_ij|^2 + 0.01 h_ij^2)
+delta-SPH (Molteni & Colagrossi 2009), same-phase fluid pairs only:
+    drho_i += delta h c0_i psi_ij . grad_i W_ij V_j,   psi_ij = 2 (rho_i - rho_j) r_ij / |r_ij|^2
+
+A boundary particle j (wall or body, phase < 0) has volume V_j and the pressure P_j that the
+Adami extrapolation gave it; i sees it with the density rho_j that i's own phase takes at P_j
+(PHYSICS.md section 4), hence m_j = rho_j V_j.  In the symplectic scheme's density pass the
+walls are not yet extrapolated and rho_j = rho_i is used: eq. 17 then reads rho_i V_j v_ij.gradW,
+exactly as with any rho_j; for eq. 12 it is the usual m_w = rho_f V_w.  With h_ij = (h_i + h_j)/2 (variable h) every
+pair term is antisymmetric, so momentum is conserved to round-off.
+"""
+import taichi as ti
+
+from . import kernel
+
+
+@ti.func
+def pair(s: ti.template(), j, xi, vi, rhoi, pi, hi, phi, ci, alpha, delta,
+         want_acc: ti.template(), want_drho: ti.template()):
+    """(dv_i/dt, drho_i/dt) contributions of neighbour j to fluid particle i; the static
+    flags drop the parts a pass does not need."""
+    r = xi - s.x[j]
+    r2 = r.dot(r)
+    hij = hi
+    if ti.static(s.variable_h):
+        hij = 0.5 * (hi + s.h[j])
+    gw = kernel.grad_factor(ti.sqrt(r2), hij) * r
+    phj_raw = s.phase[j]
+    bnd = phj_raw < 0
+    phj = ti.max(phj_raw, 0)
+    rho_bnd = rhoi  # density-only pass: walls not yet extrapolated; eq. 17 needs only V_j
+    if ti.static(want_acc):
+        rho_bnd = s.rho_w[j, phi]
+    rhoj = ti.select(bnd, rho_bnd, s.rho[j])
+    mj = ti.select(bnd, rhoj * s.vol[j], s.mass[j])
+    pj = s.p[j]
+    vij = vi - s.v[j]
+    vg = vij.dot(gw)
+    da = ti.Vector.zero(s.real, 2)
+    dr = ti.cast(0.0, s.real)
+    eta2 = 0.01 * hij * hij
+    if ti.static(want_acc):
+        if ti.static(s.multiphase):
+            da = -(mj * (pi + pj) / (rhoi * rhoj)) * gw
+        else:
+            da = -mj * (pi / (rhoi * rhoi) + pj / (rhoj * rhoj)) * gw
+        # artificial viscosity
+        vr = vij.dot(r)
+        cj = ti.select(bnd, ci, s.ph_c0[phj])
+        mu = hij * vr / (r2 + eta2)
+        piij = -alpha * 0.5 * (ci + cj) * mu / (0.5 * (rhoi + rhoj))
+        da -= ti.select((vr < 0.0) & (not bnd), mj * piij, 0.0) * gw
+    if ti.static(want_drho):
+        if ti.static(s.multiphase):
+            dr = rhoi * mj / rhoj * vg
+        else:
+            dr = mj * vg
+    if ti.static(want_drho and s.delta_on):
+        same = phj_raw == phi
+        psi = 2.0 * (rhoi - rhoj) * r.dot(gw) / (r2 + eta2)
+        dr += ti.select(same, delta * hij * ci * psi * mj / rhoj, 0.0)
+    return da, dr

@@ -1,0 +1,117 @@
+"""Particles from a scene: fluid lattices, wall layers, hydrostatic initial state.
+
+Fluid particles sit on a square lattice of spacing dx at cell centres of each block, with mass
+m = rho dx^2.  Tank walls are n_layers = ceil(2 h / dx) layers of boundary particles outside
+[0, W] x [0, H] (so a fluid particle never sees an empty kernel support near a wall), each of
+volume dx^2.  With `hydrostatic_init`, the pressure of a fluid particle is the weight of the
+fluid columns above it, P = P_b + sum_blocks rho0 |g| (overlap above y), and its density is
+its own phase's inverse EOS of that pressure (continuous pressure across interfaces).
+"""
+import math
+
+import numpy as np
+
+from .solver import BODY, FLUID, WALL
+
+
+def wall_layers(scene):
+    return int(math.ceil(2.0 * scene.h_factor - 1e-9))
+
+
+def lattice(lo, hi, dx):
+    nx = int(round((hi[0] - lo[0]) / dx))
+    ny = int(round((hi[1] - lo[1]) / dx))
+    xs = lo[0] + (np.arange(nx) + 0.5) * dx
+    ys = lo[1] + (np.arange(ny) + 0.5) * dx
+    X, Y = np.meshgrid(xs, ys, indexing="xy")
+    return np.stack([X.ravel(), Y.ravel()], axis=1)
+
+
+def tank_walls(scene):
+    W, H, dx = scene.tank.width, scene.tank.height, scene.dx
+    L = wall_layers(scene)
+    nx = int(round(W / dx))
+    ny = int(round(H / dx))
+    xs = (np.arange(-L, nx + L) + 0.5) * dx
+    ys = (np.arange(-L, ny + L) + 0.5) * dx
+    X, Y = np.meshgrid(xs, ys, indexing="xy")
+    inside = (X > 0) & (X < nx * dx) & (Y > 0) & (Y < ny * dx)
+    return np.stack([X[~inside], Y[~inside]], axis=1)
+
+
+def hydrostatic_pressure(scene, pts):
+    """P(x, y) = P_b + sum over blocks of rho0 |g_y| * (height of block above y at x)."""
+    g = abs(scene.gravity[1])
+    p = np.full(len(pts), float(scene.background_pressure))
+    for b in scene.blocks:
+        rho0 = scene.phase(b.phase).rho0
+        inx = (pts[:, 0] >= b.lo[0]) & (pts[:, 0] < b.hi[0])
+        above = np.clip(b.hi[1] - np.maximum(pts[:, 1], b.lo[1]), 0.0, None)
+        p += np.where(inx, rho0 * g * above, 0.0)
+    return p
+
+
+def build_particles(scene):
+    """Dict of NumPy arrays (x, v, rho, mass, vol, h, phase, kind, body_id, local), and the
+    bookkeeping the run reports (counts per phase, removed particles)."""
+    dx = scene.dx
+    names = [p.name for p in scene.phases]
+    xs, phs = [], []
+    for b in scene.blocks:
+        pts = lattice(b.lo, b.hi, dx)
+        xs.append(pts)
+        phs.append(np.full(len(pts), names.index(b.phase), np.int32))
+    xf = np.concatenate(xs)
+    phf = np.concatenate(phs)
+    removed = 0
+    bodies_parts = []
+    for bi, body in enumerate(scene.bodies):
+        keep = ~body.covers(xf, dx)
+        removed += int((~keep).sum())
+        xf, phf = xf[keep], phf[keep]
+        bodies_parts.append(body.particles(dx, wall_layers(scene)))
+    nf = len(xf)
+    rho0 = np.array([scene.phases[k].rho0 for k in phf])
+    if scene.hydrostatic_init:
+        p = hydrostatic_pressure(scene, xf)
+        rho = _density_vec(scene, phf, p)
+    else:
+        rho = rho0.copy()
+    xw = tank_walls(scene)
+    nw = len(xw)
+    parts_x = [xf, xw]
+    kind = [np.full(nf, FLUID), np.full(nw, WALL)]
+    body_id = [np.full(nf, -1), np.full(nw, -1)]
+    local = [np.zeros((nf, 2)), np.zeros((nw, 2))]
+    for bi, (pts, loc) in enumerate(bodies_parts):
+        parts_x.append(pts)
+        kind.append(np.full(len(pts), BODY))
+        body_id.append(np.full(len(pts), bi))
+        local.append(loc)
+    x = np.concatenate(parts_x)
+    n = len(x)
+    nb = n - nf
+    arrays = {
+        "x": x,
+        "v": np.zeros((n, 2)),
+        "rho": np.concatenate([rho, np.zeros(nb)]),
+        "mass": np.concatenate([rho * dx * dx, np.zeros(nb)]),
+        "vol": np.concatenate([np.zeros(nf), np.full(nb, dx * dx)]),
+        "h": np.full(n, scene.h),
+        "phase": np.concatenate([phf, np.full(nb, -1)]).astype(np.int32),
+        "kind": np.concatenate(kind).astype(np.int32),
+        "body_id": np.concatenate(body_id).astype(np.int32),
+        "local": np.concatenate(local),
+    }
+    counts = {name: int((phf == k).sum()) for k, name in enumerate(names)}
+    info = {"n_fluid": nf, "n_wall": nw, "n_body": nb - nw, "n_total": n,
+            "per_phase": counts, "removed_by_bodies": removed}
+    return arrays, info
+
+
+def _density_vec(scene, phf, p):
+    rho = np.empty(len(p))
+    for k, ph in enumerate(scene.phases):
+        m = phf == k
+        rho[m] = ph.density(p[m], scene.background_pressure)
+    return rho

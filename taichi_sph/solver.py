@@ -1,0 +1,503 @@
+"""The particle solver: structure-of-arrays particle fields, the neighbour grid, and the
+kernels of one time step (the order in which they run is written out in `integrator.py`).
+
+Static choices (they change the code path, so they are compile-time): precision, formulation,
+variable smoothing length, delta-SPH on/off, whether predictor-corrector state is kept, and
+the maximum number of phases and bodies.  Everything a user tweaks between runs (gravity and
+its ramp, viscosity alpha, delta, CFL, background pressure, phase constants, body mass and
+inertia) lives in fields, so changing it costs no recompilation.
+"""
+import numpy as np
+import taichi as ti
+
+from . import boundary, eos, formulation, kernel
+from .grid import NeighbourGrid
+
+FLUID, WALL, BODY = 0, 1, 2
+KIND_NAMES = {FLUID: "fluid", WALL: "wall", BODY: "body"}
+
+# error codes raised by the checks kernel
+ERR_NAN, ERR_ESCAPE, ERR_SPEED, ERR_IN_BODY = 1, 2, 3, 4
+N_ERR = 5
+
+
+@ti.data_oriented
+class Solver:
+    # indices into the runtime parameter field `prm`
+    GX, GY, GRAMP, ALPHA, DELTA, CFL, PB, DX0, DY0, DX1, DY1 = range(11)
+    N_PRM = 11
+
+    def __init__(self, capacity, cell_capacity, precision="f32", formulation="multiphase",
+                 variable_h=False, delta_on=False, predictor_corrector=False,
+                 max_phases=4, max_bodies=0):
+        self.capacity = capacity
+        self.real = ti.f32 if precision == "f32" else ti.f64
+        self.precision = precision
+        self.multiphase = formulation == "multiphase"
+        self.variable_h = bool(variable_h)
+        self.delta_on = bool(delta_on)
+        self.keep_saved = bool(predictor_corrector)
+        self.max_phases = max_phases
+        self.max_bodies = max_bodies
+        self.n = 0
+        self.n_bodies_host = 0
+        real, vec = self.real, ti.types.vector(2, self.real)
+        N = capacity
+        # particle fields (structure of arrays)
+        self.x = ti.Vector.field(2, real, N)
+        self.v = ti.Vector.field(2, real, N)
+        self.acc = ti.Vector.field(2, real, N)
+        self.rho = ti.field(real, N)
+        self.drho = ti.field(real, N)
+        self.p = ti.field(real, N)
+        self.mass = ti.field(real, N)
+        self.vol = ti.field(real, N)       # boundary particles: their volume dx^2
+        self.h = ti.field(real, N)
+        self.phase = ti.field(ti.i32, N)   # fluid phase index; -1 for boundary particles
+        self.kind = ti.field(ti.i32, N)    # FLUID, WALL or BODY
+        self.pid = ti.field(ti.i32, N)     # index at creation (particles are re-ordered)
+        self.body_id = ti.field(ti.i32, N) # -1 unless a body particle
+        self.local = ti.Vector.field(2, real, N)  # body frame offset from the body's CoG
+        self.rho_w = ti.field(real, (N, max_phases))
+        if self.keep_saved:
+            self.xn = ti.Vector.field(2, real, N)
+            self.vn = ti.Vector.field(2, real, N)
+            self.rhon = ti.field(real, N)
+        # permutation scratch
+        self._tv = [ti.Vector.field(2, real, N) for _ in range(6 if self.keep_saved else 4)]
+        self._ts = [ti.field(real, N) for _ in range(6 if self.keep_saved else 5)]
+        self._ti = [ti.field(ti.i32, N) for _ in range(4)]
+        # phases
+        self.n_phases = ti.field(ti.i32, ())
+        self.ph_rho0 = ti.field(real, max_phases)
+        self.ph_c0 = ti.field(real, max_phases)
+        self.ph_gamma = ti.field(real, max_phases)
+        self.ph_kappa = ti.field(real, max_phases)
+        # runtime parameters, clock, errors
+        self.prm = ti.field(ti.f64, self.N_PRM)
+        self.t = ti.field(ti.f64, ())
+        self.dt = ti.field(ti.f64, ())
+        self.dtmin = ti.field(ti.f64, ())
+        self.err = ti.field(ti.i32, N_ERR)
+        self.err_pid = ti.field(ti.i32, N_ERR)
+        # rigid bodies (always float64: few of them, and their time series are the output)
+        nb = max(max_bodies, 1)
+        self.n_bodies = ti.field(ti.i32, ())
+        self.bpos = ti.Vector.field(2, ti.f64, nb)
+        self.bang = ti.field(ti.f64, nb)
+        self.bvel = ti.Vector.field(2, ti.f64, nb)
+        self.bomg = ti.field(ti.f64, nb)
+        self.bacc = ti.Vector.field(2, ti.f64, nb)
+        self.balp = ti.field(ti.f64, nb)
+        self.bforce = ti.Vector.field(2, ti.f64, nb)
+        self.btorque = ti.field(ti.f64, nb)
+        self.bmass = ti.field(ti.f64, nb)
+        self.binertia = ti.field(ti.f64, nb)
+        self.bfree = ti.Vector.field(3, ti.i32, nb)  # x, y, angle: 1 free, 0 prescribed
+        self.bpos0 = ti.Vector.field(2, ti.f64, nb)
+        self.bang0 = ti.field(ti.f64, nb)
+        self.bvel0 = ti.Vector.field(2, ti.f64, nb)
+        self.bomg0 = ti.field(ti.f64, nb)
+        self.grid = NeighbourGrid(capacity, cell_capacity)
+
+    # ------------------------------------------------------------------ loading
+    def load(self, arrays, phases, bodies, grid_lo, grid_hi, cell, domain, params):
+        """Copy a particle set (dict of NumPy arrays) and the run's parameters in."""
+        n = len(arrays["x"])
+        if n > self.capacity:
+            raise ValueError(f"{n} particles exceed solver capacity {self.capacity}")
+        if len(phases) > self.max_phases:
+            raise ValueError(f"{len(phases)} phases exceed the maximum of {self.max_phases}")
+        if len(bodies) > self.max_bodies:
+            raise ValueError(f"{len(bodies)} bodies exceed the maximum of {self.max_bodies}")
+        self.n = n
+        N = self.capacity
+
+        def pad(a, shape_tail=(), dtype=None):
+            out = np.zeros((N,) + shape_tail, dtype=dtype or a.dtype)
+            out[:n] = a
+            return out
+
+        f = np.float32 if self.precision == "f32" else np.float64
+        self.x.from_numpy(pad(arrays["x"].astype(f), (2,)))
+        self.v.from_numpy(pad(arrays["v"].astype(f), (2,)))
+        self.acc.from_numpy(np.zeros((N, 2), f))
+        self.rho.from_numpy(pad(arrays["rho"].astype(f)))
+        self.drho.from_numpy(np.zeros(N, f))
+        self.p.from_numpy(np.zeros(N, f))
+        self.mass.from_numpy(pad(arrays["mass"].astype(f)))
+        self.vol.from_numpy(pad(arrays["vol"].astype(f)))
+        self.h.from_numpy(pad(arrays["h"].astype(f)))
+        self.phase.from_numpy(pad(arrays["phase"].astype(np.int32)))
+        self.kind.from_numpy(pad(arrays["kind"].astype(np.int32)))
+        self.pid.from_numpy(pad(np.arange(n, dtype=np.int32)))
+        self.body_id.from_numpy(pad(arrays["body_id"].astype(np.int32)))
+        self.local.from_numpy(pad(arrays["local"].astype(f), (2,)))
+        self.set_phases(phases)
+        self.n_bodies[None] = len(bodies)
+        self.n_bodies_host = len(bodies)
+        for b, body in enumerate(bodies):
+            self.bpos[b] = body["pos"]
+            self.bang[b] = body["angle"]
+            self.bvel[b] = body["vel"]
+            self.bomg[b] = body["omega"]
+            self.bacc[b] = (0.0, 0.0)
+            self.balp[b] = 0.0
+            self.bmass[b] = body["mass"]
+            self.binertia[b] = body["inertia"]
+            self.bfree[b] = body["free"]
+        self.grid.configure(grid_lo, grid_hi, cell)
+        self.set_params(**params)
+        self.prm[self.DX0], self.prm[self.DY0] = domain[0]
+        self.prm[self.DX1], self.prm[self.DY1] = domain[1]
+        self.t[None] = params.get("t0", 0.0)
+        self.dt[None] = 0.0
+        self.clear_errors()
+
+    def set_phases(self, phases):
+        self.n_phases[None] = len(phases)
+        for k, ph in enumerate(phases):
+            self.ph_rho0[k] = ph.rho0
+            self.ph_c0[k] = ph.c0
+            self.ph_gamma[k] = ph.gamma
+            self.ph_kappa[k] = ph.kappa
+
+    def set_params(self, gravity=(0.0, -9.81), gravity_ramp=0.0, alpha=0.02, delta=0.0,
+                   cfl=0.25, background_pressure=0.0, **_ignored):
+        self.prm[self.GX], self.prm[self.GY] = gravity
+        self.prm[self.GRAMP] = gravity_ramp
+        self.prm[self.ALPHA] = alpha
+        self.prm[self.DELTA] = delta
+        self.prm[self.CFL] = cfl
+        self.prm[self.PB] = background_pressure
+
+    def clear_errors(self):
+        self.err.fill(0)
+        self.err_pid.fill(-1)
+
+    # ------------------------------------------------------------------ helpers
+    @ti.func
+    def gravity(self):
+        """g(t) = g (1 - cos(pi t / t_ramp)) / 2 for t < t_ramp, then g: a smooth ramp leaves
+        a residual acoustic oscillation ~ (pi / omega t_ramp)^2 instead of ~ 2 / (omega t_ramp)
+        for a linear one."""
+        ramp = ti.cast(1.0, ti.f64)
+        tr = self.prm[self.GRAMP]
+        if tr > 0.0 and self.t[None] < tr:
+            ramp = 0.5 * (1.0 - ti.cos(3.141592653589793 * self.t[None] / tr))
+        return ti.Vector([ti.cast(self.prm[self.GX] * ramp, self.real),
+                          ti.cast(self.prm[self.GY] * ramp, self.real)])
+
+    @ti.func
+    def gravity64(self):
+        ramp = ti.cast(1.0, ti.f64)
+        tr = self.prm[self.GRAMP]
+        if tr > 0.0 and self.t[None] < tr:
+            ramp = 0.5 * (1.0 - ti.cos(3.141592653589793 * self.t[None] / tr))
+        return ti.Vector([self.prm[self.GX] * ramp, self.prm[self.GY] * ramp])
+
+    # ------------------------------------------------------------------ neighbour grid
+    @ti.kernel
+    def _gather(self, n: ti.i32):
+        for k in range(n):
+            i = self.grid.perm[k]
+            self._tv[0][k] = self.x[i]
+            self._tv[1][k] = self.v[i]
+            self._tv[2][k] = self.acc[i]
+            self._tv[3][k] = self.local[i]
+            self._ts[0][k] = self.rho[i]
+            self._ts[1][k] = self.drho[i]
+            self._ts[2][k] = self.mass[i]
+            self._ts[3][k] = self.vol[i]
+            self._ts[4][k] = self.h[i]
+            self._ti[0][k] = self.phase[i]
+            self._ti[1][k] = self.kind[i]
+            self._ti[2][k] = self.pid[i]
+            self._ti[3][k] = self.body_id[i]
+            if ti.static(self.keep_saved):
+                self._tv[4][k] = self.xn[i]
+                self._tv[5][k] = self.vn[i]
+                self._ts[5][k] = self.rhon[i]
+
+    @ti.kernel
+    def _scatter_back(self, n: ti.i32):
+        for k in range(n):
+            self.x[k] = self._tv[0][k]
+            self.v[k] = self._tv[1][k]
+            self.acc[k] = self._tv[2][k]
+            self.local[k] = self._tv[3][k]
+            self.rho[k] = self._ts[0][k]
+            self.drho[k] = self._ts[1][k]
+            self.mass[k] = self._ts[2][k]
+            self.vol[k] = self._ts[3][k]
+            self.h[k] = self._ts[4][k]
+            self.phase[k] = self._ti[0][k]
+            self.kind[k] = self._ti[1][k]
+            self.pid[k] = self._ti[2][k]
+            self.body_id[k] = self._ti[3][k]
+            if ti.static(self.keep_saved):
+                self.xn[k] = self._tv[4][k]
+                self.vn[k] = self._tv[5][k]
+                self.rhon[k] = self._ts[5][k]
+
+    def rebuild_grid(self):
+        """Counting-sort the particles into cells and re-order every particle field."""
+        self.grid.build(self.x, self.n)
+        self._gather(self.n)
+        self._scatter_back(self.n)
+
+    # ------------------------------------------------------------------ physics kernels
+    @ti.kernel
+    def equation_of_state(self, n: ti.i32):
+        """P_i from rho_i for every fluid particle (eq. 3)."""
+        pb = ti.cast(self.prm[self.PB], self.real)
+        for i in range(n):
+            k = self.phase[i]
+            if k >= 0:
+                self.p[i] = eos.pressure(self.rho[i], self.ph_rho0[k], self.ph_kappa[k],
+                                         self.ph_gamma[k], pb)
+
+    @ti.kernel
+    def wall_pressure(self, n: ti.i32):
+        """Adami extrapolation onto every wall and body particle (boundary.py)."""
+        g = self.gravity()
+        for w in range(n):
+            if self.phase[w] < 0:
+                boundary.extrapolate(self, w, g)
+
+    @ti.kernel
+    def fluid_rates(self, n: ti.i32, want_acc: ti.template(), want_drho: ti.template()):
+        """dv/dt and/or drho/dt of every fluid particle: sums of pair terms (formulation.py)."""
+        g = self.gravity()
+        alpha = ti.cast(self.prm[self.ALPHA], self.real)
+        delta = ti.cast(self.prm[self.DELTA], self.real)
+        for i in range(n):
+            phi = self.phase[i]
+            if phi >= 0:
+                xi, vi, rhoi, pi, hi = self.x[i], self.v[i], self.rho[i], self.p[i], self.h[i]
+                ci = self.ph_c0[phi]
+                a = g
+                dr = ti.cast(0.0, self.real)
+                cx, cy = self.grid.cell_xy(xi)
+                for dy in ti.static(range(-1, 2)):
+                    begin, end = self.grid.row_range(cx, cy + dy)
+                    for j in range(begin, end):
+                        da, ddr = formulation.pair(self, j, xi, vi, rhoi, pi, hi, phi, ci,
+                                                   alpha, delta, want_acc, want_drho)
+                        a += da
+                        dr += ddr
+                if ti.static(want_acc):
+                    self.acc[i] = a
+                if ti.static(want_drho):
+                    self.drho[i] = dr
+
+    @ti.kernel
+    def advance_density(self, n: ti.i32):
+        """rho += dt drho, then P = Tait(rho) (symplectic scheme: density moves with x)."""
+        h = ti.cast(self.dt[None], self.real)
+        pb = ti.cast(self.prm[self.PB], self.real)
+        for i in range(n):
+            k = self.phase[i]
+            if k >= 0:
+                r = self.rho[i] + h * self.drho[i]
+                self.rho[i] = r
+                self.p[i] = eos.pressure(r, self.ph_rho0[k], self.ph_kappa[k],
+                                         self.ph_gamma[k], pb)
+
+    @ti.kernel
+    def body_loads(self, n: ti.i32):
+        """Force and torque on each body: minus the sum of the pair forces its particles
+        exert on the fluid (PHYSICS.md section 5), so body + fluid momentum is conserved."""
+        alpha = ti.cast(self.prm[self.ALPHA], self.real)
+        delta = ti.cast(self.prm[self.DELTA], self.real)
+        for b in range(self.n_bodies[None]):
+            self.bforce[b] = ti.Vector([0.0, 0.0], dt=ti.f64)
+            self.btorque[b] = 0.0
+        for w in range(n):
+            b = self.body_id[w]
+            if b >= 0:
+                xw = self.x[w]
+                f = ti.Vector.zero(ti.f64, 2)
+                cx, cy = self.grid.cell_xy(xw)
+                for dy in ti.static(range(-1, 2)):
+                    begin, end = self.grid.row_range(cx, cy + dy)
+                    for j in range(begin, end):
+                        phj = self.phase[j]
+                        if phj >= 0:
+                            da, _ = formulation.pair(self, w, self.x[j], self.v[j], self.rho[j],
+                                                     self.p[j], self.h[j], phj,
+                                                     self.ph_c0[phj], alpha, delta, True, False)
+                            f -= ti.cast(self.mass[j] * da, ti.f64)
+                r = ti.cast(xw, ti.f64) - self.bpos[b]
+                self.bforce[b] += f
+                self.btorque[b] += r[0] * f[1] - r[1] * f[0]
+        g = self.gravity64()
+        for b in range(self.n_bodies[None]):
+            a = self.bforce[b] / self.bmass[b] + g
+            al = self.btorque[b] / self.binertia[b]
+            fr = self.bfree[b]
+            self.bacc[b] = ti.Vector([a[0] * fr[0], a[1] * fr[1]])
+            self.balp[b] = al * fr[2]
+
+    # ------------------------------------------------------------------ integrator kernels
+    @ti.func
+    def place_bodies(self, n):
+        """Body particles rigidly placed from their body's state, with its velocity."""
+        for i in range(n):
+            b = self.body_id[i]
+            if b >= 0:
+                c, s = ti.cos(self.bang[b]), ti.sin(self.bang[b])
+                lo = ti.cast(self.local[i], ti.f64)
+                r = ti.Vector([c * lo[0] - s * lo[1], s * lo[0] + c * lo[1]])
+                self.x[i] = ti.cast(self.bpos[b] + r, self.real)
+                self.v[i] = ti.cast(self.bvel[b] + self.bomg[b] * ti.Vector([-r[1], r[0]]),
+                                    self.real)
+
+    @ti.kernel
+    def kick(self, n: ti.i32, frac: ti.f64):
+        """v += frac dt a (fluid); V += frac dt A, omega += frac dt alpha (bodies)."""
+        h = ti.cast(frac * self.dt[None], self.real)
+        for i in range(n):
+            if self.phase[i] >= 0:
+                self.v[i] += h * self.acc[i]
+        hb = frac * self.dt[None]
+        for b in range(self.n_bodies[None]):
+            self.bvel[b] += hb * self.bacc[b]
+            self.bomg[b] += hb * self.balp[b]
+        self.place_bodies(n)
+
+    @ti.kernel
+    def drift(self, n: ti.i32):
+        """x += dt v (fluid), body pose += dt (V, omega), body particles placed."""
+        h = ti.cast(self.dt[None], self.real)
+        for i in range(n):
+            if self.phase[i] >= 0:
+                self.x[i] += h * self.v[i]
+        for b in range(self.n_bodies[None]):
+            self.bpos[b] += self.dt[None] * self.bvel[b]
+            self.bang[b] += self.dt[None] * self.bomg[b]
+        self.place_bodies(n)
+
+    @ti.kernel
+    def predict(self, n: ti.i32):
+        """Predictor: save state n, then half-step with the previous rates."""
+        h = ti.cast(0.5 * self.dt[None], self.real)
+        for i in range(n):
+            if ti.static(self.keep_saved):
+                self.xn[i] = self.x[i]
+                self.vn[i] = self.v[i]
+                self.rhon[i] = self.rho[i]
+                if self.phase[i] >= 0:
+                    self.x[i] += h * self.v[i]
+                    self.v[i] += h * self.acc[i]
+                    self.rho[i] += h * self.drho[i]
+        hb = 0.5 * self.dt[None]
+        for b in range(self.n_bodies[None]):
+            self.bpos0[b] = self.bpos[b]
+            self.bvel0[b] = self.bvel[b]
+            self.bang0[b] = self.bang[b]
+            self.bomg0[b] = self.bomg[b]
+            self.bpos[b] += hb * self.bvel[b]
+            self.bang[b] += hb * self.bomg[b]
+            self.bvel[b] += hb * self.bacc[b]
+            self.bomg[b] += hb * self.balp[b]
+        self.place_bodies(n)
+
+    @ti.kernel
+    def correct(self, n: ti.i32):
+        """Corrector: v = v_n + dt a*, rho = rho_n + dt drho*, x = x_n + dt (v_n + v)/2."""
+        h = ti.cast(self.dt[None], self.real)
+        for i in range(n):
+            if ti.static(self.keep_saved):
+                if self.phase[i] >= 0:
+                    vnew = self.vn[i] + h * self.acc[i]
+                    self.x[i] = self.xn[i] + 0.5 * h * (self.vn[i] + vnew)
+                    self.v[i] = vnew
+                    self.rho[i] = self.rhon[i] + h * self.drho[i]
+        hb = self.dt[None]
+        for b in range(self.n_bodies[None]):
+            vb = self.bvel0[b] + hb * self.bacc[b]
+            ob = self.bomg0[b] + hb * self.balp[b]
+            self.bpos[b] = self.bpos0[b] + 0.5 * hb * (self.bvel0[b] + vb)
+            self.bang[b] = self.bang0[b] + 0.5 * hb * (self.bomg0[b] + ob)
+            self.bvel[b] = vb
+            self.bomg[b] = ob
+        self.place_bodies(n)
+
+    @ti.kernel
+    def advance_clock(self):
+        self.t[None] += self.dt[None]
+
+    @ti.kernel
+    def time_step_and_checks(self, n: ti.i32):
+        """New dt (PHYSICS.md section 6) and the fault checks, over all fluid particles:
+            dt = min_i( CFL h_i / (c_i + |v_i|),  0.25 sqrt(h_i / |a_i|),  h_i / (alpha c_i) )
+        Faults: NaN, a particle outside the domain, a flow speed above the sound speed."""
+        cfl = self.prm[self.CFL]
+        alpha = self.prm[self.ALPHA]
+        self.dtmin[None] = 1e30
+        for i in range(n):
+            k = self.phase[i]
+            if k >= 0:
+                x, v, a = self.x[i], self.v[i], self.acc[i]
+                hi = ti.cast(self.h[i], ti.f64)
+                ci = ti.cast(self.ph_c0[k], ti.f64)
+                vn = ti.cast(v.norm(), ti.f64)
+                an = ti.cast(a.norm(), ti.f64)
+                d = cfl * hi / (ci + vn)
+                d = ti.min(d, 0.25 * ti.sqrt(hi / ti.max(an, 1e-12)))
+                if alpha > 0.0:
+                    d = ti.min(d, hi / (alpha * ci))
+                ti.atomic_min(self.dtmin[None], d)
+                bad = ti.math.isnan(x[0] + x[1] + v[0] + v[1] + self.rho[i] + a[0] + a[1])
+                if bad:
+                    self.err[ERR_NAN] = 1
+                    self.err_pid[ERR_NAN] = self.pid[i]
+                elif (x[0] < self.prm[self.DX0] or x[0] > self.prm[self.DX1]
+                      or x[1] < self.prm[self.DY0] or x[1] > self.prm[self.DY1]):
+                    self.err[ERR_ESCAPE] = 1
+                    self.err_pid[ERR_ESCAPE] = self.pid[i]
+                elif vn > ci:
+                    self.err[ERR_SPEED] = 1
+                    self.err_pid[ERR_SPEED] = self.pid[i]
+        self.dt[None] = self.dtmin[None]
+
+    # ------------------------------------------------------------------ read-back
+    def particles(self):
+        """A snapshot as NumPy arrays, in creation order (by pid)."""
+        n = self.n
+        order = np.argsort(self.pid.to_numpy()[:n])
+        out = {
+            "position": self.x.to_numpy()[:n][order],
+            "velocity": self.v.to_numpy()[:n][order],
+            "density": self.rho.to_numpy()[:n][order],
+            "pressure": self.p.to_numpy()[:n][order],
+            "mass": self.mass.to_numpy()[:n][order],
+            "phase": self.phase.to_numpy()[:n][order],
+            "kind": self.kind.to_numpy()[:n][order],
+        }
+        return out
+
+    def bodies_state(self):
+        nb = self.n_bodies[None]
+        res = []
+        for b in range(nb):
+            res.append({
+                "position": np.array(self.bpos[b]), "angle": float(self.bang[b]),
+                "velocity": np.array(self.bvel[b]), "angular_velocity": float(self.bomg[b]),
+                "acceleration": np.array(self.bacc[b]),
+                "angular_acceleration": float(self.balp[b]),
+                "force": np.array(self.bforce[b]), "torque": float(self.btorque[b]),
+            })
+        return res
+
+    def compiled_kernel_count(self):
+        """How many kernel instantiations this class holds (for no-recompile tests)."""
+        total = 0
+        for cls in (Solver, NeighbourGrid):
+            for name in dir(cls):
+                fn = getattr(cls, name)
+                prim = getattr(fn, "_primal", None)
+                if prim is not None and hasattr(prim, "compiled_kernels"):
+                    total += len(prim.compiled_kernels)
+        return total

@@ -5,7 +5,9 @@
 
 over the fluid particles f (every phase) near boundary particle w; a_w is the wall's
 acceleration (zero for the tank, the rigid-body acceleration at w for a body).  A boundary
-particle with no fluid near it takes the background pressure.  Then, for each phase p, the
+particle with no fluid near it takes the background pressure, and P_w is never below it:
+a wall does not pull fluid (no tension at walls; without the clamp, the separated flow at a
+wedge's knuckle sucks water particles into the body).  Then, for each phase p, the
 density that phase has at P_w is stored in rho_w[w, p] (inverse Tait EOS).
 """
 import taichi as ti
@@ -40,11 +42,11 @@ def extrapolate(s: ti.template(), w, g):
             rw = xw - s.bpos[b]
             om = s.bomg[b]
             al = s.balp[b]
-            aw = s.bacc[b] + al * ti.Vector([-rw[1], rw[0]]) - om * om * rw
+            aw = ti.cast(s.bacc[b] + al * ti.Vector([-rw[1], rw[0]]) - om * om * rw, s.real)
     pb = ti.cast(s.prm[s.PB], s.real)
     pw = pb
     if sw > 0.0:
-        pw = (sp + (g - aw).dot(sr)) / sw
+        pw = ti.max((sp + (g - aw).dot(sr)) / sw, pb)
     s.p[w] = pw
     for k in range(s.n_phases[None]):
-        s.rho_w[w, k] = eos.density(pw, s.ph_rho0[k], s.ph_kappa[k], s.ph_gamma[k], pb)
+        s.rho_w[w, k] = eos.density(pw, s.ph_rho0[k], s.ph_kappa[k], s.ph_gamma[k], s.ph_pb[k])

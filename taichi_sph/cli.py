@@ -1,7 +1,8 @@
-"""Command line: taichi-sph run | scenes.
+"""Command line: taichi-sph run | scenes | render.
 
     taichi-sph scenes
     taichi-sph run SCENE [--set key=value ...] --out DIR [--arch cpu] [--quiet]
+    taichi-sph render DIR [--field pressure] [--roi x0 y0 x1 y1] [--size W H] [--every K]
 
 Bad input (unknown scene or key, wrong type, value out of range) exits with code 2 and
 writes nothing.
@@ -44,6 +45,8 @@ def parse_settings(scene_name, pairs):
     from .scenes import scene_parameters
     from .scenes import SCENES
     import inspect
+    if scene_name not in SCENES:
+        raise SceneError("scene", scene_name, f"one of {sorted(SCENES)}")
     sig = inspect.signature(SCENES[scene_name]).parameters
     known = {p: (sig[p].default if p in sig else d) for p, d, _, _ in scene_parameters(scene_name)}
     out = {}
@@ -91,6 +94,18 @@ def cmd_run(args):
     return 0
 
 
+def cmd_render(args):
+    from .render import render_run
+    paths = render_run(args.dir, field=args.field, roi=args.roi, size=tuple(args.size),
+                       every=args.every, vrange=args.range, movie=args.movie, fps=args.fps,
+                       out=args.out)
+    if not args.quiet:
+        folder = os.path.dirname(paths[0]) if paths else args.out
+        movie = "" if args.movie == "none" else f" and movie.{args.movie}"
+        print(f"wrote {len(paths)} frames{movie} to {folder}")
+    return 0
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="taichi-sph", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -102,12 +117,29 @@ def main(argv=None):
     r.add_argument("--out", required=True, metavar="DIR")
     r.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "vulkan"])
     r.add_argument("--quiet", action="store_true")
+    d = sub.add_parser("render", help="draw PNG frames (and a GIF) of a saved run's snapshots")
+    d.add_argument("dir", metavar="DIR", help="run folder holding run.h5")
+    d.add_argument("--field", default="pressure",
+                   help="colour by: pressure, density, speed, velocity_x, phase, ...")
+    d.add_argument("--roi", type=float, nargs=4, metavar=("X0", "Y0", "X1", "Y1"),
+                   help="region of interest [m] (default: all particles)")
+    d.add_argument("--size", type=int, nargs=2, metavar=("W", "H"), default=[1280, 720])
+    d.add_argument("--every", type=int, default=1, metavar="K", help="every K-th snapshot")
+    d.add_argument("--range", type=float, nargs=2, metavar=("VMIN", "VMAX"),
+                   help="colour range (default: min..max over the frames)")
+    d.add_argument("--movie", default="gif", choices=["gif", "mp4", "none"],
+                   help="movie of the frames (mp4 needs imageio-ffmpeg)")
+    d.add_argument("--fps", type=float, default=10.0)
+    d.add_argument("--out", metavar="FOLDER", help="frames folder (default DIR/frames)")
+    d.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
     try:
         if args.cmd == "scenes":
             return cmd_scenes(args)
         if args.cmd == "run":
             return cmd_run(args)
+        if args.cmd == "render":
+            return cmd_render(args)
     except SceneError as e:
         print(f"taichi-sph: error: {e}", file=sys.stderr)
         return 2

@@ -13,11 +13,16 @@ import taichi as ti
 
 @dataclass
 class Phase:
-    """A fluid: reference density rho0 [kg/m^3], sound speed c0 [m/s], polytropic gamma [-]."""
+    """A fluid: reference density rho0 [kg/m^3], sound speed c0 [m/s], polytropic gamma [-].
+
+    background_pressure [Pa]: this phase's own P_b; None (the default) means the scene's
+    shared Scene.background_pressure.  Phases that touch must have the same one (checked in
+    Scene.validate): pressure is continuous across an interface at rest."""
     name: str
     rho0: float
     c0: float
     gamma: float
+    background_pressure: float = None
 
     @property
     def kappa(self) -> float:

@@ -15,6 +15,18 @@ Artificial viscosity (Monaghan 1992), approaching pairs only:
 delta-SPH (Molteni & Colagrossi 2009), same-phase fluid pairs only:
     drho_i += delta h c0_i psi_ij . grad_i W_ij V_j,   psi_ij = 2 (rho_i - rho_j) r_ij / |r_ij|^2
 
+Penetration guard (boundary particles only): closer than r0 = dx -- the rest distance
+between a fluid particle and the first boundary layer, so it is zero at rest -- a fluid
+particle is pushed out with
+    dv_i += |P_i + P_j| / rho_i (1 - r/r0) / r0 * r_ij / |r_ij|
+This is what keeps the last air particles under a keel from being crushed into the body at
+contact: the (P_i + P_j) form has no net force on a particle squeezed between the water and
+a wall.  Its stiffness is the pressure term's own scale |P_i + P_j| / rho_i: about c^2 for
+air (2 P_b / rho_air), a hundred times less for water, which the pressure field already
+keeps out of walls.  r0 must reach dx (the boundary particles' spacing): with r0 = dx/2 the repulsion
+vanishes midway between two boundary particles and a squeezed particle slips through.
+It is a pair force, counted in the body's load, so body + fluid momentum stays exact.
+
 A boundary particle j (wall or body, phase < 0) has volume V_j and the pressure P_j that the
 Adami extrapolation gave it; i sees it with the density rho_j that i's own phase takes at P_j
 (PHYSICS.md section 4), hence m_j = rho_j V_j.  In the symplectic scheme's density pass the
@@ -28,7 +40,7 @@ from . import kernel
 
 
 @ti.func
-def pair(s: ti.template(), j, xi, vi, rhoi, pi, hi, phi, ci, alpha, delta,
+def pair(s: ti.template(), j, xi, vi, rhoi, pi, hi, phi, ci, alpha, delta, rep,
          want_acc: ti.template(), want_drho: ti.template()):
     """(dv_i/dt, drho_i/dt) contributions of neighbour j to fluid particle i; the static
     flags drop the parts a pass does not need."""
@@ -63,6 +75,14 @@ def pair(s: ti.template(), j, xi, vi, rhoi, pi, hi, phi, ci, alpha, delta,
         mu = hij * vr / (r2 + eta2)
         piij = -alpha * 0.5 * (ci + cj) * mu / (0.5 * (rhoi + rhoj))
         da -= ti.select((vr < 0.0) & (not bnd), mj * piij, 0.0) * gw
+        # penetration guard: closer than r0 = dx to a boundary particle (the rest spacing), a
+        # linear repulsion |P_i + P_j| / rho_i (1 - r/r0) / r0 along r
+        rr = ti.sqrt(r2)
+        r0 = rep * hij
+        stiff = ti.abs(pi + pj) / rhoi
+        r0s = ti.max(r0, 1e-6 * hij)
+        push = ti.max(1.0 - rr / r0s, 0.0) * stiff / (r0s * ti.max(rr, 1e-6 * hij))
+        da += ti.select(bnd and r0 > 0.0, push, 0.0) * r
     if ti.static(want_drho):
         if ti.static(s.multiphase):
             dr = rhoi * mj / rhoj * vg

@@ -46,6 +46,12 @@ class RunWriter:
             g.create_dataset(k, data=a)
         self.n_snap += 1
         self.f.flush()
+        if self.n_snap <= 200 or self.n_snap % 20 == 0:  # run.xdmf for ParaView (xdmf.py)
+            self.write_xdmf()
+
+    def write_xdmf(self):
+        from .xdmf import write_xdmf_open
+        write_xdmf_open(self.f, self.path)
 
     def append_bodies(self, name, series: dict):
         g = self.f["bodies"][name]
@@ -65,8 +71,11 @@ class RunWriter:
 
     def close(self):
         if self.f:
-            self.f.close()
-            self.f = None
+            try:
+                self.write_xdmf()
+            finally:
+                self.f.close()
+                self.f = None
 
 
 def _jsonable(o):

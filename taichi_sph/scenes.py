@@ -61,6 +61,38 @@ class Scene:
     bodies: list = field(default_factory=list)
     info: dict = field(default_factory=dict)  # scene-specific numbers (for analysis)
 
+    def phase_background_pressure(self, name):
+        """P_b of phase `name`: its own, or the scene's shared one (the default)."""
+        own = self.phase(name).background_pressure
+        return float(self.background_pressure if own is None else own)
+
+    def _check_background_pressures(self):
+        """Blocks of different phases closer than the kernel support 2h touch: their
+        background pressures must be equal (pressure continuous across the interface)."""
+        if not math.isfinite(self.background_pressure):
+            raise SceneError("background_pressure", self.background_pressure, "a finite number")
+        for ph in self.phases:
+            if ph.background_pressure is not None and not (
+                    isinstance(ph.background_pressure, (int, float))
+                    and math.isfinite(ph.background_pressure)):
+                raise SceneError(f"{ph.name}.background_pressure", ph.background_pressure,
+                                 "a finite number, or None for the scene's shared one")
+        for k, b in enumerate(self.blocks):
+            for m in range(k):
+                o = self.blocks[m]
+                if o.phase == b.phase:
+                    continue
+                gx = max(0.0, max(b.lo[0], o.lo[0]) - min(b.hi[0], o.hi[0]))
+                gy = max(0.0, max(b.lo[1], o.lo[1]) - min(b.hi[1], o.hi[1]))
+                pk = self.phase_background_pressure(b.phase)
+                pm = self.phase_background_pressure(o.phase)
+                if math.hypot(gx, gy) < 2.0 * self.h and pk != pm:
+                    raise SceneError(
+                        f"{b.phase}.background_pressure", pk,
+                        f"equal to that of phase {o.phase!r} ({pm} Pa), which it touches "
+                        f"(blocks[{m}] and blocks[{k}] are closer than 2h = {2 * self.h:.4g} m): "
+                        f"pressure must be continuous across an interface")
+
     def phase(self, name):
         for ph in self.phases:
             if ph.name == name:
@@ -121,6 +153,11 @@ class Scene:
             if (b.hi[0] - b.lo[0]) < self.dx or (b.hi[1] - b.lo[1]) < self.dx:
                 raise SceneError(f"blocks[{k}]", (b.lo, b.hi),
                                  f"at least one particle spacing dx = {self.dx} wide")
+        self._check_background_pressures()
+        for body in self.bodies:
+            body.validate(self)
+        if len({b.name for b in self.bodies}) != len(self.bodies):
+            raise SceneError("bodies", [b.name for b in self.bodies], "distinct body names")
         if self.formulation == "standard" and len(self.phases) > 1:
             ratios = [p.rho0 for p in self.phases]
             if max(ratios) / min(ratios) > 10:
@@ -156,6 +193,8 @@ def hydrostatic_tank(dx: float = 0.02, depth: float = 0.9, width: float = 2.0,
 
     Water starts at rest with uniform density and gravity is ramped in smoothly over
     `gravity_ramp` seconds; the pressure must settle to rho g (depth - y)."""
+    for name, value in (("depth", depth), ("width", width), ("sound_speed", sound_speed)):
+        _positive(name, value)
     return Scene(
         name="hydrostatic_tank", tank=Tank(width, 1.5 * depth),
         blocks=[Block("water", (0.0, 0.0), (width, depth))], phases=[water(sound_speed)],
@@ -180,6 +219,8 @@ def dam_break(variant: str = "koshizuka_oka", column_width: float = 0.0, dx: flo
         raise SceneError("variant", variant, f"one of {DAM_BREAK_VARIANTS}")
     a = column_width or (1.0 if variant == "koshizuka_oka" else 0.05715)
     _positive("column_width", a)
+    if sound_speed:
+        _positive("sound_speed", sound_speed)
     length = 4.0 * a if variant == "koshizuka_oka" else 16.0 * a
     g = 9.81
     vmax = math.sqrt(2 * g * 2 * a)
@@ -193,9 +234,231 @@ def dam_break(variant: str = "koshizuka_oka", column_width: float = 0.0, dx: flo
         info={"variant": variant, "column_width": a, "time_scale": tscale, "max_speed": vmax})
 
 
+def _wedge_tank(scene_name, breadth, deadrise_deg, side_height, cog_height, heel_deg, mass,
+                inertia, motion, start_height, velocity, air, water_depth, tank_half_width,
+                air_height, dx, t0, t_end, info):
+    """Water (and air) in a tank 2 tank_half_width wide, a wedge whose lowest point starts
+    `start_height` above the free surface, falling at `velocity`; clock starts at t0."""
+    from .body import RigidBody, wedge
+    W = 2.0 * tank_half_width
+    H = water_depth + air_height
+    phases = [water()]
+    blocks = [Block("water", (0.0, 0.0), (W, water_depth))]
+    pb = 0.0
+    if air:
+        phases.append(globals()["air"]())
+        blocks.append(Block("air", (0.0, water_depth), (W, H)))
+        pb = phases[1].kappa
+    ring = wedge(breadth, deadrise_deg, side_height, cog_height)
+    body = RigidBody("wedge", ring, mass, inertia, (0.5 * W, 0.0),
+                     angle=-math.radians(heel_deg), velocity=(0.0, -velocity), motion=motion)
+    low = body.lowest_point()
+    body.position = (0.5 * W, water_depth + start_height - low)
+    info = dict(info, water_level=water_depth, breadth=breadth, deadrise_deg=deadrise_deg,
+                t0=t0, max_speed=abs(velocity) * 1.2)
+    return Scene(name=scene_name, tank=Tank(W, H), blocks=blocks, phases=phases, dx=dx,
+                 t_end=t_end, bodies=[body], background_pressure=pb, viscosity=0.02, delta=0.1,
+                 output_interval=0.002, info=info)
+
+
+def wedge_entry(breadth: float = 0.5, deadrise_deg: float = 30.0, side_height: float = 0.1,
+                velocity: float = 5.0, air: bool = False, dx: float = 0.01,
+                t_end: float = 0.0, water_depth: float = 0.8, tank_half_width: float = 0.8,
+                gap: float = 0.0) -> Scene:
+    """A wedge driven into still water at constant velocity (theory: von Karman / Wagner).
+
+    The keel starts `gap` (default 2 dx) above the water, so contact is at t = 0; t_end
+    (0: auto) lets the wedge go 1.5 times its chine height into the water."""
+    gap = gap or 2.0 * dx
+    hc = 0.5 * breadth * math.tan(math.radians(deadrise_deg))
+    t_end = t_end or 1.5 * hc / velocity
+    air_height = hc + side_height + gap + 4.0 * dx + 0.1
+    return _wedge_tank("wedge_entry", breadth, deadrise_deg, side_height, 0.5 * hc, 0.0, 1.0,
+                       1.0, "velocity", gap, velocity, air, water_depth, tank_half_width,
+                       air_height, dx, -gap / velocity, t_end,
+                       {"velocity": velocity, "contact_time": 0.0, "chine_height": hc})
+
+
+def wedge_drop(breadth: float = 0.8, deadrise_deg: float = 10.0, side_height: float = 0.2,
+               mass: float = 990.0, inertia: float = 60.0, cog_height: float = 0.12,
+               heel_deg: float = 0.0, drop_height: float = 0.61, entry_velocity: float = 0.0,
+               gap: float = 0.0, air: bool = False, water_depth: float = 1.0,
+               tank_half_width: float = 1.6, air_height: float = 0.9, dx: float = 0.01,
+               t_end: float = 0.0, motion: str = "free") -> Scene:
+    """A free wedge released above still water (heel_deg > 0: clockwise heel, as the paper).
+
+    Released `drop_height` above the water (or with `entry_velocity` at contact, which sets
+    drop_height = v^2 / 2g).  With `gap` > 0 the wedge starts only `gap` above the water with
+    the free-fall speed of the remaining height, and the clock is set so that t = 0 is still
+    the release (PHYSICS.md section 8).  t_end (0: auto) is contact + 40 ms."""
+    g = 9.81
+    if entry_velocity:
+        _positive("entry_velocity", entry_velocity)
+        drop_height = entry_velocity**2 / (2 * g)
+    _positive("drop_height", drop_height)
+    if gap < 0 or gap > drop_height:
+        raise SceneError("gap", gap, f"0 <= gap <= drop_height = {drop_height:.4g} m")
+    start = gap if gap > 0 else drop_height
+    fallen = drop_height - start
+    v_start = math.sqrt(2 * g * fallen)
+    t0 = math.sqrt(2 * fallen / g)
+    t_contact = math.sqrt(2 * drop_height / g)
+    return _wedge_tank("wedge_drop", breadth, deadrise_deg, side_height, cog_height, heel_deg,
+                       mass, inertia, motion, start, v_start, air, water_depth,
+                       tank_half_width, air_height, dx, t0, t_end or t_contact + 0.04,
+                       {"contact_time": t_contact, "entry_velocity": math.sqrt(2 * g * drop_height),
+                        "drop_height": drop_height, "mass": mass, "heel_deg": heel_deg})
+
+
+def oger2005(dx: float = 0.01, air: bool = True, gap: float = 0.04, heel_deg: float = 5.0,
+             t_end: float = 0.40) -> Scene:
+    """The paper's case: wedge dropped 0.61 m with a 5 deg heel, through air, onto water.
+
+    Values from ../shared/reference/oger2005_wedge.json (the section's breadth, deadrise,
+    mass, inertia and centre of gravity are that file's defaults, not the paper's).  air=false
+    gives the monophasic comparison."""
+    scene = wedge_drop(breadth=0.8, deadrise_deg=10.0, side_height=0.2, mass=990.0,
+                       inertia=60.0, cog_height=0.12, heel_deg=heel_deg, drop_height=0.61,
+                       gap=gap, air=air, water_depth=1.0, tank_half_width=1.6,
+                       air_height=0.9, dx=dx, t_end=t_end)
+    scene.name = "oger2005"
+    scene.info["paper_peak_time"] = 0.365
+    return scene
+
+
+def zhao1996(dx: float = 0.01, air: bool = False, gap: float = 0.0, t_end: float = 0.0,
+             motion: str = "vertical") -> Scene:
+    """Zhao, Faltinsen & Aarsnes (1996) drop: 30 deg wedge, 241 kg/m, 6.15 m/s at contact.
+
+    Breadth 0.5 m, total height 0.29 m; guided vertical drop by default (motion="free" frees
+    all three degrees of freedom).  Starts 2 dx above the water unless `gap` is given."""
+    hc = 0.25 * math.tan(math.radians(30.0))
+    scene = wedge_drop(breadth=0.5, deadrise_deg=30.0, side_height=0.29 - hc, mass=241.0,
+                       inertia=5.0, cog_height=0.15, heel_deg=0.0, entry_velocity=6.15,
+                       gap=gap or 2.0 * dx, air=air, water_depth=1.0, tank_half_width=1.2,
+                       air_height=0.45, dx=dx, motion=motion)
+    scene.t_end = t_end or scene.info["contact_time"] + 0.03
+    scene.name = "zhao1996"
+    return scene
+
+
+# ----------------------------------------------------------------------------- air-water
+def _air_water_phases(air_density, water_sound_speed, air_sound_speed):
+    """water() and air() (PHYSICS.md section 1) with the given sound speeds and air rho0."""
+    _positive("air_density", air_density)
+    _positive("water_sound_speed", water_sound_speed)
+    _positive("air_sound_speed", air_sound_speed)
+    a = air(air_sound_speed)
+    a.rho0 = float(air_density)
+    return water(water_sound_speed), a
+
+
+def _snap(length, dx):
+    """length rounded to a whole number of particle spacings (the lattice that seeding and
+    the tank walls use): 3.22 m at dx = 0.04 becomes 3.24 m."""
+    return max(1, int(math.floor(length / dx + 0.5))) * dx
+
+
+def _air_background_pressure(background_pressure, a):
+    """0 means auto: the air's kappa = rho0 c0^2 / gamma.  With P_b = kappa_air the air's
+    Tait law is the adiabatic ideal gas P = kappa_air (rho / rho0)^gamma, positive for every
+    rho > 0, and the interface-crossing terms of eq. 16 keep a positive pressure."""
+    if background_pressure < 0 or not math.isfinite(background_pressure):
+        raise SceneError("background_pressure", background_pressure,
+                         ">= 0 (0: auto, the air's kappa)")
+    return float(background_pressure) or a.kappa
+
+
+def air_water_tank(dx: float = 0.025, width: float = 1.0, water_depth: float = 0.5,
+                   tank_height: float = 1.0, air_density: float = 1.29,
+                   water_sound_speed: float = 80.0, air_sound_speed: float = 150.0,
+                   background_pressure: float = 0.0, t_end: float = 1.0) -> Scene:
+    """Still water under air in a closed tank: hydrostatic in both phases, must stay at rest.
+
+    Water fills [0, width] x [0, water_depth], air the rest up to tank_height; both start
+    from the hydrostatic pressure summed down from the tank top (continuous at the
+    interface), each particle's density from its own phase's EOS.  Lengths are rounded to
+    whole multiples of dx.  background_pressure 0:
+    auto, the air's kappa (about 20.7 kPa), which makes the air an adiabatic ideal gas.
+    air_density changes the light phase's rho0 (density-ratio studies)."""
+    for name, val in (("dx", dx), ("width", width), ("water_depth", water_depth),
+                      ("tank_height", tank_height)):
+        _positive(name, val)
+    if water_depth > tank_height - dx:
+        raise SceneError("water_depth", water_depth,
+                         f"below the tank top tank_height = {tank_height} m by at least "
+                         f"dx = {dx} m (the air layer)")
+    width, water_depth, tank_height = (_snap(v, dx) for v in (width, water_depth, tank_height))
+    w, a = _air_water_phases(air_density, water_sound_speed, air_sound_speed)
+    pb = _air_background_pressure(background_pressure, a)
+    return Scene(
+        name="air_water_tank", tank=Tank(width, tank_height),
+        blocks=[Block("water", (0.0, 0.0), (width, water_depth)),
+                Block("air", (0.0, water_depth), (width, tank_height))],
+        phases=[w, a], dx=dx, t_end=t_end, background_pressure=pb, hydrostatic_init=True,
+        gravity_ramp=0.0, viscosity=0.05, output_interval=0.1,
+        info={"interface": water_depth, "water_depth": water_depth,
+              "air_height": tank_height - water_depth, "width": width,
+              "density_ratio": w.rho0 / a.rho0, "max_speed": 0.0})
+
+
+def air_water_dam_break(dx: float = 0.02, column_width: float = 1.2,
+                        column_height: float = 0.6, tank_width: float = 3.22,
+                        tank_height: float = 1.8, air: bool = True, air_density: float = 1.29,
+                        water_sound_speed: float = 80.0, air_sound_speed: float = 150.0,
+                        background_pressure: float = 0.0, t_end: float = 0.0) -> Scene:
+    """Dam break in air (Colagrossi & Landrini 2003): water column 1.2 x 0.6 in a 3.22 x 1.8
+    closed tank, air filling the rest.
+
+    air=false removes the air (single-phase run of the same geometry, P_b = 0).  Lengths are
+    rounded to whole multiples of dx (3.22 m is 3.24 m at dx = 0.04).  The water column starts
+    from the incompressible pressure at gate removal (zero on its face and top), not from a
+    hydrostatic one, which would hit the air at the face with a jump of rho g H.
+    background_pressure 0: auto (the air's kappa; 0 without air).  t_end 0: auto,
+    T = t sqrt(g / H) = 5 with H = column_height; info["time_scale"] = sqrt(H / g)."""
+    for name, val in (("dx", dx), ("column_width", column_width),
+                      ("column_height", column_height), ("tank_width", tank_width),
+                      ("tank_height", tank_height)):
+        _positive(name, val)
+    if column_width > tank_width - dx:
+        raise SceneError("column_width", column_width,
+                         f"narrower than the tank (tank_width = {tank_width} m) by dx")
+    if column_height > tank_height - dx:
+        raise SceneError("column_height", column_height,
+                         f"below the tank top tank_height = {tank_height} m by at least dx")
+    column_width, column_height, tank_width, tank_height = (
+        _snap(v, dx) for v in (column_width, column_height, tank_width, tank_height))
+    g = 9.81
+    tscale = math.sqrt(column_height / g)
+    w, a = _air_water_phases(air_density, water_sound_speed, air_sound_speed)
+    blocks = [Block("water", (0.0, 0.0), (column_width, column_height))]
+    phases = [w]
+    pb = 0.0
+    if air:
+        phases.append(a)
+        blocks += [Block("air", (column_width, 0.0), (tank_width, column_height)),
+                   Block("air", (0.0, column_height), (tank_width, tank_height))]
+        pb = _air_background_pressure(background_pressure, a)
+    elif background_pressure:
+        pb = float(background_pressure)
+    return Scene(
+        name="air_water_dam_break", tank=Tank(tank_width, tank_height), blocks=blocks,
+        phases=phases, dx=dx, t_end=t_end or 5.0 * tscale, background_pressure=pb,
+        hydrostatic_init=True, viscosity=0.02, delta=0.1, output_interval=0.25 * tscale,
+        info={"column_width": column_width, "column_height": column_height,
+              "time_scale": tscale, "air": bool(air), "initial_pressure": "dam_break_column",
+              "max_speed": 2.0 * math.sqrt(g * column_height)})
+
+
 SCENES = {
+    "air_water_tank": air_water_tank,
+    "air_water_dam_break": air_water_dam_break,
     "hydrostatic_tank": hydrostatic_tank,
     "dam_break": dam_break,
+    "wedge_entry": wedge_entry,
+    "wedge_drop": wedge_drop,
+    "oger2005": oger2005,
+    "zhao1996": zhao1996,
 }
 
 UNITS = {
@@ -204,6 +467,12 @@ UNITS = {
     "viscosity": "- (alpha)", "delta": "-", "gravity": "m/s^2", "background_pressure": "Pa",
     "output_interval": "s", "formulation": "-", "integrator": "-", "precision": "-",
     "hydrostatic_init": "-",
+    "tank_height": "m", "tank_width": "m", "column_height": "m", "air_density": "kg/m^3",
+    "water_sound_speed": "m/s", "air_sound_speed": "m/s",
+    "breadth": "m", "deadrise_deg": "deg", "side_height": "m", "velocity": "m/s", "air": "-",
+    "water_depth": "m", "tank_half_width": "m", "gap": "m", "mass": "kg/m",
+    "inertia": "kg m^2/m", "cog_height": "m (above keel)", "heel_deg": "deg (clockwise)",
+    "drop_height": "m", "entry_velocity": "m/s", "air_height": "m", "motion": "-",
 }
 
 # Scene fields a user may set on any scene (besides the builder's own parameters).

@@ -51,6 +51,36 @@ def hydrostatic_pressure(scene, pts):
     return p
 
 
+def dam_break_column_pressure(scene, pts):
+    """`hydrostatic_pressure`, except inside the water column [0, a] x [0, H] of a dam break
+    (scene.info column_width a, column_height H): there the incompressible pressure at
+    t = 0+, once the gate at x = a is gone (P harmonic, P = 0 on the top and on the face
+    x = a, dP/dy = -rho g on the bottom, dP/dx = 0 on the wall x = 0):
+
+        P = rho g (H - y) - (2 rho g / H) sum_m cosh(k_m x) / cosh(k_m a) cos(k_m y) / k_m^2,
+        k_m = (2m + 1) pi / (2H)
+
+    plus the weight of what lies above the column (the air).  With air against the face, a
+    hydrostatic column would meet the air with a pressure jump of rho g H (an air shock)."""
+    p = hydrostatic_pressure(scene, pts)
+    a, H = scene.info["column_width"], scene.info["column_height"]
+    rho = scene.phase("water").rho0
+    g = abs(scene.gravity[1])
+    inside = (pts[:, 0] < a) & (pts[:, 1] < H)
+    x, y = pts[inside, 0], pts[inside, 1]
+    correction = np.zeros(len(x))
+    for m in range(400):  # terms fall off as 1/m^2 (at the face) or exponentially
+        k = (2 * m + 1) * math.pi / (2 * H)
+        ratio = (np.exp(k * (x - a)) + np.exp(-k * (x + a))) / (1.0 + math.exp(-2 * k * a))
+        correction += ratio * np.cos(k * y) / k**2
+    p[inside] -= (2 * rho * g / H) * correction
+    return p
+
+
+INITIAL_PRESSURES = {"hydrostatic": hydrostatic_pressure,
+                     "dam_break_column": dam_break_column_pressure}
+
+
 def build_particles(scene):
     """Dict of NumPy arrays (x, v, rho, mass, vol, h, phase, kind, body_id, local), and the
     bookkeeping the run reports (counts per phase, removed particles)."""
@@ -73,7 +103,14 @@ def build_particles(scene):
     nf = len(xf)
     rho0 = np.array([scene.phases[k].rho0 for k in phf])
     if scene.hydrostatic_init:
-        p = hydrostatic_pressure(scene, xf)
+        init = scene.info.get("initial_pressure", "hydrostatic")
+        if init not in INITIAL_PRESSURES:
+            from .errors import SceneError
+            raise SceneError("info['initial_pressure']", init, f"one of {sorted(INITIAL_PRESSURES)}")
+        p = INITIAL_PRESSURES[init](scene, xf)
+        if any(ph.background_pressure is not None for ph in scene.phases):
+            own = np.array([scene.phase_background_pressure(ph.name) for ph in scene.phases])
+            p = p - scene.background_pressure + own[phf]  # each phase on its own P_b
         rho = _density_vec(scene, phf, p)
     else:
         rho = rho0.copy()
@@ -113,5 +150,5 @@ def _density_vec(scene, phf, p):
     rho = np.empty(len(p))
     for k, ph in enumerate(scene.phases):
         m = phf == k
-        rho[m] = ph.density(p[m], scene.background_pressure)
+        rho[m] = ph.density(p[m], scene.phase_background_pressure(ph.name))
     return rho

@@ -20,7 +20,7 @@ from . import integrator, runtime
 from .errors import SceneError, SimulationError
 from .output import RunWriter, scene_config
 from .seeding import build_particles, wall_layers
-from .solver import ERR_ESCAPE, ERR_IN_BODY, ERR_NAN, ERR_SPEED, Solver
+from .solver import ERR_BODY_OUT, ERR_ESCAPE, ERR_IN_BODY, ERR_NAN, ERR_SPEED, HIST, Solver
 
 _CACHE = {}
 
@@ -67,12 +67,14 @@ class Simulation:
         s.load(self.arrays, scene.phases, bodies, lo, hi, cell, domain,
                dict(gravity=tuple(scene.gravity), gravity_ramp=scene.gravity_ramp,
                     alpha=scene.viscosity, delta=scene.delta, cfl=scene.cfl,
-                    background_pressure=scene.background_pressure, t0=self.t0))
+                    background_pressure=scene.background_pressure, t0=self.t0,
+                    body_tolerance=0.5 * dx, repulsion_radius=1.0 / scene.h_factor))
         self.step_fn = integrator.STEPS[scene.integrator]
         self.steps = 0
         self.time = self.t0
         self.wall_seconds = 0.0
-        self.body_series = [dict((k, []) for k in _SERIES_KEYS) for _ in scene.bodies]
+        self._hist_rows = 0
+        self._hist_chunks = []
         integrator.initialise(s)
         self._check()
         self._record_bodies()
@@ -89,8 +91,12 @@ class Simulation:
                 msg = f"NaN in particle {pid[ERR_NAN]}{where(pid[ERR_NAN])}"
                 p = pid[ERR_NAN]
             elif err[ERR_ESCAPE]:
-                msg = f"particle {pid[ERR_ESCAPE]} left the domain{where(pid[ERR_ESCAPE])}"
+                msg = (f"{self._phase_name(pid[ERR_ESCAPE])}particle {pid[ERR_ESCAPE]} left the "
+                       f"domain (more than h outside the tank walls){where(pid[ERR_ESCAPE])}")
                 p = pid[ERR_ESCAPE]
+            elif err[ERR_BODY_OUT]:
+                name = self.scene.bodies[pid[ERR_BODY_OUT]].name
+                msg, p = f"body {name!r} left the tank", None
             elif err[ERR_IN_BODY]:
                 msg = f"fluid particle {pid[ERR_IN_BODY]} entered a body{where(pid[ERR_IN_BODY])}"
                 p = pid[ERR_IN_BODY]
@@ -106,8 +112,15 @@ class Simulation:
             raise SimulationError(f"time step collapsed to dt = {dt:.3g} s at step "
                                   f"{self.steps}, t = {self.time:.6g} s", self.steps, self.time)
 
+    def _phase_name(self, pid):
+        """'air ' for a particle of phase air (pid: index at creation), '' if unknown."""
+        ph = self.arrays["phase"]
+        if pid is None or not (0 <= pid < len(ph)) or ph[pid] < 0:
+            return ""
+        return f"{self.scene.phases[ph[pid]].name} "
+
     def _where(self, pid):
-        if pid is None or pid < 0:
+        if pid is None or pid < 0 or pid >= self.solver.n:
             return ""
         s = self.solver
         k = int(np.nonzero(s.pid.to_numpy()[:s.n] == pid)[0][0])
@@ -139,24 +152,57 @@ class Simulation:
         return self.solver.particles()
 
     def _record_bodies(self):
-        if not self.body_series:
+        """Body state after each step into the device history; downloaded when full."""
+        if not self.scene.bodies:
             return
-        for b, st in enumerate(self.solver.bodies_state()):
-            ser = self.body_series[b]
-            ser["time"].append(self.time)
-            for k in _SERIES_KEYS[1:]:
-                ser[k].append(st[k])
+        self.solver.record_bodies(self._hist_rows)
+        self._hist_rows += 1
+        if self._hist_rows == HIST:
+            self._download_history()
 
-    def bodies(self):
-        """{name: {series: ndarray}} of the body time series so far."""
-        return {b.name: {k: np.asarray(v) for k, v in ser.items()}
-                for b, ser in zip(self.scene.bodies, self.body_series)}
+    def _download_history(self):
+        if self._hist_rows:
+            nb = len(self.scene.bodies)
+            self._hist_chunks.append(self.solver.bhist.to_numpy()[:self._hist_rows, :nb].copy())
+            self._hist_rows = 0
+
+    def body_history(self):
+        """(T, n_bodies, 13) array: t, x, y, angle, vx, vy, omega, ax, ay, alpha, fx, fy, tau."""
+        self._download_history()
+        if not self._hist_chunks:
+            return np.zeros((0, len(self.scene.bodies), 13))
+        if len(self._hist_chunks) > 1:
+            self._hist_chunks = [np.concatenate(self._hist_chunks)]
+        return self._hist_chunks[0]
+
+    def bodies(self, start=0):
+        """{name: {series: ndarray}} of the body time series (rows from `start` on):
+        time, position, angle, velocity, angular_velocity, acceleration (Newton-Euler,
+        gravity included), angular_acceleration, force and torque from the fluid."""
+        h = self.body_history()[start:]
+        out = {}
+        for b, body in enumerate(self.scene.bodies):
+            r = h[:, b]
+            out[body.name] = {
+                "time": r[:, 0], "position": r[:, 1:3], "angle": r[:, 3],
+                "velocity": r[:, 4:6], "angular_velocity": r[:, 6],
+                "acceleration": r[:, 7:9], "angular_acceleration": r[:, 9],
+                "force": r[:, 10:12], "torque": r[:, 12]}
+        return out
 
     # -------------------------------------------------------------------- full run
-    def run(self, out=None, t_end=None, progress=None, on_output=None):
-        """Run to t_end, writing snapshots every scene.output_interval to out/run.h5."""
+    def run(self, out=None, t_end=None, progress=None, on_output=None, frames=None):
+        """Run to t_end, writing snapshots every scene.output_interval to out/run.h5.
+        frames: PNG frames during the run, a render.FrameRecorder, or an interval [s] (or a
+        dict of FrameRecorder arguments) for out/frames/frame_00000.png ... and movie.gif."""
         scene = self.scene
         t_end = scene.t_end if t_end is None else t_end
+        if frames is not None:  # checked before any file is written
+            if not callable(frames):
+                from .render import FrameRecorder
+                frames = FrameRecorder.from_option(frames, out)
+            if hasattr(frames, "bind"):
+                frames.bind(self)
         writer = None
         if out is not None:
             os.makedirs(out, exist_ok=True)
@@ -166,17 +212,22 @@ class Simulation:
                                [b.name for b in scene.bodies])
         if progress is None:
             progress = sys.stderr.isatty()
-        flushed = [0] * len(self.body_series)
+        flushed = [len(self.body_history())]
+
+        def flush_bodies():
+            if writer is not None and scene.bodies:
+                for name, ser in self.bodies(start=flushed[0]).items():
+                    writer.append_bodies(name, ser)
+                flushed[0] = len(self.body_history())
 
         def output():
             if writer is not None:
                 writer.write_snapshot(self.time, self.steps, self.particles())
-                for b, body in enumerate(scene.bodies):
-                    ser = self.body_series[b]
-                    writer.append_bodies(body.name, {k: v[flushed[b]:] for k, v in ser.items()})
-                    flushed[b] = len(ser["time"])
+                flush_bodies()
             if on_output is not None:
                 on_output(self)
+            if frames is not None:
+                frames(self)
 
         interval = scene.output_interval if scene.output_interval > 0 else t_end
         output()
@@ -197,16 +248,23 @@ class Simulation:
                                  f"particle-steps/s  ETA {eta:.0f} s   ")
                 sys.stderr.flush()
 
+        def step_hook(sim):
+            if progress:
+                report(sim)
+            if frames is not None:
+                frames(sim)
+
         try:
             while self.time < t_end - 1e-12:
-                self.advance_to(min(next_out, t_end), on_step=report if progress else None)
+                self.advance_to(min(next_out, t_end),
+                                on_step=step_hook if progress or frames is not None else None)
                 output()
                 next_out += interval
+            if frames is not None and hasattr(frames, "finish"):
+                frames.finish()
         except SimulationError as e:
             if writer is not None:
-                for b, body in enumerate(scene.bodies):
-                    ser = self.body_series[b]
-                    writer.append_bodies(body.name, {k: v[flushed[b]:] for k, v in ser.items()})
+                flush_bodies()
                 writer.set_attr("error", str(e))
             raise
         finally:

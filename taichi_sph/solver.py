@@ -17,15 +17,18 @@ FLUID, WALL, BODY = 0, 1, 2
 KIND_NAMES = {FLUID: "fluid", WALL: "wall", BODY: "body"}
 
 # error codes raised by the checks kernel
-ERR_NAN, ERR_ESCAPE, ERR_SPEED, ERR_IN_BODY = 1, 2, 3, 4
-N_ERR = 5
+ERR_NAN, ERR_ESCAPE, ERR_SPEED, ERR_IN_BODY, ERR_BODY_OUT = 1, 2, 3, 4, 5
+N_ERR = 6
+MAX_VERTICES = 16
+HIST = 512  # body time-series rows buffered on the device between downloads
+HIST_COLS = 13  # t, x, y, angle, vx, vy, omega, ax, ay, alpha, fx, fy, torque
 
 
 @ti.data_oriented
 class Solver:
     # indices into the runtime parameter field `prm`
-    GX, GY, GRAMP, ALPHA, DELTA, CFL, PB, DX0, DY0, DX1, DY1 = range(11)
-    N_PRM = 11
+    GX, GY, GRAMP, ALPHA, DELTA, CFL, PB, DX0, DY0, DX1, DY1, BODY_TOL, REP = range(13)
+    N_PRM = 13
 
     def __init__(self, capacity, cell_capacity, precision="f32", formulation="multiphase",
                  variable_h=False, delta_on=False, predictor_corrector=False,
@@ -73,6 +76,8 @@ class Solver:
         self.ph_c0 = ti.field(real, max_phases)
         self.ph_gamma = ti.field(real, max_phases)
         self.ph_kappa = ti.field(real, max_phases)
+        self.ph_pb = ti.field(real, max_phases)   # each phase's background pressure
+        self._own_pb = []                         # Phase.background_pressure (None: shared)
         # runtime parameters, clock, errors
         self.prm = ti.field(ti.f64, self.N_PRM)
         self.t = ti.field(ti.f64, ())
@@ -98,6 +103,10 @@ class Solver:
         self.bang0 = ti.field(ti.f64, nb)
         self.bvel0 = ti.Vector.field(2, ti.f64, nb)
         self.bomg0 = ti.field(ti.f64, nb)
+        self.bpoly = ti.Vector.field(2, ti.f64, (nb, MAX_VERTICES))  # body frame outline
+        self.bnv = ti.field(ti.i32, nb)
+        self.brad = ti.field(ti.f64, nb)  # circumradius about the CoG
+        self.bhist = ti.field(ti.f64, (HIST, nb, HIST_COLS))
         self.grid = NeighbourGrid(capacity, cell_capacity)
 
     # ------------------------------------------------------------------ loading
@@ -146,10 +155,17 @@ class Solver:
             self.bmass[b] = body["mass"]
             self.binertia[b] = body["inertia"]
             self.bfree[b] = body["free"]
+            verts = np.asarray(body["vertices"], dtype=np.float64)
+            self.bnv[b] = len(verts)
+            self.brad[b] = float(np.linalg.norm(verts, axis=1).max())
+            for k, vtx in enumerate(verts):
+                self.bpoly[b, k] = vtx
         self.grid.configure(grid_lo, grid_hi, cell)
         self.set_params(**params)
         self.prm[self.DX0], self.prm[self.DY0] = domain[0]
         self.prm[self.DX1], self.prm[self.DY1] = domain[1]
+        self.prm[self.BODY_TOL] = params.get("body_tolerance", 0.0)
+        self.prm[self.REP] = params.get("repulsion_radius", 0.0)  # r0 / h
         self.t[None] = params.get("t0", 0.0)
         self.dt[None] = 0.0
         self.clear_errors()
@@ -161,6 +177,7 @@ class Solver:
             self.ph_c0[k] = ph.c0
             self.ph_gamma[k] = ph.gamma
             self.ph_kappa[k] = ph.kappa
+        self._own_pb = [getattr(ph, "background_pressure", None) for ph in phases]
 
     def set_params(self, gravity=(0.0, -9.81), gravity_ramp=0.0, alpha=0.02, delta=0.0,
                    cfl=0.25, background_pressure=0.0, **_ignored):
@@ -170,6 +187,8 @@ class Solver:
         self.prm[self.DELTA] = delta
         self.prm[self.CFL] = cfl
         self.prm[self.PB] = background_pressure
+        for k, own in enumerate(self._own_pb):
+            self.ph_pb[k] = background_pressure if own is None else own
 
     def clear_errors(self):
         self.err.fill(0)
@@ -250,12 +269,11 @@ class Solver:
     @ti.kernel
     def equation_of_state(self, n: ti.i32):
         """P_i from rho_i for every fluid particle (eq. 3)."""
-        pb = ti.cast(self.prm[self.PB], self.real)
         for i in range(n):
             k = self.phase[i]
             if k >= 0:
                 self.p[i] = eos.pressure(self.rho[i], self.ph_rho0[k], self.ph_kappa[k],
-                                         self.ph_gamma[k], pb)
+                                         self.ph_gamma[k], self.ph_pb[k])
 
     @ti.kernel
     def wall_pressure(self, n: ti.i32):
@@ -271,6 +289,7 @@ class Solver:
         g = self.gravity()
         alpha = ti.cast(self.prm[self.ALPHA], self.real)
         delta = ti.cast(self.prm[self.DELTA], self.real)
+        rep = ti.cast(self.prm[self.REP], self.real)
         for i in range(n):
             phi = self.phase[i]
             if phi >= 0:
@@ -283,7 +302,7 @@ class Solver:
                     begin, end = self.grid.row_range(cx, cy + dy)
                     for j in range(begin, end):
                         da, ddr = formulation.pair(self, j, xi, vi, rhoi, pi, hi, phi, ci,
-                                                   alpha, delta, want_acc, want_drho)
+                                                   alpha, delta, rep, want_acc, want_drho)
                         a += da
                         dr += ddr
                 if ti.static(want_acc):
@@ -295,14 +314,13 @@ class Solver:
     def advance_density(self, n: ti.i32):
         """rho += dt drho, then P = Tait(rho) (symplectic scheme: density moves with x)."""
         h = ti.cast(self.dt[None], self.real)
-        pb = ti.cast(self.prm[self.PB], self.real)
         for i in range(n):
             k = self.phase[i]
             if k >= 0:
                 r = self.rho[i] + h * self.drho[i]
                 self.rho[i] = r
                 self.p[i] = eos.pressure(r, self.ph_rho0[k], self.ph_kappa[k],
-                                         self.ph_gamma[k], pb)
+                                         self.ph_gamma[k], self.ph_pb[k])
 
     @ti.kernel
     def body_loads(self, n: ti.i32):
@@ -310,6 +328,7 @@ class Solver:
         exert on the fluid (PHYSICS.md section 5), so body + fluid momentum is conserved."""
         alpha = ti.cast(self.prm[self.ALPHA], self.real)
         delta = ti.cast(self.prm[self.DELTA], self.real)
+        rep = ti.cast(self.prm[self.REP], self.real)
         for b in range(self.n_bodies[None]):
             self.bforce[b] = ti.Vector([0.0, 0.0], dt=ti.f64)
             self.btorque[b] = 0.0
@@ -326,7 +345,8 @@ class Solver:
                         if phj >= 0:
                             da, _ = formulation.pair(self, w, self.x[j], self.v[j], self.rho[j],
                                                      self.p[j], self.h[j], phj,
-                                                     self.ph_c0[phj], alpha, delta, True, False)
+                                                     self.ph_c0[phj], alpha, delta, rep, True,
+                                                     False)
                             f -= ti.cast(self.mass[j] * da, ti.f64)
                 r = ti.cast(xw, ti.f64) - self.bpos[b]
                 self.bforce[b] += f
@@ -460,7 +480,58 @@ class Solver:
                 elif vn > ci:
                     self.err[ERR_SPEED] = 1
                     self.err_pid[ERR_SPEED] = self.pid[i]
+                if ti.static(self.max_bodies > 0):
+                    for b in range(self.n_bodies[None]):
+                        if self.inside_body(b, ti.cast(x, ti.f64)):
+                            self.err[ERR_IN_BODY] = 1
+                            self.err_pid[ERR_IN_BODY] = self.pid[i]
+        for b in range(self.n_bodies[None]):
+            p = self.bpos[b]
+            if (p[0] < self.prm[self.DX0] or p[0] > self.prm[self.DX1]
+                    or p[1] < self.prm[self.DY0] or p[1] > self.prm[self.DY1]):
+                self.err[ERR_BODY_OUT] = 1
+                self.err_pid[ERR_BODY_OUT] = b
         self.dt[None] = self.dtmin[None]
+
+    @ti.func
+    def inside_body(self, b, x):
+        """Is world point x inside body b's outline, deeper than prm[BODY_TOL] (dx/2: the
+        first layer of body particles)?  Even-odd test plus distance to the edges."""
+        r = x - self.bpos[b]
+        inside = False
+        tol = self.prm[self.BODY_TOL]
+        if r.norm() < self.brad[b]:
+            c, s = ti.cos(self.bang[b]), ti.sin(self.bang[b])
+            q = ti.Vector([c * r[0] + s * r[1], -s * r[0] + c * r[1]])  # body frame
+            nv = self.bnv[b]
+            for k in range(nv):
+                a = self.bpoly[b, k]
+                e = self.bpoly[b, (k + 1) % nv]
+                if (a[1] > q[1]) != (e[1] > q[1]):
+                    xc = a[0] + (q[1] - a[1]) * (e[0] - a[0]) / (e[1] - a[1])
+                    if q[0] < xc:
+                        inside = not inside
+            if inside:
+                dmin = ti.cast(1e30, ti.f64)
+                for k in range(nv):
+                    a = self.bpoly[b, k]
+                    e = self.bpoly[b, (k + 1) % nv]
+                    ab = e - a
+                    t = ti.min(ti.max((q - a).dot(ab) / ab.dot(ab), 0.0), 1.0)
+                    dmin = ti.min(dmin, (q - a - t * ab).norm())
+                inside = dmin > tol
+        return inside
+
+    @ti.kernel
+    def record_bodies(self, row: ti.i32):
+        """Body state into row `row` of the device-side history buffer."""
+        for b in range(self.n_bodies[None]):
+            vals = ti.Vector([self.t[None], self.bpos[b][0], self.bpos[b][1], self.bang[b],
+                              self.bvel[b][0], self.bvel[b][1], self.bomg[b],
+                              self.bacc[b][0], self.bacc[b][1], self.balp[b],
+                              self.bforce[b][0], self.bforce[b][1], self.btorque[b]], dt=ti.f64)
+            for c in ti.static(range(HIST_COLS)):
+                self.bhist[row, b, c] = vals[c]
 
     # ------------------------------------------------------------------ read-back
     def particles(self):

@@ -1,0 +1,178 @@
+"""Free rigid bodies (issue 4): free fall, flotation, wedge entry against theory, the Zhao
+drop, the heeled oger2005 wedge, and bad input.  Tolerances from PHYSICS.md section 9."""
+import math
+
+import numpy as np
+import pytest
+
+import taichi_sph as ts
+from taichi_sph import body as B
+from taichi_sph import scenes, theory
+from taichi_sph.body import RigidBody
+
+
+def box(w, h):
+    pts = [(-w / 2, -h / 2), (w / 2, -h / 2), (w / 2, h / 2), (-w / 2, h / 2)]
+    return pts + [pts[0]]
+
+
+def pool_scene(bodies, depth=0.2, width=1.0, height=1.2, dx=0.02, t_end=0.3):
+    return ts.Scene(name="pool", tank=ts.Tank(width, height),
+                    blocks=[ts.Block("water", (0.0, 0.0), (width, depth))],
+                    phases=[ts.water()], dx=dx, t_end=t_end, bodies=bodies)
+
+
+def fluid_inside(sim, scene):
+    """Fluid particles deeper than dx/2 inside any body's outline now."""
+    s = sim.solver
+    p = s.particles()
+    x = p["position"][p["kind"] == 0]
+    count = 0
+    for b, body in enumerate(scene.bodies):
+        wv = body.world_vertices(np.array(s.bpos[b]), s.bang[b])
+        inside = B._inside(x, wv) & (B._distance_to_ring(x, wv) > 0.5 * scene.dx)
+        count += int(inside.sum())
+    return count
+
+
+def test_free_fall_in_empty_tank():
+    """A body above the water, touching nothing, falls as y0 - g t^2 / 2 (within 1 %)."""
+    body = RigidBody("box", box(0.2, 0.1), mass=20.0, inertia=0.1, position=(0.5, 1.0))
+    scene = pool_scene([body], t_end=0.3)
+    sim = ts.Simulation(scene)
+    sim.advance_to(0.3)
+    h = sim.bodies()["box"]
+    t = h["time"]
+    drop = 1.0 - h["position"][:, 1]
+    exact = 0.5 * 9.81 * t**2
+    assert drop[-1] == pytest.approx(exact[-1], rel=0.01)
+    assert h["velocity"][-1, 1] == pytest.approx(-9.81 * t[-1], rel=0.01)
+    assert np.allclose(h["acceleration"][:, 1], -9.81, rtol=0.01)
+    assert np.all(np.abs(h["force"]) < 1e-6)
+
+
+def test_floating_box_settles_at_archimedes_draft():
+    """A box of density 500 in still water floats at half its height (within 5 %)."""
+    w, hgt, rho_b = 0.4, 0.2, 500.0
+    depth = 0.5
+    draft = rho_b / 1000.0 * hgt
+    start_draft = 0.5 * draft  # released too high: it must sink to the right draft
+    body = RigidBody("box", box(w, hgt), mass=rho_b * w * hgt, inertia=1.0,
+                     position=(0.75, depth + hgt / 2 - start_draft), motion="vertical")
+    scene = ts.Scene(name="float", tank=ts.Tank(1.5, 0.9),
+                     blocks=[ts.Block("water", (0.0, 0.0), (1.5, depth))],
+                     phases=[ts.water(40.0)], dx=0.025, t_end=3.0, bodies=[body],
+                     viscosity=0.1, delta=0.1)
+    sim = ts.Simulation(scene)
+    drafts = []
+
+    def record(s):
+        if s.time < 1.5:
+            return
+        p = s.solver.particles()
+        x = p["position"][p["kind"] == 0]
+        far = (np.abs(x[:, 0] - 0.75) > 0.45)  # free surface away from the box
+        level = np.percentile(x[far, 1], 99.5) + 0.5 * scene.dx
+        bottom = s.solver.bpos[0][1] - hgt / 2
+        drafts.append(level - bottom)
+
+    sim.advance_to(3.0, on_step=lambda s: record(s) if s.steps % 200 == 0 else None)
+    assert np.mean(drafts) == pytest.approx(draft, rel=0.05)
+
+
+def test_constant_velocity_wedge_between_von_karman_and_wagner():
+    """30 deg wedge at 5 m/s: vertical force within [von Karman - 15 %, Wagner + 15 %] from a
+    penetration of 3 dx until the knuckles wet (Wagner's wetting, the earliest)."""
+    dx = 0.01
+    V = 5.0
+    t_knuckle = 0.25 / theory.wetted_half_width(1.0, V, 30.0, "wagner")
+    scene = scenes.wedge_entry(dx=dx, velocity=V, t_end=t_knuckle + 0.001)
+    sim = ts.Simulation(scene)
+    sim.advance_to(scene.t_end)
+    assert fluid_inside(sim, scene) == 0
+    h = sim.bodies()["wedge"]
+    t, F = h["time"], h["force"][:, 1]
+    # the theory is the slowly varying load: average out the acoustic noise over 1 ms
+    w = max(1, int(round(1e-3 / np.median(np.diff(t)))))
+    F = np.convolve(F, np.ones(w) / w, mode="same")
+    win = (V * t >= 3 * dx) & (t <= t_knuckle - 0.5e-3)
+    assert win.sum() > 50
+    lo = 0.85 * theory.von_karman_force(t[win], V, 30.0)
+    hi = 1.15 * theory.wagner_force(t[win], V, 30.0)
+    assert np.all(F[win] >= lo), (F[win] / lo).min()
+    assert np.all(F[win] <= hi), (F[win] / hi).max()
+
+
+def test_zhao1996_peak_deceleration():
+    """Zhao et al. drop: peak deceleration (fluid force / M) between 0.85 x 86.6 and
+    1.15 x 136 m/s^2, at a time after contact between 0.7 x 11.5 ms and 1.3 x 18.4 ms."""
+    scene = scenes.zhao1996(dx=0.01)
+    sim = ts.Simulation(scene)
+    sim.advance_to(scene.t_end)
+    assert fluid_inside(sim, scene) == 0
+    h = sim.bodies()["wedge"]
+    t = h["time"] - scene.info["contact_time"]
+    a = h["force"][:, 1] / 241.0
+    k = int(np.argmax(a))
+    print(f"zhao1996 dx=0.01: peak {a[k]:.1f} m/s^2 at {t[k] * 1e3:.2f} ms after contact, "
+          f"{sim.solver.n} particles, {sim.wall_seconds:.1f} s")
+    assert 0.85 * 86.6 <= a[k] <= 1.15 * 136.0
+    assert 0.7 * 11.5e-3 <= t[k] <= 1.3 * 18.4e-3
+
+
+def test_oger2005_monophasic_contact_and_self_righting():
+    """The paper's heeled wedge, coarse, without air: keel contact within 2 ms of the free-fall
+    time 0.3527 s, and the first angular acceleration reduces the heel."""
+    scene = scenes.oger2005(dx=0.02, air=False, gap=0.04, t_end=0.362)
+    sim = ts.Simulation(scene)
+    sim.advance_to(scene.t_end)
+    assert fluid_inside(sim, scene) == 0
+    h = sim.bodies()["wedge"]
+    body = scene.bodies[0]
+    low = np.array([body.lowest_point(p, a) for p, a in zip(h["position"], h["angle"])])
+    k = int(np.argmax(low <= scene.info["water_level"]))
+    assert abs(h["time"][k] - 0.3527) < 2e-3
+    al = h["angular_acceleration"]
+    first = int(np.argmax(np.abs(al) > 0.05 * np.abs(al).max()))
+    assert h["angle"][first] < 0  # heeled clockwise
+    assert al[first] > 0          # the load turns it back
+
+
+# ------------------------------------------------------------------------------ bad input
+def test_bad_body_input():
+    with pytest.raises(ts.SceneError, match="mass"):
+        pool_scene([RigidBody("b", box(0.2, 0.1), mass=0.0, inertia=1.0,
+                              position=(0.5, 0.8))]).validate()
+    with pytest.raises(ts.SceneError, match="inertia"):
+        pool_scene([RigidBody("b", box(0.2, 0.1), mass=1.0, inertia=-1.0,
+                              position=(0.5, 0.8))]).validate()
+    with pytest.raises(ts.SceneError, match="overlaps a wall"):
+        pool_scene([RigidBody("b", box(0.2, 0.1), mass=1.0, inertia=1.0,
+                              position=(0.05, 0.8))]).validate()
+    with pytest.raises(ts.SceneError, match="closed ring"):
+        pool_scene([RigidBody("b", box(0.2, 0.1)[:-1], mass=1.0, inertia=1.0,
+                              position=(0.5, 0.8))]).validate()
+    bow = [(0, 0), (0.1, 0.1), (0.1, 0), (0, 0.1), (0, 0)]
+    with pytest.raises(ts.SceneError, match="self-intersects"):
+        pool_scene([RigidBody("b", bow, mass=1.0, inertia=1.0, position=(0.5, 0.8))]).validate()
+    with pytest.raises(ts.SceneError, match="gap"):
+        scenes.wedge_drop(drop_height=0.1, gap=0.2)
+
+
+def test_body_leaving_the_tank_stops_the_run():
+    body = RigidBody("b", box(0.1, 0.1), mass=1.0, inertia=1.0, position=(0.5, 0.8),
+                     velocity=(30.0, 0.0), motion="velocity")
+    scene = pool_scene([body], t_end=0.1)
+    sim = ts.Simulation(scene)
+    with pytest.raises(ts.SimulationError, match="left the tank"):
+        sim.advance_to(0.1)
+
+
+def test_covered_fluid_removed_and_counted():
+    body = RigidBody("b", box(0.2, 0.2), mass=1.0, inertia=1.0, position=(0.5, 0.2),
+                     motion="fixed")
+    scene = pool_scene([body], depth=0.3)
+    sim = ts.Simulation(scene)
+    # a 0.2 x 0.2 box, half-covered water (and a dx/2 clearance): about 0.2 * 0.2 / dx^2
+    assert sim.info["removed_by_bodies"] == pytest.approx(0.2 * 0.2 / 0.02**2, rel=0.3)
+    assert fluid_inside(sim, scene) == 0

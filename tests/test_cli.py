@@ -1,0 +1,129 @@
+"""Command line (taichi_sph/cli.py, console script `taichi-sph`).
+
+`taichi-sph scenes` lists every scene with its parameters, defaults and units;
+`taichi-sph run SCENE --set key=value --out DIR` writes DIR/run.h5 with exit code 0; bad input
+(unknown scene or key, wrong type, out of range) exits with code 2, names the key and writes
+nothing (DIR is not created).  Most cases call cli.main in this process (shared Taichi); the
+console script itself runs twice in a subprocess.
+"""
+import inspect
+import json
+import os
+import subprocess
+import sys
+
+import h5py
+import pytest
+
+from taichi_sph import cli
+from taichi_sph.scenes import SCENES, UNITS
+
+
+def _cli():
+    exe = os.path.join(os.path.dirname(sys.executable), "taichi-sph")
+    return [exe] if os.path.exists(exe) else [sys.executable, "-m", "taichi_sph.cli"]
+
+
+def _sections(text):
+    out, cur = {}, None
+    for line in text.splitlines():
+        if line and not line.startswith(" "):
+            cur = line.split(":", 1)[0]
+            out[cur] = []
+        elif line.strip() and cur is not None:
+            out[cur].append(line)
+    return out
+
+
+def test_scenes_lists_parameters_defaults_units(capsys):
+    assert cli.main(["scenes"]) == 0
+    sections = _sections(capsys.readouterr().out)
+    assert set(SCENES) <= set(sections)
+    for name, builder in SCENES.items():
+        lines = {ln.split()[0]: ln for ln in sections[name]}
+        for p, par in inspect.signature(builder).parameters.items():
+            assert p in lines, (name, p)
+            ln = lines[p]
+            unit = UNITS.get(p)
+            if unit:
+                assert f"[{unit}]" in ln, (name, ln)
+            else:
+                assert "[" in ln and "]" in ln, (name, ln)
+            default = par.default
+            if isinstance(default, bool) or default != 0:
+                assert str(default) in ln, (name, ln)
+            else:  # 0 means "the scene's default": shown as auto (value) or as 0
+                assert "auto" in ln or str(default) in ln, (name, ln)
+        for p in ("dx", "cfl", "viscosity", "integrator", "formulation", "precision", "t_end"):
+            assert p in lines, (name, p)
+    db = {ln.split()[0]: ln for ln in sections["dam_break"]}
+    assert "[m]" in db["dx"] and "[s]" in db["t_end"] and "[m/s^2]" in db["gravity"]
+    assert "[m/s]" in db["sound_speed"]
+
+
+def test_run_writes_run_h5(tmp_path):
+    """The console script, in a subprocess: exit code 0 and DIR/run.h5 with the settings."""
+    out = tmp_path / "out"
+    r = subprocess.run(_cli() + ["run", "dam_break", "--set", "dx=0.1", "--set", "t_end=0.05",
+                                 "--out", str(out)], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    with h5py.File(out / "run.h5", "r") as f:
+        cfg = json.loads(f.attrs["config"])
+        assert cfg["dx"] == 0.1 and cfg["t_end"] == 0.05
+        times = [g.attrs["time"] for g in f["particles"].values()]
+        assert len(times) >= 2 and max(times) >= 0.05 - 1e-12
+    assert "run.h5" in r.stdout
+
+
+def test_set_values_of_each_type_reach_the_scene(tmp_path, capsys):
+    out = tmp_path / "out"
+    rc = cli.main(["run", "hydrostatic_tank", "--set", "dx=0.1", "--set", "t_end=0.01",
+                   "--set", "integrator=predictor_corrector", "--set", "gravity=(0.0, -5.0)",
+                   "--set", "hydrostatic_init=true", "--set", "water.c0=60",
+                   "--set", "output_interval=0.005", "--out", str(out), "--quiet"])
+    assert rc == 0, capsys.readouterr().err
+    with h5py.File(out / "run.h5", "r") as f:
+        cfg = json.loads(f.attrs["config"])
+    assert cfg["integrator"] == "predictor_corrector"
+    assert cfg["gravity"] == [0.0, -5.0]
+    assert cfg["hydrostatic_init"] is True
+    assert cfg["phases"][0]["c0"] == 60.0
+    assert cfg["output_interval"] == 0.005
+
+
+BAD = [
+    (["run", "no_such_scene", "--set", "dx=0.1"], "no_such_scene"),          # unknown scene
+    (["run", "dam_break", "--set", "no_such_key=1"], "no_such_key"),         # unknown key
+    (["run", "dam_break", "--set", "water.viscosity=1"], "water.viscosity"), # unknown key
+    (["run", "dam_break", "--set", "dx=abc"], "dx"),                         # wrong type
+    (["run", "dam_break", "--set", "gravity=1"], "gravity"),                 # wrong type
+    (["run", "dam_break", "--set", "hydrostatic_init=maybe"], "hydrostatic_init"),
+    (["run", "dam_break", "--set", "cfl=2"], "cfl"),                         # out of range
+    (["run", "dam_break", "--set", "dx=-0.1"], "dx"),
+    (["run", "dam_break", "--set", "h_factor=5"], "h_factor"),
+    (["run", "dam_break", "--set", "viscosity=-1"], "viscosity"),
+    (["run", "dam_break", "--set", "integrator=euler"], "integrator"),
+    (["run", "dam_break", "--set", "sound_speed=-5"], "sound_speed"),
+    (["run", "dam_break", "--set", "column_width=-1"], "column_width"),
+    (["run", "hydrostatic_tank", "--set", "depth=-1"], "depth"),
+    (["run", "dam_break", "--set", "dx"], "dx"),                             # not key=value
+]
+
+
+@pytest.mark.parametrize("argv,key", BAD, ids=[k for _, k in BAD])
+def test_bad_input_exit_2_names_key_writes_nothing(tmp_path, capsys, argv, key):
+    out = tmp_path / "never"
+    assert cli.main(argv + ["--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert key in err, err
+    assert "Traceback" not in err
+    assert not out.exists()
+
+
+def test_console_script_exit_code_2(tmp_path):
+    out = tmp_path / "never"
+    r = subprocess.run(_cli() + ["run", "dam_break", "--set", "cfl=3", "--out", str(out)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2
+    assert "cfl" in r.stderr and "Traceback" not in r.stderr
+    assert not out.exists()

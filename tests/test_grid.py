@@ -1,0 +1,139 @@
+"""Neighbour grid (counting-sort cell list, taichi_sph/grid.py) as the solver uses it.
+
+After Solver.rebuild_grid the candidates a particle scans (the three rows of three cells
+around its cell, through grid.cell_xy / grid.row_range, exactly as the physics kernels do)
+must contain exactly the brute-force set of pairs closer than the cell size; particles in the
+first and last cells, exactly on cell borders, on the grid's outer edges and at the same
+point included.
+"""
+import numpy as np
+import pytest
+import taichi as ti
+
+from taichi_sph.eos import water
+from taichi_sph.solver import FLUID, Solver
+
+LO = (-0.5, -0.25)
+CELL = 0.125          # a power of two: cell borders are exact in float32 and float64
+NX, NY = 16, 10
+HI = (LO[0] + NX * CELL, LO[1] + NY * CELL)
+
+
+@ti.kernel
+def _scan(s: ti.template(), n: ti.i32, cell: ti.types.ndarray(dtype=ti.i32, ndim=2),
+          rng: ti.types.ndarray(dtype=ti.i32, ndim=2)):
+    """For each particle i: its cell (cx, cy) and the [begin, end) of the three rows scanned."""
+    for i in range(n):
+        cx, cy = s.grid.cell_xy(s.x[i])
+        cell[i, 0] = cx
+        cell[i, 1] = cy
+        for dy in ti.static(range(-1, 2)):
+            b, e = s.grid.row_range(cx, cy + dy)
+            rng[i, 2 * (dy + 1)] = b
+            rng[i, 2 * (dy + 1) + 1] = e
+
+
+def _positions(rng, n_random):
+    """Random points in the grid box plus the awkward ones: cell borders, grid edges, corners,
+    coincident points, pairs exactly one cell apart."""
+    pts = [rng.uniform(LO, HI, (n_random, 2))]
+    bx = LO[0] + CELL * np.arange(NX + 1)          # every vertical border, both outer edges
+    by = LO[1] + CELL * np.arange(NY + 1)
+    pts.append(np.stack([bx, rng.uniform(LO[1], HI[1], len(bx))], axis=1))
+    pts.append(np.stack([rng.uniform(LO[0], HI[0], len(by)), by], axis=1))
+    BX, BY = np.meshgrid(bx[::3], by[::3])          # lattice corners (on two borders at once)
+    pts.append(np.stack([BX.ravel(), BY.ravel()], axis=1))
+    pts.append(np.array([LO, HI, (LO[0], HI[1]), (HI[0], LO[1])]))   # the grid's four corners
+    # first and last cells, near their outer edges
+    pts.append(np.stack([rng.uniform(LO[0], LO[0] + 0.2 * CELL, 20),
+                         rng.uniform(LO[1], LO[1] + 0.2 * CELL, 20)], axis=1))
+    pts.append(np.stack([rng.uniform(HI[0] - 0.2 * CELL, HI[0], 20),
+                         rng.uniform(HI[1] - 0.2 * CELL, HI[1], 20)], axis=1))
+    # exactly one cell size apart across a border, and two particles at the same point
+    pts.append(np.array([(0.0, 0.0), (CELL, 0.0), (0.0, CELL), (0.3, 0.3), (0.3, 0.3)]))
+    x = np.concatenate(pts)
+    assert np.all(x >= np.array(LO)) and np.all(x <= np.array(HI))
+    return x
+
+
+def _arrays(x):
+    n = len(x)
+    return {
+        "x": x, "v": np.zeros((n, 2)), "rho": np.full(n, 1000.0), "mass": np.ones(n),
+        "vol": np.zeros(n), "h": np.full(n, CELL / 2), "phase": np.zeros(n, np.int32),
+        "kind": np.full(n, FLUID, np.int32), "body_id": np.full(n, -1, np.int32),
+        "local": np.zeros((n, 2)),
+    }
+
+
+def _brute_pairs(x):
+    d = np.hypot(x[:, None, 0] - x[None, :, 0], x[:, None, 1] - x[None, :, 1])
+    i, j = np.nonzero(d <= CELL)
+    return set(zip(i.tolist(), j.tolist()))
+
+
+def _check(s, x_created):
+    """Candidate pairs found through the grid (in creation indices) vs brute force."""
+    n = s.n
+    pid = s.pid.to_numpy()[:n]
+    assert sorted(pid) == list(range(n)), "rebuild lost or duplicated particles"
+    xs = s.x.to_numpy()[:n].astype(np.float64)
+    np.testing.assert_array_equal(xs, x_created[pid])     # fields re-ordered consistently
+    start = s.grid.start.to_numpy()
+    perm = s.grid.perm.to_numpy()[:n]
+    assert sorted(perm) == list(range(n))
+    ncell = NX * NY
+    assert start[0] == 0 and start[ncell] == n and np.all(np.diff(start[:ncell + 1]) >= 0)
+    cell = np.zeros((n, 2), np.int32)
+    rng = np.zeros((n, 6), np.int32)
+    _scan(s, n, cell, rng)
+    # each particle sits inside its own cell's run of the sorted order
+    c = cell[:, 1] * NX + cell[:, 0]
+    k = np.arange(n)
+    assert np.all((start[c] <= k) & (k < start[c + 1]))
+    # the cell is the one its coordinates give (upper edges clamped into the last cell)
+    expect = np.floor((xs - np.array(LO)) / CELL).astype(int)
+    expect = np.minimum(expect, [NX - 1, NY - 1])
+    np.testing.assert_array_equal(cell, expect)
+    found = set()
+    for i in range(n):
+        cand = np.concatenate([np.arange(rng[i, 2 * r], rng[i, 2 * r + 1]) for r in range(3)])
+        assert len(np.unique(cand)) == len(cand), "a candidate scanned twice"
+        # candidates are exactly the particles of the 3 x 3 cells around i's cell
+        cc = cell[cand]
+        assert np.all(np.abs(cc - cell[i]).max(axis=1) <= 1)
+        near = np.nonzero(np.abs(cell - cell[i]).max(axis=1) <= 1)[0]
+        assert len(near) == len(cand)
+        d = np.hypot(*(xs[cand] - xs[i]).T)
+        for j in cand[d <= CELL]:
+            found.add((int(pid[i]), int(pid[j])))
+    brute = _brute_pairs(x_created)
+    assert len(brute) > 10 * n  # a meaningful neighbour set
+    missing, extra = brute - found, found - brute
+    assert not missing and not extra, (sorted(missing)[:5], sorted(extra)[:5])
+
+
+@pytest.mark.parametrize("precision", ["f64", "f32"])
+def test_grid_finds_brute_force_neighbours(precision):
+    rng = np.random.default_rng(7)
+    x = _positions(rng, 600)
+    if precision == "f32":
+        x = x.astype(np.float32).astype(np.float64)
+    n = len(x)
+    s = Solver(1024, 256, precision=precision, formulation="multiphase")
+    s.load(_arrays(x), [water()], [], LO, HI, CELL, (LO, HI), dict(gravity=(0.0, 0.0)))
+    assert (s.grid.nx, s.grid.ny) == (NX, NY)
+    s.rebuild_grid()
+    _check(s, x)
+    # move every particle (writing in the current, sorted order) and rebuild again: the
+    # second sort starts from a permuted state
+    pid = s.pid.to_numpy()[:n]
+    x2 = _positions(rng, n - (len(x) - 600))
+    assert len(x2) == n
+    if precision == "f32":
+        x2 = x2.astype(np.float32).astype(np.float64)
+    buf = np.zeros((s.capacity, 2), dtype=np.float32 if precision == "f32" else np.float64)
+    buf[:n] = x2[pid]
+    s.x.from_numpy(buf)
+    s.rebuild_grid()
+    _check(s, x2)

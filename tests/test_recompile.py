@@ -1,0 +1,55 @@
+"""Runtime parameters are kernel arguments or fields: changing viscosity, CFL, gravity or a
+phase's sound speed between runs reuses the same (cached) Solver and compiles no kernel."""
+import taichi_sph as ts
+from taichi_sph import simulation
+from taichi_sph.solver import Solver
+
+
+def _run_steps(scene, n=5):
+    sim = ts.Simulation(scene)
+    for _ in range(n):
+        sim.step()
+    return sim
+
+
+def test_changing_runtime_parameters_compiles_nothing():
+    scene = ts.dam_break(dx=0.1)
+    first = _run_steps(scene)
+    s = first.solver
+    count = s.compiled_kernel_count()
+    assert count > 5  # the counter sees the solver's kernels at all
+    n = s.n
+
+    scene.viscosity = 0.05
+    scene.cfl = 0.15
+    scene.gravity = (0.5, -5.0)
+    scene.phase("water").c0 = 1.2 * scene.phase("water").c0
+    second = _run_steps(scene)
+    assert second.solver is s
+    assert s.n == n
+    assert s.compiled_kernel_count() == count
+    # the new values did reach the solver
+    assert s.prm[Solver.ALPHA] == 0.05
+    assert s.prm[Solver.CFL] == 0.15
+    assert (s.prm[Solver.GX], s.prm[Solver.GY]) == (0.5, -5.0)
+    assert abs(s.ph_c0[0] - scene.phase("water").c0) < 1e-4 * scene.phase("water").c0
+
+    # a third run, back to the first parameters: still nothing compiled
+    third = _run_steps(ts.dam_break(dx=0.1))
+    assert third.solver is s
+    assert s.compiled_kernel_count() == count
+
+
+def test_layout_change_is_a_new_solver():
+    """The counter is not blind: another layout (precision, integrator) is another Solver,
+    and a Solver the session has not used yet compiles its own kernels."""
+    scene = ts.dam_break(dx=0.1)
+    a = _run_steps(scene, 2)
+    count = a.solver.compiled_kernel_count()
+    cached = list(simulation._CACHE.values())
+    scene.precision = "f64" if scene.precision == "f32" else "f32"
+    scene.integrator = "predictor_corrector"
+    b = _run_steps(scene, 2)
+    assert b.solver is not a.solver
+    if not any(b.solver is c for c in cached):
+        assert b.solver.compiled_kernel_count() > count

@@ -14,6 +14,9 @@ Artificial viscosity (Monaghan 1992), approaching pairs only:
     mu_ij = (v_ij . r_ij) / (|r_ij|^2 + 0.01 h_ij^2)
 delta-SPH (Molteni & Colagrossi 2009), same-phase fluid pairs only:
     drho_i += delta h c0_i psi_ij . grad_i W_ij V_j,   psi_ij = 2 (rho_i - rho_j) r_ij / |r_ij|^2
+with Scene.delta_hydrostatic, rho_i - rho_j less its hydrostatic part rho_i g.r_ij / c0_i^2
+(the linearised Tait density difference of a fluid at rest), so that a stratified fluid at rest
+is not diffused: plain delta-SPH is one-sided at walls and interfaces and drifts there.
 
 Penetration guard (boundary particles only): closer than r0 = dx -- the rest distance
 between a fluid particle and the first boundary layer, so it is zero at rest -- a fluid
@@ -90,6 +93,9 @@ def pair(s: ti.template(), j, xi, vi, rhoi, pi, hi, phi, ci, alpha, delta, rep,
             dr = mj * vg
     if ti.static(want_drho and s.delta_on):
         same = phj_raw == phi
-        psi = 2.0 * (rhoi - rhoj) * r.dot(gw) / (r2 + eta2)
+        drh = rhoi - rhoj
+        if s.prm[s.DHYD] != 0.0:  # minus the hydrostatic difference rho_i g.r_ij / c_i^2
+            drh -= rhoi * s.gravity().dot(r) / (ci * ci)
+        psi = 2.0 * drh * r.dot(gw) / (r2 + eta2)
         dr += ti.select(same, delta * hij * ci * psi * mj / rhoj, 0.0)
     return da, dr

@@ -65,6 +65,10 @@ class NeighbourGrid:
 
     @ti.kernel
     def _count(self, x: ti.template(), n: ti.i32):
+        self.f__count(x, n)
+
+    @ti.func
+    def f__count(self, x: ti.template(), n):
         ncell = self.gdim[0] * self.gdim[1]
         for c in range(ncell):
             self.count[c] = 0
@@ -76,6 +80,10 @@ class NeighbourGrid:
 
     @ti.kernel
     def _scan_scatter(self, n: ti.i32):
+        self.f__scan_scatter(n)
+
+    @ti.func
+    def f__scan_scatter(self, n):
         ncell = self.gdim[0] * self.gdim[1]
         acc = 0
         ti.loop_config(serialize=True)

@@ -1,6 +1,8 @@
 """The time step, written out in order (the one place to read the algorithm).
 
-Both schemes evaluate the rates once per step and rebuild the cell list once per step.
+Both schemes rebuild the cell list once per step.  Each step is one Taichi kernel whose body
+calls the solver's phases (ti.func) in order: one launch per step instead of a dozen, which
+is what small and medium runs pay for on a CPU (~0.3 ms per launch here).
 
 `symplectic` -- kick-drift-kick leap-frog (velocity Verlet).  Density is a configuration
 variable like x: it is advanced with v_{n+1/2}, before the force pass, so the acoustic
@@ -25,13 +27,37 @@ previous step's rates):
 INTEGRATORS = ("symplectic", "predictor_corrector")
 
 
-def forces(s):
-    """Wall pressure, then dv/dt, then body loads (densities and P already current)."""
-    n = s.n
-    s.wall_pressure(n)              # Adami extrapolation onto wall and body particles
-    s.fluid_rates(n, True, False)   # dv/dt, eq. 11 or 16 (+ artificial viscosity)
-    if s.n_bodies_host:
-        s.body_loads(n)             # F, tau = -sum of pair forces on the body; Newton-Euler
+import taichi as ti
+
+
+@ti.kernel
+def _step_symplectic(s: ti.template(), n: ti.i32):
+    s.f_kick(n, 0.5)                    # v_{n+1/2}                      (bodies: V, omega)
+    s.f_drift(n)                        # x_{n+1}                        (bodies: pose, placed)
+    s.f_advance_clock()
+    s.f_rebuild_grid(n)                 # counting sort + re-order of every particle field
+    s.f_fluid_rates(n, False, True)     # drho/dt, eq. 12 or 17 (+ delta-SPH)
+    s.f_advance_density(n)              # rho_{n+1}; P = Tait(rho), eq. 3
+    s.f_wall_pressure(n)                # Adami extrapolation onto wall and body particles
+    s.f_fluid_rates(n, True, False)     # dv/dt, eq. 11 or 16 (+ viscosity, guard)
+    if ti.static(s.max_bodies > 0):
+        s.f_body_loads(n)               # F, tau = -sum of pair forces; Newton-Euler
+    s.f_kick(n, 0.5)                    # v_{n+1}
+    s.f_time_step_and_checks(n)         # dt_{n+1}; NaN / escape / speed / in-body checks
+
+
+@ti.kernel
+def _step_predictor_corrector(s: ti.template(), n: ti.i32):
+    s.f_predict(n)                      # (x, v, rho)* from the previous rates, bodies too
+    s.f_rebuild_grid(n)
+    s.f_equation_of_state(n)            # P* = Tait(rho*)
+    s.f_wall_pressure(n)
+    s.f_fluid_rates(n, True, True)      # a*, drho* in one neighbour pass
+    if ti.static(s.max_bodies > 0):
+        s.f_body_loads(n)
+    s.f_correct(n)                      # (x, v, rho)_{n+1}
+    s.f_advance_clock()
+    s.f_time_step_and_checks(n)
 
 
 def initialise(s):
@@ -47,30 +73,12 @@ def initialise(s):
 
 
 def step_symplectic(s):
-    n = s.n
-    s.kick(n, 0.5)                  # v_{n+1/2}
-    s.drift(n)                      # x_{n+1}, bodies placed
-    s.advance_clock()
-    s.rebuild_grid()                # counting sort + re-order of all particle fields
-    s.fluid_rates(n, False, True)   # drho/dt, eq. 12 or 17 (+ delta-SPH)
-    s.advance_density(n)            # rho_{n+1}, P = Tait(rho) (eq. 3)
-    forces(s)
-    s.kick(n, 0.5)                  # v_{n+1}
-    s.time_step_and_checks(n)
+    """One symplectic step: a single kernel launch (the sequence above)."""
+    _step_symplectic(s, s.n)
 
 
 def step_predictor_corrector(s):
-    n = s.n
-    s.predict(n)                    # (x, v, rho)* from the previous rates, bodies too
-    s.rebuild_grid()
-    s.equation_of_state(n)          # P* = Tait(rho*)
-    s.wall_pressure(n)
-    s.fluid_rates(n, True, True)    # a*, drho* in one neighbour pass
-    if s.n_bodies_host:
-        s.body_loads(n)
-    s.correct(n)                    # (x, v, rho)_{n+1}
-    s.advance_clock()
-    s.time_step_and_checks(n)
+    _step_predictor_corrector(s, s.n)
 
 
 STEPS = {"symplectic": step_symplectic, "predictor_corrector": step_predictor_corrector}

@@ -24,7 +24,10 @@ import math
 import os
 import re
 import shutil
+import struct
 import tempfile
+import time as _time
+import zlib
 
 import numpy as np
 import taichi as ti
@@ -760,15 +763,34 @@ def render_frame(particles, field="pressure", roi=None, size=(1280, 720), time=N
 
 
 # ----------------------------------------------------------------------------- files
-def save_png(img, path, compress_level=1):
+def encode_png(img, level=1):
+    """PNG bytes of an (H, W, 3) uint8 image: 8-bit RGB, filter type 0 on every row, zlib at
+    `level`.  Three times faster than Pillow's adaptive filters for frames like ours (which
+    makes the PNG, not the drawing, the larger part of a frame's cost), files ~1.4 x larger."""
+    a = np.ascontiguousarray(img, dtype=np.uint8)
+    if a.ndim != 3 or a.shape[2] != 3:
+        raise SceneError("img", a.shape, "an (height, width, 3) image")
+    h, w = a.shape[:2]
+    raw = np.zeros((h, 1 + 3 * w), np.uint8)
+    raw[:, 1:] = a.reshape(h, 3 * w)
+
+    def chunk(tag, data):
+        return (struct.pack(">I", len(data)) + tag + data
+                + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF))
+    return (b"\x89PNG\r\n\x1a\n"
+            + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
+            + chunk(b"IDAT", zlib.compress(raw.tobytes(), level))
+            + chunk(b"IEND", b""))
+
+
+def save_png(img, path, level=1):
     """Write a PNG atomically (a temporary file in the same folder, then renamed)."""
-    import imageio.v3 as iio
+    data = encode_png(img, level)
     folder = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".png", dir=folder)
-    os.close(fd)
     try:
-        iio.imwrite(tmp, np.asarray(img, np.uint8), extension=".png",
-                    compress_level=compress_level)
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -807,14 +829,13 @@ def assemble_movie(paths, out_path, fps=10, max_width=640):
     os.close(fd)
     try:
         if ext == ".gif":
+            from PIL import Image
             frames = []
             for p in paths:
                 im = iio.imread(p)[..., :3]
                 f = int(math.ceil(im.shape[1] / max_width))
-                if f > 1:
-                    hh, ww = (im.shape[0] // f) * f, (im.shape[1] // f) * f
-                    im = im[:hh, :ww].reshape(hh // f, f, ww // f, f, 3).mean(axis=(1, 3))
-                    im = np.round(im).astype(np.uint8)
+                if f > 1:  # box filter f x f
+                    im = np.asarray(Image.fromarray(im).reduce(f))
                 frames.append(im)
             iio.imwrite(tmp, np.stack(frames), extension=".gif", duration=1000.0 / fps, loop=0)
         else:
@@ -892,6 +913,7 @@ class FrameRecorder:
         self.bound = False
         self.next_t = None
         self.movie_path = None
+        self.seconds = 0.0  # wall time spent drawing and saving frames
 
     @classmethod
     def from_option(cls, option, out):
@@ -921,6 +943,7 @@ class FrameRecorder:
             self.canvas.h = float(sim.scene.h)
         for old in _frame_files(self.folder):
             os.remove(old)
+        self.paths, self.movie_path = [], None
         self.t0 = float(sim.time)
         self.next_t = self.t0
         self.bound = True
@@ -935,6 +958,7 @@ class FrameRecorder:
             self.next_t = self.t0 + k * self.interval
 
     def frame(self, sim):
+        t_wall = _time.perf_counter()
         polys = self.polygons
         if isinstance(polys, str) and polys == "bodies":
             polys = body_polygons(sim)
@@ -944,6 +968,7 @@ class FrameRecorder:
         path = os.path.join(self.folder, f"frame_{len(self.paths):05d}.png")
         save_png(img, path)
         self.paths.append(path)
+        self.seconds += _time.perf_counter() - t_wall
         return path
 
     def finish(self):

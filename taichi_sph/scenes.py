@@ -52,6 +52,7 @@ class Scene:
     cfl: float = 0.25                  # Courant number
     viscosity: float = 0.02            # Monaghan artificial viscosity alpha
     delta: float = 0.0                 # delta-SPH coefficient (0: off)
+    delta_hydrostatic: bool = False    # delta-SPH on rho minus its hydrostatic part
     gravity: tuple = (0.0, -9.81)      # [m/s^2]
     gravity_ramp: float = 0.0          # gravity ramped in smoothly over this time [s]
     background_pressure: float = 0.0   # P_b shared by all phases [Pa]
@@ -360,13 +361,18 @@ def _snap(length, dx):
 
 
 def _air_background_pressure(background_pressure, a):
-    """0 means auto: the air's kappa = rho0 c0^2 / gamma.  With P_b = kappa_air the air's
-    Tait law is the adiabatic ideal gas P = kappa_air (rho / rho0)^gamma, positive for every
-    rho > 0, and the interface-crossing terms of eq. 16 keep a positive pressure."""
-    if background_pressure < 0 or not math.isfinite(background_pressure):
+    """The shared P_b of an air-water scene (default 0: gauge pressures, as the paper's
+    eq. 3).  Any P_b > 0 enters eqs. 16 and 11 as 2 P_b sum_j V_j grad W_ij, which vanishes
+    on the initial square lattice but makes that lattice unstable: with P_b = kappa_air
+    (20.7 kPa, the adiabatic ideal gas) the air rearranges within ~10 ms at up to ~10 m/s
+    (e-folding ~1 ms, any cfl, f32 or f64; the saturated speed grows as sqrt(P_b / rho_air)),
+    and the still tank fails.  With P_b = 0 the air's pressure at rest is its hydrostatic
+    gauge pressure, >= 0; under strong expansion (dam break) it goes negative locally."""
+    if not (isinstance(background_pressure, (int, float)) and math.isfinite(background_pressure)
+            and background_pressure >= 0):
         raise SceneError("background_pressure", background_pressure,
-                         ">= 0 (0: auto, the air's kappa)")
-    return float(background_pressure) or a.kappa
+                         f"a finite number >= 0 Pa (the air's kappa is {a.kappa:.4g} Pa)")
+    return float(background_pressure)
 
 
 def air_water_tank(dx: float = 0.025, width: float = 1.0, water_depth: float = 0.5,
@@ -378,8 +384,9 @@ def air_water_tank(dx: float = 0.025, width: float = 1.0, water_depth: float = 0
     Water fills [0, width] x [0, water_depth], air the rest up to tank_height; both start
     from the hydrostatic pressure summed down from the tank top (continuous at the
     interface), each particle's density from its own phase's EOS.  Lengths are rounded to
-    whole multiples of dx.  background_pressure 0:
-    auto, the air's kappa (about 20.7 kPa), which makes the air an adiabatic ideal gas.
+    whole multiples of dx.  background_pressure: the shared P_b (default 0, gauge pressures;
+    see _air_background_pressure for why not the air's kappa).  delta-SPH (0.1, same phase
+    only) damps the checkerboard pressure mode that the start excites in the water.
     air_density changes the light phase's rho0 (density-ratio studies)."""
     for name, val in (("dx", dx), ("width", width), ("water_depth", water_depth),
                       ("tank_height", tank_height)):
@@ -396,8 +403,8 @@ def air_water_tank(dx: float = 0.025, width: float = 1.0, water_depth: float = 0
         blocks=[Block("water", (0.0, 0.0), (width, water_depth)),
                 Block("air", (0.0, water_depth), (width, tank_height))],
         phases=[w, a], dx=dx, t_end=t_end, background_pressure=pb, hydrostatic_init=True,
-        gravity_ramp=0.0, viscosity=0.05, output_interval=0.1,
-        info={"interface": water_depth, "water_depth": water_depth,
+        gravity_ramp=0.0, viscosity=0.05, delta=0.1, delta_hydrostatic=True,
+        output_interval=0.1, info={"interface": water_depth, "water_depth": water_depth,
               "air_height": tank_height - water_depth, "width": width,
               "density_ratio": w.rho0 / a.rho0, "max_speed": 0.0})
 
@@ -410,12 +417,14 @@ def air_water_dam_break(dx: float = 0.02, column_width: float = 1.2,
     """Dam break in air (Colagrossi & Landrini 2003): water column 1.2 x 0.6 in a 3.22 x 1.8
     closed tank, air filling the rest.
 
-    air=false removes the air (single-phase run of the same geometry, P_b = 0).  Lengths are
+    air=false removes the air (single-phase run of the same geometry).  Lengths are
     rounded to whole multiples of dx (3.22 m is 3.24 m at dx = 0.04).  The water column starts
     from the incompressible pressure at gate removal (zero on its face and top), not from a
     hydrostatic one, which would hit the air at the face with a jump of rho g H.
-    background_pressure 0: auto (the air's kappa; 0 without air).  t_end 0: auto,
-    T = t sqrt(g / H) = 5 with H = column_height; info["time_scale"] = sqrt(H / g)."""
+    background_pressure: the shared P_b (default 0, gauge pressures).  cfl 0.15: at 775:1 the
+    air next to the accelerating water face goes unstable with cfl = 0.25 (measured at
+    dx = 0.04).  t_end 0: auto, T = t sqrt(g / H) = 5 with H = column_height;
+    info["time_scale"] = sqrt(H / g)."""
     for name, val in (("dx", dx), ("column_width", column_width),
                       ("column_height", column_height), ("tank_width", tank_width),
                       ("tank_height", tank_height)):
@@ -433,18 +442,16 @@ def air_water_dam_break(dx: float = 0.02, column_width: float = 1.2,
     w, a = _air_water_phases(air_density, water_sound_speed, air_sound_speed)
     blocks = [Block("water", (0.0, 0.0), (column_width, column_height))]
     phases = [w]
-    pb = 0.0
+    pb = _air_background_pressure(background_pressure, a)
     if air:
         phases.append(a)
         blocks += [Block("air", (column_width, 0.0), (tank_width, column_height)),
                    Block("air", (0.0, column_height), (tank_width, tank_height))]
-        pb = _air_background_pressure(background_pressure, a)
-    elif background_pressure:
-        pb = float(background_pressure)
     return Scene(
         name="air_water_dam_break", tank=Tank(tank_width, tank_height), blocks=blocks,
         phases=phases, dx=dx, t_end=t_end or 5.0 * tscale, background_pressure=pb,
-        hydrostatic_init=True, viscosity=0.02, delta=0.1, output_interval=0.25 * tscale,
+        hydrostatic_init=True, viscosity=0.02, delta=0.1, delta_hydrostatic=True, cfl=0.15,
+        output_interval=0.25 * tscale,
         info={"column_width": column_width, "column_height": column_height,
               "time_scale": tscale, "air": bool(air), "initial_pressure": "dam_break_column",
               "max_speed": 2.0 * math.sqrt(g * column_height)})
@@ -468,7 +475,7 @@ UNITS = {
     "output_interval": "s", "formulation": "-", "integrator": "-", "precision": "-",
     "hydrostatic_init": "-",
     "tank_height": "m", "tank_width": "m", "column_height": "m", "air_density": "kg/m^3",
-    "water_sound_speed": "m/s", "air_sound_speed": "m/s",
+    "water_sound_speed": "m/s", "air_sound_speed": "m/s", "delta_hydrostatic": "-",
     "breadth": "m", "deadrise_deg": "deg", "side_height": "m", "velocity": "m/s", "air": "-",
     "water_depth": "m", "tank_half_width": "m", "gap": "m", "mass": "kg/m",
     "inertia": "kg m^2/m", "cog_height": "m (above keel)", "heel_deg": "deg (clockwise)",

@@ -68,6 +68,7 @@ class Simulation:
                dict(gravity=tuple(scene.gravity), gravity_ramp=scene.gravity_ramp,
                     alpha=scene.viscosity, delta=scene.delta, cfl=scene.cfl,
                     background_pressure=scene.background_pressure, t0=self.t0,
+                    delta_hydrostatic=scene.delta_hydrostatic,
                     body_tolerance=0.5 * dx, repulsion_radius=1.0 / scene.h_factor))
         self.step_fn = integrator.STEPS[scene.integrator]
         self.steps = 0

@@ -27,8 +27,8 @@ HIST_COLS = 13  # t, x, y, angle, vx, vy, omega, ax, ay, alpha, fx, fy, torque
 @ti.data_oriented
 class Solver:
     # indices into the runtime parameter field `prm`
-    GX, GY, GRAMP, ALPHA, DELTA, CFL, PB, DX0, DY0, DX1, DY1, BODY_TOL, REP = range(13)
-    N_PRM = 13
+    GX, GY, GRAMP, ALPHA, DELTA, CFL, PB, DX0, DY0, DX1, DY1, BODY_TOL, REP, DHYD = range(14)
+    N_PRM = 14
 
     def __init__(self, capacity, cell_capacity, precision="f32", formulation="multiphase",
                  variable_h=False, delta_on=False, predictor_corrector=False,
@@ -180,13 +180,14 @@ class Solver:
         self._own_pb = [getattr(ph, "background_pressure", None) for ph in phases]
 
     def set_params(self, gravity=(0.0, -9.81), gravity_ramp=0.0, alpha=0.02, delta=0.0,
-                   cfl=0.25, background_pressure=0.0, **_ignored):
+                   cfl=0.25, background_pressure=0.0, delta_hydrostatic=False, **_ignored):
         self.prm[self.GX], self.prm[self.GY] = gravity
         self.prm[self.GRAMP] = gravity_ramp
         self.prm[self.ALPHA] = alpha
         self.prm[self.DELTA] = delta
         self.prm[self.CFL] = cfl
         self.prm[self.PB] = background_pressure
+        self.prm[self.DHYD] = 1.0 if delta_hydrostatic else 0.0
         for k, own in enumerate(self._own_pb):
             self.ph_pb[k] = background_pressure if own is None else own
 
@@ -218,6 +219,10 @@ class Solver:
     # ------------------------------------------------------------------ neighbour grid
     @ti.kernel
     def _gather(self, n: ti.i32):
+        self.f__gather(n)
+
+    @ti.func
+    def f__gather(self, n):
         for k in range(n):
             i = self.grid.perm[k]
             self._tv[0][k] = self.x[i]
@@ -240,6 +245,10 @@ class Solver:
 
     @ti.kernel
     def _scatter_back(self, n: ti.i32):
+        self.f__scatter_back(n)
+
+    @ti.func
+    def f__scatter_back(self, n):
         for k in range(n):
             self.x[k] = self._tv[0][k]
             self.v[k] = self._tv[1][k]
@@ -259,6 +268,14 @@ class Solver:
                 self.vn[k] = self._tv[5][k]
                 self.rhon[k] = self._ts[5][k]
 
+    @ti.func
+    def f_rebuild_grid(self, n):
+        """Counting sort into cells, then every particle field re-ordered (in a kernel)."""
+        self.grid.f__count(self.x, n)
+        self.grid.f__scan_scatter(n)
+        self.f__gather(n)
+        self.f__scatter_back(n)
+
     def rebuild_grid(self):
         """Counting-sort the particles into cells and re-order every particle field."""
         self.grid.build(self.x, self.n)
@@ -268,6 +285,10 @@ class Solver:
     # ------------------------------------------------------------------ physics kernels
     @ti.kernel
     def equation_of_state(self, n: ti.i32):
+        self.f_equation_of_state(n)
+
+    @ti.func
+    def f_equation_of_state(self, n):
         """P_i from rho_i for every fluid particle (eq. 3)."""
         for i in range(n):
             k = self.phase[i]
@@ -277,6 +298,10 @@ class Solver:
 
     @ti.kernel
     def wall_pressure(self, n: ti.i32):
+        self.f_wall_pressure(n)
+
+    @ti.func
+    def f_wall_pressure(self, n):
         """Adami extrapolation onto every wall and body particle (boundary.py)."""
         g = self.gravity()
         for w in range(n):
@@ -285,6 +310,10 @@ class Solver:
 
     @ti.kernel
     def fluid_rates(self, n: ti.i32, want_acc: ti.template(), want_drho: ti.template()):
+        self.f_fluid_rates(n, want_acc, want_drho)
+
+    @ti.func
+    def f_fluid_rates(self, n, want_acc: ti.template(), want_drho: ti.template()):
         """dv/dt and/or drho/dt of every fluid particle: sums of pair terms (formulation.py)."""
         g = self.gravity()
         alpha = ti.cast(self.prm[self.ALPHA], self.real)
@@ -312,6 +341,10 @@ class Solver:
 
     @ti.kernel
     def advance_density(self, n: ti.i32):
+        self.f_advance_density(n)
+
+    @ti.func
+    def f_advance_density(self, n):
         """rho += dt drho, then P = Tait(rho) (symplectic scheme: density moves with x)."""
         h = ti.cast(self.dt[None], self.real)
         for i in range(n):
@@ -324,6 +357,10 @@ class Solver:
 
     @ti.kernel
     def body_loads(self, n: ti.i32):
+        self.f_body_loads(n)
+
+    @ti.func
+    def f_body_loads(self, n):
         """Force and torque on each body: minus the sum of the pair forces its particles
         exert on the fluid (PHYSICS.md section 5), so body + fluid momentum is conserved."""
         alpha = ti.cast(self.prm[self.ALPHA], self.real)
@@ -375,6 +412,10 @@ class Solver:
 
     @ti.kernel
     def kick(self, n: ti.i32, frac: ti.f64):
+        self.f_kick(n, frac)
+
+    @ti.func
+    def f_kick(self, n, frac):
         """v += frac dt a (fluid); V += frac dt A, omega += frac dt alpha (bodies)."""
         h = ti.cast(frac * self.dt[None], self.real)
         for i in range(n):
@@ -388,6 +429,10 @@ class Solver:
 
     @ti.kernel
     def drift(self, n: ti.i32):
+        self.f_drift(n)
+
+    @ti.func
+    def f_drift(self, n):
         """x += dt v (fluid), body pose += dt (V, omega), body particles placed."""
         h = ti.cast(self.dt[None], self.real)
         for i in range(n):
@@ -400,6 +445,10 @@ class Solver:
 
     @ti.kernel
     def predict(self, n: ti.i32):
+        self.f_predict(n)
+
+    @ti.func
+    def f_predict(self, n):
         """Predictor: save state n, then half-step with the previous rates."""
         h = ti.cast(0.5 * self.dt[None], self.real)
         for i in range(n):
@@ -425,6 +474,10 @@ class Solver:
 
     @ti.kernel
     def correct(self, n: ti.i32):
+        self.f_correct(n)
+
+    @ti.func
+    def f_correct(self, n):
         """Corrector: v = v_n + dt a*, rho = rho_n + dt drho*, x = x_n + dt (v_n + v)/2."""
         h = ti.cast(self.dt[None], self.real)
         for i in range(n):
@@ -446,10 +499,18 @@ class Solver:
 
     @ti.kernel
     def advance_clock(self):
+        self.f_advance_clock()
+
+    @ti.func
+    def f_advance_clock(self):
         self.t[None] += self.dt[None]
 
     @ti.kernel
     def time_step_and_checks(self, n: ti.i32):
+        self.f_time_step_and_checks(n)
+
+    @ti.func
+    def f_time_step_and_checks(self, n):
         """New dt (PHYSICS.md section 6) and the fault checks, over all fluid particles:
             dt = min_i( CFL h_i / (c_i + |v_i|),  0.25 sqrt(h_i / |a_i|),  h_i / (alpha c_i) )
         Faults: NaN, a particle outside the domain, a flow speed above the sound speed."""
@@ -524,6 +585,10 @@ class Solver:
 
     @ti.kernel
     def record_bodies(self, row: ti.i32):
+        self.f_record_bodies(row)
+
+    @ti.func
+    def f_record_bodies(self, row):
         """Body state into row `row` of the device-side history buffer."""
         for b in range(self.n_bodies[None]):
             vals = ti.Vector([self.t[None], self.bpos[b][0], self.bpos[b][1], self.bang[b],

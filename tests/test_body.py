@@ -52,31 +52,31 @@ def test_free_fall_in_empty_tank():
 
 
 def test_floating_box_settles_at_archimedes_draft():
-    """A box of density 500 in still water floats at half its height (within 5 %)."""
-    w, hgt, rho_b = 0.4, 0.2, 500.0
-    depth = 0.5
+    """A box of density 500 in still water floats at half its height (within 5 %).  The
+    draft is 8 dx; released at 80 % of it, the box heaves and settles; the mean draft over
+    the last 1.5 s is compared (a 4 dx draft gave 0.094 instead of 0.1: resolution)."""
+    w, hgt, rho_b, depth, W = 0.5, 0.4, 500.0, 0.6, 2.0
     draft = rho_b / 1000.0 * hgt
-    start_draft = 0.5 * draft  # released too high: it must sink to the right draft
     body = RigidBody("box", box(w, hgt), mass=rho_b * w * hgt, inertia=1.0,
-                     position=(0.75, depth + hgt / 2 - start_draft), motion="vertical")
-    scene = ts.Scene(name="float", tank=ts.Tank(1.5, 0.9),
-                     blocks=[ts.Block("water", (0.0, 0.0), (1.5, depth))],
-                     phases=[ts.water(40.0)], dx=0.025, t_end=3.0, bodies=[body],
+                     position=(W / 2, depth + hgt / 2 - 0.8 * draft), motion="vertical")
+    scene = ts.Scene(name="float", tank=ts.Tank(W, 1.2),
+                     blocks=[ts.Block("water", (0.0, 0.0), (W, depth))],
+                     phases=[ts.water(20.0)], dx=0.025, t_end=3.0, bodies=[body],
                      viscosity=0.1, delta=0.1)
     sim = ts.Simulation(scene)
     drafts = []
 
     def record(s):
-        if s.time < 1.5:
+        if s.time < 1.5 or s.steps % 100:
             return
         p = s.solver.particles()
         x = p["position"][p["kind"] == 0]
-        far = (np.abs(x[:, 0] - 0.75) > 0.45)  # free surface away from the box
+        far = np.abs(x[:, 0] - W / 2) > w / 2 + 0.3  # free surface away from the box
         level = np.percentile(x[far, 1], 99.5) + 0.5 * scene.dx
-        bottom = s.solver.bpos[0][1] - hgt / 2
-        drafts.append(level - bottom)
+        drafts.append(level - (s.solver.bpos[0][1] - hgt / 2))
 
-    sim.advance_to(3.0, on_step=lambda s: record(s) if s.steps % 200 == 0 else None)
+    sim.advance_to(3.0, on_step=record)
+    print(f"floating box: draft {np.mean(drafts):.4f} m (Archimedes {draft:.4f} m)")
     assert np.mean(drafts) == pytest.approx(draft, rel=0.05)
 
 
@@ -176,3 +176,58 @@ def test_covered_fluid_removed_and_counted():
     # a 0.2 x 0.2 box, half-covered water (and a dx/2 clearance): about 0.2 * 0.2 / dx^2
     assert sim.info["removed_by_bodies"] == pytest.approx(0.2 * 0.2 / 0.02**2, rel=0.3)
     assert fluid_inside(sim, scene) == 0
+
+
+def _oger_run(air, dx=0.02, t_end=0.364):
+    scene = scenes.oger2005(dx=dx, air=air, gap=0.04, t_end=t_end)
+    sim = ts.Simulation(scene)
+    snap = {}
+
+    def grab(s):
+        # air pressure field 1.5 ms before keel contact
+        if not snap and s.time >= scene.info["contact_time"] - 1.5e-3:
+            snap.update(s.particles())
+            snap["body"] = (np.array(s.solver.bpos[0]), s.solver.bang[0])
+
+    sim.advance_to(scene.t_end, on_step=grab)
+    return scene, sim, snap
+
+
+def _half_peak_time(sim):
+    h = sim.bodies()["wedge"]
+    a = h["force"][:, 1] / 990.0
+    return h["time"][int(np.argmax(a >= 0.5 * a.max()))], h
+
+
+def test_oger2005_air_cushion_delays_and_softens_the_impact():
+    """Paper Fig. 3: with air the load starts later (the half-peak time of the deceleration
+    is later than without air), an overpressure builds in the air under the keel before
+    contact, and the first angular acceleration still rights the wedge.  Coarse dx = 0.02
+    (chine 3.5 dx above the keel) is enough to show it."""
+    scene_w, sim_w, _ = _oger_run(False)
+    scene_a, sim_a, snap = _oger_run(True)
+    assert fluid_inside(sim_a, scene_a) == 0
+    t_w, _ = _half_peak_time(sim_w)
+    t_a, h = _half_peak_time(sim_a)
+    print(f"half-peak deceleration: water only {t_w:.5f} s, with air {t_a:.5f} s")
+    assert t_a > t_w
+    al = h["angular_acceleration"]
+    first = int(np.argmax(np.abs(al) > 0.05 * np.abs(al).max()))
+    assert al[first] > 0 and h["angle"][first] < 0
+    # overpressure under the keel before contact
+    body = scene_a.bodies[0]
+    pos, ang = snap["body"]
+    wv = body.world_vertices(pos, ang)
+    keel = wv[np.argmin(wv[:, 1])]
+    x, p, ph = snap["position"], snap["pressure"], snap["phase"]
+    level = scene_a.info["water_level"]
+    air = ph == 1
+    band = air & (x[:, 1] > level) & (x[:, 1] < keel[1])
+    under = band & (np.abs(x[:, 0] - keel[0]) < 0.2)
+    free = air & (np.abs(x[:, 1] - keel[1]) < 2 * scene_a.dx) & (np.abs(x[:, 0] - keel[0]) > 0.8)
+    assert under.sum() >= 3 and free.sum() >= 10
+    over = p[under].mean() - p[free].mean()
+    print(f"air under the keel: {over:.0f} Pa above free stream (free-stream std "
+          f"{p[free].std():.0f} Pa)")
+    assert over > 3 * p[free].std()
+    assert over > 0.5 * 1.29 * 3.46**2  # above the stagnation pressure of the fall

@@ -1,0 +1,314 @@
+"""Biphasic air-water SPH (issue 3): the paper's multiphase formulation (eqs. 16-17) holds a
+still air-water tank at 775:1 where the standard one (eqs. 11-12) does not; density-ratio
+sweep; air-water dam break against the same geometry without air; bad input; run-time stops.
+
+Still tank (coarse): 0.25 m wide, water 0.5 m under 0.5 m of air, dx = 0.025 (20 rows of water),
+0.5 s of physical time.  Bounds (issue 3), checked at the end of the run and, for the velocity
+and the phase bounds, during it:
+  - interface height rms deviation < 0.5 dx (per column of width dx: midway between the top
+    water particle and the bottom air particle);
+  - no air particle more than 2h below the interface, no water particle more than 2h above
+    it (a run-time PhaseBound stops the run if either happens);
+  - pressure within 5 % of hydrostatic in both phases: |P - P_hyd| per particle over the
+    tank's hydrostatic pressure scale rho_w g H_w + rho_a g H_a (the same absolute bound in
+    both phases; the air's own column rho_a g H_a is ~6 Pa, below the acoustic noise floor of
+    air at c0 = 150 m/s, and is reported, not asserted);
+  - peak speed over the run < 1 % of the water sound speed (0.8 m/s).
+"""
+import math
+
+import numpy as np
+import pytest
+
+import taichi_sph
+from taichi_sph import SceneError, SimulationError, scenes
+from taichi_sph.checks import PhaseBound, all_of
+
+G = 9.81
+DX = 0.025
+WIDTH = 0.25
+T_STILL = 0.5
+RATIOS = (1, 10, 100, 775, 1000)
+
+
+def still_tank(ratio=775, formulation="multiphase", t_end=T_STILL):
+    air_density = 1.29 if ratio == 775 else 1000.0 / ratio
+    sc = scenes.air_water_tank(dx=DX, width=WIDTH, water_depth=0.5, tank_height=1.0,
+                               air_density=air_density, t_end=t_end)
+    sc.formulation = formulation
+    return sc
+
+
+class PeakSpeed:
+    """Largest fluid speed seen every `every` steps."""
+
+    def __init__(self, every=20):
+        self.every, self.peak = every, 0.0
+
+    def __call__(self, sim):
+        if sim.steps % self.every == 0:
+            s = sim.solver
+            fl = s.phase.to_numpy()[:s.n] >= 0
+            v = s.v.to_numpy()[:s.n][fl]
+            self.peak = max(self.peak, float(np.sqrt((v**2).sum(1)).max()))
+
+
+def still_metrics(sim):
+    sc = sim.scene
+    P = sim.particles()
+    fl = P["kind"] == 0
+    x, v, p, ph = P["position"][fl], P["velocity"][fl], P["pressure"][fl], P["phase"][fl]
+    dx, h = sc.dx, sc.h
+    Hi, H, W = sc.info["interface"], sc.tank.height, sc.tank.width
+    rw, ra = sc.phases[0].rho0, sc.phases[1].rho0
+    wa, ai = ph == 0, ph == 1
+    cols = np.clip((x[:, 0] / dx).astype(int), 0, int(round(W / dx)) - 1)
+    heights = [0.5 * (x[wa & (cols == c), 1].max() + x[ai & (cols == c), 1].min())
+               for c in range(int(round(W / dx)))
+               if (wa & (cols == c)).any() and (ai & (cols == c)).any()]
+    p_hyd = sc.background_pressure + np.where(
+        wa, ra * G * (H - Hi) + rw * G * (Hi - x[:, 1]), ra * G * (H - x[:, 1]))
+    scale = rw * G * Hi + ra * G * (H - Hi)
+    err = np.abs(p - p_hyd)
+    return {
+        "interface_rms_dx": float(np.sqrt(np.mean((np.array(heights) - Hi) ** 2)) / dx)
+        if heights else math.inf,
+        "air_below_h": float((Hi - x[ai, 1]).max() / h),
+        "water_above_h": float((x[wa, 1] - Hi).max() / h),
+        "p_err_water": float(err[wa].max() / scale),
+        "p_err_air": float(err[ai].max() / scale),
+        "p_err_air_own_column": float(err[ai].max() / (ra * G * (H - Hi))),
+        "speed_end": float(np.sqrt((v**2).sum(1)).max()),
+    }
+
+
+_RUNS = {}
+
+
+def run_still(ratio=775, formulation="multiphase"):
+    """(metrics, peak speed, error or None, wall seconds); cached (one run per case)."""
+    key = (ratio, formulation)
+    if key not in _RUNS:
+        sc = still_tank(ratio, formulation)
+        Hi, h = sc.info["interface"], sc.h
+        peak = PeakSpeed()
+        watch = all_of(peak,
+                       PhaseBound(sc, "water", y_max=Hi + 2 * h, every=50,
+                                  label="2h above the interface"),
+                       PhaseBound(sc, "air", y_min=Hi - 2 * h, every=50,
+                                  label="2h below the interface"))
+        err, metrics = None, None
+        with pytest.warns(UserWarning) if (formulation == "standard" and ratio > 10) else _null():
+            sim = taichi_sph.Simulation(sc)
+        try:
+            sim.advance_to(sc.t_end, on_step=watch)
+            peak(sim)
+        except SimulationError as e:
+            err = e
+        if err is None:
+            metrics = still_metrics(sim)
+            peak.peak = max(peak.peak, metrics["speed_end"])
+        _RUNS[key] = (metrics, peak.peak, err, sim.wall_seconds, sim.time, sc)
+    return _RUNS[key]
+
+
+class _null:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *a):
+        return False
+
+
+def holds(metrics, peak, sc):
+    """The issue's bounds, as {name: (value, bound)}."""
+    c_w = sc.phases[0].c0
+    return {
+        "interface_rms_dx": (metrics["interface_rms_dx"], 0.5),
+        "air_below_h": (metrics["air_below_h"], 2.0),
+        "water_above_h": (metrics["water_above_h"], 2.0),
+        "p_err_water": (metrics["p_err_water"], 0.05),
+        "p_err_air": (metrics["p_err_air"], 0.05),
+        "peak_speed_over_c_water": (peak / c_w, 0.01),
+    }
+
+
+def _report(tag, metrics, peak, err, wall, t):
+    print(f"\n{tag}: t = {t:.3f} s, wall {wall:.1f} s, peak speed {peak:.4g} m/s, error {err}")
+    if metrics:
+        print("   " + ", ".join(f"{k} = {v:.4g}" for k, v in metrics.items()))
+
+
+def test_still_air_water_tank_multiphase():
+    metrics, peak, err, wall, t, sc = run_still(775)
+    _report("multiphase 775:1", metrics, peak, err, wall, t)
+    assert err is None, f"still tank stopped: {err}"
+    assert t >= 0.5 - 1e-9
+    for name, (value, bound) in holds(metrics, peak, sc).items():
+        assert value < bound, f"{name} = {value:.4g} >= {bound}"
+
+
+def test_still_air_water_tank_standard_fails():
+    """The paper's claim: eqs. 11-12 break down at 775:1 where eqs. 16-17 hold.  Failing means
+    a SimulationError (NaN, escape, supersonic speed, a phase bound crossed) or at least one of
+    the still-tank bounds exceeded by a factor of two."""
+    metrics, peak, err, wall, t, sc = run_still(775, "standard")
+    _report("standard 775:1", metrics, peak, err, wall, t)
+    if err is None:
+        broken = {k: (v, b) for k, (v, b) in holds(metrics, peak, sc).items() if v > 2 * b}
+        assert broken, f"standard formulation held the 775:1 tank: {holds(metrics, peak, sc)}"
+    mp_metrics, mp_peak, mp_err, *_ , mp_sc = run_still(775)
+    assert mp_err is None and all(v < b for v, b in holds(mp_metrics, mp_peak, mp_sc).values())
+
+
+@pytest.mark.parametrize("ratio", RATIOS)
+def test_density_ratio_sweep(ratio):
+    metrics, peak, err, wall, t, sc = run_still(ratio)
+    _report(f"multiphase {ratio}:1", metrics, peak, err, wall, t)
+    assert err is None, f"ratio {ratio}: {err}"
+    for name, (value, bound) in holds(metrics, peak, sc).items():
+        assert value < bound, f"ratio {ratio}: {name} = {value:.4g} >= {bound}"
+
+
+# ----------------------------------------------------------------------------- dam break
+DAM_DX = 0.05
+FRONT_T = (0.5, 0.75, 1.0, 1.25, 1.5)
+
+
+def _front(sim):
+    P = sim.particles()
+    wa = (P["kind"] == 0) & (P["phase"] == 0)
+    return float(P["position"][wa, 0].max())
+
+
+def _run_dam(air):
+    sc = scenes.air_water_dam_break(dx=DAM_DX, air=air)
+    ts = sc.info["time_scale"]
+    sim = taichi_sph.Simulation(sc)
+    fronts = []
+    for T in FRONT_T:
+        sim.advance_to(T * ts)
+        fronts.append(_front(sim))
+    return sim, sc, np.array(fronts)
+
+
+def test_air_water_dam_break():
+    """Runs to T = t sqrt(g/H) = 5 without NaN or escape (a SimulationError would fail the
+    test); early surge front (T <= 1.5) within 10 % of the run without air: the front
+    position x / a, and its advance x - a from T = 1 on."""
+    sim, sc, fb = _run_dam(True)
+    sim.advance_to(sc.t_end)
+    P = sim.particles()
+    fl = P["kind"] == 0
+    x = P["position"][fl]
+    assert np.isfinite(x).all() and np.isfinite(P["pressure"][fl]).all()
+    tol = 0.5 * sc.dx
+    assert (x[:, 0] > -tol).all() and (x[:, 0] < sc.tank.width + tol).all()
+    assert (x[:, 1] > -tol).all() and (x[:, 1] < sc.tank.height + tol).all()
+    assert sim.time * math.sqrt(G / sc.info["column_height"]) >= 5.0 - 1e-6
+    wall_air = sim.wall_seconds
+    sim1, sc1, f1 = _run_dam(False)
+    a = sc.info["column_width"]
+    print(f"\ndam break dx = {sc.dx}: air run {wall_air:.1f} s wall ({sim.steps} steps), "
+          f"single-phase to T = 1.5 {sim1.wall_seconds:.1f} s")
+    for T, xb, x1 in zip(FRONT_T, fb, f1):
+        print(f"   T = {T:.2f}: front with air {xb / a:.4f} a, without {x1 / a:.4f} a, "
+              f"advance ratio {(xb - a) / (x1 - a):.4f}")
+        assert abs(xb - x1) <= 0.1 * x1, f"T = {T}: front {xb:.4f} vs {x1:.4f} without air"
+        if T >= 1.0:
+            assert abs((xb - a) - (x1 - a)) <= 0.1 * (x1 - a), \
+                f"T = {T}: advance {xb - a:.4f} vs {x1 - a:.4f} without air"
+
+
+# ----------------------------------------------------------------------------- bad input
+def test_bad_phase_constants():
+    for attr, value in (("gamma", 0.0), ("gamma", -1.4), ("c0", 0.0), ("c0", -150.0)):
+        for phase in ("water", "air"):
+            sc = scenes.air_water_tank(dx=0.05)
+            setattr(sc.phase(phase), attr, value)
+            with pytest.raises(SceneError, match=rf"{phase}\.{attr}"):
+                taichi_sph.Simulation(sc)
+    with pytest.raises(SceneError, match="air.gamma"):
+        scenes.build("air_water_tank", **{"air.gamma": 0.0}).validate()
+    with pytest.raises(SceneError, match="air_sound_speed"):
+        scenes.air_water_tank(air_sound_speed=0.0)
+    with pytest.raises(SceneError, match="water_sound_speed"):
+        scenes.air_water_dam_break(water_sound_speed=-80.0)
+
+
+def test_interface_above_tank_top():
+    with pytest.raises(SceneError, match="water_depth"):
+        scenes.air_water_tank(water_depth=1.2, tank_height=1.0)
+    with pytest.raises(SceneError, match="water_depth"):
+        scenes.air_water_tank(water_depth=1.0, tank_height=1.0)
+    with pytest.raises(SceneError, match="column_height"):
+        scenes.air_water_dam_break(column_height=2.0)
+    sc = scenes.air_water_tank(dx=0.05)  # a block outside the tank, built by hand
+    sc.blocks[0].hi = (sc.tank.width, sc.tank.height + 0.2)
+    sc.blocks[1].lo = (0.0, sc.tank.height + 0.2)
+    sc.blocks[1].hi = (sc.tank.width, sc.tank.height + 0.4)
+    with pytest.raises(SceneError, match=r"blocks\[0\]"):
+        taichi_sph.Simulation(sc)
+
+
+def test_touching_phases_need_one_background_pressure():
+    sc = scenes.air_water_tank(dx=0.05)
+    sc.phase("air").background_pressure = 1000.0
+    with pytest.raises(SceneError, match="air.background_pressure"):
+        taichi_sph.Simulation(sc)
+    sc.phase("air").background_pressure = sc.background_pressure  # the same value: fine
+    sc.validate()
+    sc = scenes.air_water_tank(dx=0.05)
+    sc.phase("water").background_pressure = float("nan")
+    with pytest.raises(SceneError, match="water.background_pressure"):
+        sc.validate()
+    with pytest.raises(SceneError, match="background_pressure"):
+        scenes.air_water_tank(background_pressure=-1.0)
+
+
+def test_separate_phases_keep_their_own_background_pressure():
+    """Phases that do not touch may differ: each one's EOS uses its own P_b."""
+    sc = scenes.air_water_tank(dx=0.05)
+    sc.blocks[1].lo = (0.0, 0.8)  # air block 0.3 m above the water: no contact
+    sc.phase("air").background_pressure = 500.0
+    sim = taichi_sph.Simulation(sc)
+    P = sim.particles()
+    fl = P["kind"] == 0
+    y, p, ph = P["position"][fl, 1], P["pressure"][fl], P["phase"][fl]
+    ra = sc.phase("air").rho0
+    np.testing.assert_allclose(p[ph == 1], 500.0 + ra * G * (sc.tank.height - y[ph == 1]),
+                               atol=0.05)
+    assert p[ph == 0].min() >= sc.background_pressure - 1.0
+    assert p[ph == 0].max() < 1000.0 * G * 0.5 * 1.01 + ra * G * 0.2 + 1.0
+
+
+# ----------------------------------------------------------------------------- run-time stops
+def test_air_escaping_through_a_wall_stops_the_run():
+    sc = still_tank(t_end=0.01)
+    sim = taichi_sph.Simulation(sc)
+    s = sim.solver
+    ph = s.phase.to_numpy()[:s.n]
+    x = s.x.to_numpy()[:s.n]
+    air = np.nonzero(ph == 1)[0]
+    k = int(air[np.argmax(x[air, 0])])   # the air particle nearest the right wall ...
+    s.x[k] = (sc.tank.width + 1.5 * sc.h, float(x[k, 1]))  # ... pushed through it
+    with pytest.raises(SimulationError, match=r"air particle \d+ left the domain.*at x = .*"
+                       r"at step \d+, t = ") as e:
+        sim.advance_to(0.01)
+    assert e.value.time is not None and e.value.particle is not None
+
+
+def test_water_driven_into_the_air_stops_the_run():
+    sc = still_tank(t_end=0.05)
+    sim = taichi_sph.Simulation(sc)
+    s = sim.solver
+    ph = s.phase.to_numpy()[:s.n]
+    v = s.v.to_numpy()
+    v[:s.n][ph == 0] = (0.0, 4.0)  # the whole water body driven up at 4 m/s
+    s.v.from_numpy(v)
+    Hi, h = sc.info["interface"], sc.h
+    bound = PhaseBound(sc, "water", y_max=Hi + 2 * h, every=5, label="2h above the interface")
+    with pytest.raises(SimulationError, match=r"water particle \d+ at x = .* is above y = .*"
+                       r"2h above the interface.*at step \d+, t = ") as e:
+        sim.advance_to(0.05, on_step=bound)
+    assert 0.0 < e.value.time < 0.05

@@ -9,4 +9,4 @@ from .errors import SceneError, SimulationError  # noqa: E402
 from .eos import Phase, air, water  # noqa: E402
 from .runtime import init  # noqa: E402
 from .scenes import SCENES, Block, Scene, Tank, build, dam_break, hydrostatic_tank  # noqa: E402
-from .simulation import Simulation, run  # noqa: E402
+from .simulation import Simulation, restart, run  # noqa: E402

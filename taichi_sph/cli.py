@@ -2,6 +2,7 @@
 
     taichi-sph scenes
     taichi-sph run SCENE [--set key=value ...] --out DIR [--arch cpu] [--quiet]
+    taichi-sph run --restart DIR [--set t_end=T] [--out DIR2]     (continue a run)
     taichi-sph render DIR [--field pressure] [--roi x0 y0 x1 y1] [--size W H] [--every K]
 
 Bad input (unknown scene or key, wrong type, value out of range) exits with code 2 and
@@ -72,8 +73,65 @@ def cmd_scenes(args):
     return 0
 
 
+RESTART_SETTINGS = {"t_end": 0.0, "output_interval": 0.0}
+
+
+def _check_out(out):
+    parent = os.path.abspath(os.path.join(out, os.pardir))
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise SceneError("--out", out, "a folder (this is a file)")
+    if not os.access(parent if not os.path.exists(out) else out, os.W_OK):
+        raise SceneError("--out", out, "a folder that can be written")
+
+
+def cmd_restart(args):
+    """Continue DIR's run from the last snapshot of DIR/run.h5, appending to it (or, with
+    --out, into a new run.h5 there); only t_end and output_interval may be changed."""
+    if args.scene is not None:
+        raise SceneError("scene", args.scene, "no scene with --restart (the run's scene is "
+                         "read from DIR/run.h5)")
+    over = {}
+    for pair in args.set or []:
+        if "=" not in pair:
+            raise SceneError("--set", pair, "key=value")
+        k, v = (t.strip() for t in pair.split("=", 1))
+        if k not in RESTART_SETTINGS:
+            raise SceneError(k, v, f"one of {sorted(RESTART_SETTINGS)} (a continued run keeps "
+                             f"its scene)")
+        over[k] = parse_value(k, v, RESTART_SETTINGS[k])
+    from .simulation import Simulation
+    sim = Simulation.from_snapshot(args.restart, arch=args.arch, **over)
+    sim.scene.validate()
+    out = args.out or os.path.dirname(sim.restarted["path"])
+    _check_out(out)
+    t_end, src = sim.scene.t_end, sim.restarted["path"]
+    same = os.path.abspath(os.path.join(out, "run.h5")) == src
+    if sim.time >= t_end - 1e-12 and same:
+        if not args.quiet:
+            print(f"{src} is already at t = {sim.time:.4f} s >= t_end = {t_end:.4f} s: "
+                  f"nothing to do (--set t_end=... continues it further)")
+        return 0
+    t_start, steps0, k = sim.time, sim.steps, sim.restarted["index"]
+    sim.run(out=out, progress=(not args.quiet) and sys.stderr.isatty())
+    if not args.quiet:
+        n = sim.steps - steps0
+        print(f"continued {src} from snapshot {k} (t = {t_start:.4f} s, step {steps0}) to "
+              f"t = {sim.time:.4f} s: {n} steps, {sim.solver.n} particles, "
+              f"{sim.wall_seconds:.1f} s wall, "
+              f"{n * sim.solver.n / max(sim.wall_seconds, 1e-9) / 1e6:.2f} M particle-steps/s; "
+              f"wrote {os.path.join(out, 'run.h5')}")
+    return 0
+
+
 def cmd_run(args):
     from .scenes import build
+    if args.restart is not None:
+        return cmd_restart(args)
+    if args.scene is None:
+        raise SceneError("scene", None, "a scene name (taichi-sph scenes lists them), or "
+                         "--restart DIR")
+    if args.out is None:
+        raise SceneError("--out", None, "an output folder: --out DIR")
     settings = parse_settings(args.scene, args.set)
     scene = build(args.scene, **settings)
     scene.validate()
@@ -110,11 +168,16 @@ def main(argv=None):
     ap = argparse.ArgumentParser(prog="taichi-sph", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
     sub.add_parser("scenes", help="list scenes with their parameters, defaults and units")
-    r = sub.add_parser("run", help="run a scene, write DIR/run.h5")
-    r.add_argument("scene")
+    r = sub.add_parser("run", help="run a scene, write DIR/run.h5 (or continue one: "
+                       "--restart DIR)")
+    r.add_argument("scene", nargs="?")
     r.add_argument("--set", action="append", metavar="KEY=VALUE", default=[],
-                   help="override a scene parameter (repeatable)")
-    r.add_argument("--out", required=True, metavar="DIR")
+                   help="override a scene parameter (repeatable; with --restart only t_end "
+                        "and output_interval)")
+    r.add_argument("--out", metavar="DIR", help="output folder (with --restart: default DIR "
+                   "itself, appending to its run.h5)")
+    r.add_argument("--restart", metavar="DIR", help="continue the run in DIR from the last "
+                   "snapshot of DIR/run.h5")
     r.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "vulkan"])
     r.add_argument("--quiet", action="store_true")
     d = sub.add_parser("render", help="draw PNG frames (and a GIF) of a saved run's snapshots")

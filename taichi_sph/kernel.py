@@ -41,6 +41,18 @@ def grad_factor(r, h):
     return c * ti.select(q < 1.0, f1, f2)
 
 
+@ti.func
+def grad_factor_fast(r, inv_r, h, inv_h):
+    """`grad_factor` from precomputed 1/r and 1/h (one rsqrt per pair, no division)."""
+    q = r * inv_h
+    ih2 = inv_h * inv_h
+    c = SIGMA * ih2 * ih2
+    f1 = -3.0 + 2.25 * q
+    t = ti.max(2.0 - q, 0.0)
+    f2 = -0.75 * t * t * (h * inv_r)
+    return c * ti.select(q < 1.0, f1, f2)
+
+
 def w_np(r, h):
     """NumPy version of `w` for tests and initialisation."""
     q = np.asarray(r, dtype=float) / h

@@ -7,6 +7,15 @@
                             angular_velocity, acceleration (T x 2), angular_acceleration,
                             force (T x 2), torque
 
+Restart data (Simulation.run writes it into every snapshot; Simulation.from_snapshot reads it):
+    /particles/<k>/         datasets acceleration (N x 2), density_rate, volume,
+                            smoothing_length, body_id, body_offset (N x 2, body frame),
+                            slot (the particle's index in the solver's cell-sorted arrays);
+                            attrs dt, restart_version and, per body (B rows, f8), body_position
+                            (B x 2), body_angle, body_velocity (B x 2), body_angular_velocity,
+                            body_acceleration (B x 2), body_angular_acceleration,
+                            body_force (B x 2), body_torque
+
 The file is flushed after every write, so it stays readable if the run is killed.
 """
 import json
@@ -38,12 +47,14 @@ class RunWriter:
         self.n_snap = len(self.f["particles"])
         self.f.flush()
 
-    def write_snapshot(self, time, step, particles: dict):
+    def write_snapshot(self, time, step, particles: dict, attrs=None):
         g = self.f["particles"].create_group(str(self.n_snap))
         g.attrs["time"] = float(time)
         g.attrs["step"] = int(step)
         for k, a in particles.items():
             g.create_dataset(k, data=a)
+        for k, a in (attrs or {}).items():
+            g.attrs[k] = a
         self.n_snap += 1
         self.f.flush()
         if self.n_snap <= 200 or self.n_snap % 20 == 0:  # run.xdmf for ParaView (xdmf.py)
@@ -63,6 +74,22 @@ class RunWriter:
             n0 = d.shape[0]
             d.resize(n0 + n_new, axis=0)
             d[n0:] = np.asarray(series[key])
+        self.f.flush()
+
+    def truncate(self, n_snapshots, t_max):
+        """Keep snapshots 0 .. n_snapshots - 1 and the body rows with time <= t_max (a run
+        continued from snapshot n_snapshots - 1 appends after them)."""
+        parts = self.f["particles"]
+        for key in sorted(parts.keys(), key=int):
+            if int(key) >= n_snapshots:
+                del parts[key]
+        self.n_snap = len(parts)
+        tol = 1e-12 * max(1.0, abs(t_max))
+        for g in self.f["bodies"].values():
+            keep = int(np.searchsorted(g["time"][()], t_max + tol, side="right"))
+            for key, _ in BODY_SERIES:
+                if key in g and g[key].shape[0] > keep:
+                    g[key].resize(keep, axis=0)
         self.f.flush()
 
     def set_attr(self, key, value):
@@ -95,3 +122,33 @@ def scene_config(scene):
     import dataclasses
     d = {f.name: getattr(scene, f.name) for f in dataclasses.fields(scene)}
     return json.loads(json.dumps(d, default=_jsonable))
+
+
+def scene_from_config(cfg):
+    """The Scene that `scene_config` wrote (run.h5's config attribute, parsed): the inverse
+    used to continue a run.  SceneError if the config does not describe a scene."""
+    from .body import RigidBody
+    from .eos import Phase
+    from .errors import SceneError
+    from .scenes import Block, Scene, Tank
+    import dataclasses
+
+    def make(cls, d):
+        names = {f.name for f in dataclasses.fields(cls)}
+        return cls(**{k: v for k, v in d.items() if k in names})
+    try:
+        d = dict(cfg)
+        d.pop("particles", None)
+        d["tank"] = make(Tank, d["tank"])
+        d["blocks"] = [make(Block, {**b, "lo": tuple(b["lo"]), "hi": tuple(b["hi"])})
+                       for b in d["blocks"]]
+        d["phases"] = [make(Phase, p) for p in d["phases"]]
+        d["bodies"] = [make(RigidBody, {**b, "polygon": [tuple(v) for v in b["polygon"]],
+                                        "position": tuple(b["position"]),
+                                        "velocity": tuple(b["velocity"])})
+                       for b in d.get("bodies") or []]
+        d["gravity"] = tuple(d.get("gravity", (0.0, -9.81)))
+        return make(Scene, d)
+    except (KeyError, TypeError, ValueError, AttributeError) as e:
+        raise SceneError("config", type(e).__name__ + ": " + str(e),
+                         "the scene configuration of a taichi-sph run") from None

@@ -403,7 +403,7 @@ def air_water_tank(dx: float = 0.025, width: float = 1.0, water_depth: float = 0
         blocks=[Block("water", (0.0, 0.0), (width, water_depth)),
                 Block("air", (0.0, water_depth), (width, tank_height))],
         phases=[w, a], dx=dx, t_end=t_end, background_pressure=pb, hydrostatic_init=True,
-        gravity_ramp=0.0, viscosity=0.05, delta=0.1, delta_hydrostatic=True,
+        gravity_ramp=0.0, viscosity=0.05, delta=0.1, delta_hydrostatic=True, cfl=0.15,
         output_interval=0.1, info={"interface": water_depth, "water_depth": water_depth,
               "air_height": tank_height - water_depth, "width": width,
               "density_ratio": w.rho0 / a.rho0, "max_speed": 0.0})

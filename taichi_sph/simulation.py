@@ -4,11 +4,13 @@
     sim.advance_to(0.5)              # steps until t >= 0.5
     sim.particles()                  # NumPy snapshot in creation order
     run(scene, out="runs/db")        # the whole run, written to runs/db/run.h5
+    restart("runs/db", t_end=1.0)    # continue from its last snapshot, appending to run.h5
 
 Solvers are cached by their layout (capacity, precision, formulation, ...): a second run with
 other runtime parameters (viscosity, CFL, gravity, phase constants, ...) reuses the compiled
 kernels.
 """
+import json
 import math
 import os
 import sys
@@ -18,7 +20,7 @@ import numpy as np
 
 from . import integrator, runtime
 from .errors import SceneError, SimulationError
-from .output import RunWriter, scene_config
+from .output import RunWriter, scene_config, scene_from_config
 from .seeding import build_particles, wall_layers
 from .solver import ERR_BODY_OUT, ERR_ESCAPE, ERR_IN_BODY, ERR_NAN, ERR_SPEED, HIST, Solver
 
@@ -40,10 +42,15 @@ def get_solver(n, n_cells, precision, formulation, variable_h, delta_on, pc, n_b
 
 
 class Simulation:
-    def __init__(self, scene, arch="cpu"):
+    def __init__(self, scene, arch="cpu", state=None):
+        """state: a saved state (read_snapshot) to continue from instead of seeding the
+        scene; Simulation.from_snapshot is the way to make one."""
         scene.validate()
         self.scene = scene
-        self.arrays, self.info = build_particles(scene)
+        if state is None:
+            self.arrays, self.info = build_particles(scene)
+        else:
+            self.arrays, self.info = state["arrays"], state["info"]
         if self.info["n_fluid"] == 0:
             raise SceneError("blocks", scene.blocks, "at least one fluid particle")
         runtime.init(arch)
@@ -76,9 +83,82 @@ class Simulation:
         self.wall_seconds = 0.0
         self._hist_rows = 0
         self._hist_chunks = []
-        integrator.initialise(s)
-        self._check()
-        self._record_bodies()
+        self.restarted = None
+        if state is None:
+            integrator.initialise(s)
+            self._check()
+            self._record_bodies()
+        else:  # the saved rates, dt and order: the next step is the one the run would take
+            self._restore(state)
+            self._check()
+
+    # -------------------------------------------------------------------- restart
+    @classmethod
+    def from_snapshot(cls, path, snapshot=None, arch="cpu", t_end=None, output_interval=None):
+        """Continue a run from a snapshot of its run.h5 (path: the run folder or the file;
+        snapshot: its index, default the last complete one).  The scene comes from the
+        file's config (t_end and output_interval may be changed).  Simulation.run(out=the
+        same folder) then appends to that run.h5; run(out=another folder) starts a new file.
+        SceneError (nothing written) if there is no snapshot with restart data."""
+        state = read_snapshot(path, snapshot)
+        scene = state["scene"]
+        if t_end is not None:
+            scene.t_end = t_end
+        if output_interval is not None:
+            scene.output_interval = output_interval
+        sim = cls(scene, arch=arch, state=state)
+        sim.restarted = {k: state[k] for k in ("path", "index", "last", "time", "step")}
+        return sim
+
+    def _state_data(self):
+        """Snapshot extras that make it a restart point (read after particles(), which
+        refreshes P and the volumes): datasets (creation order) and attributes."""
+        s = self.solver
+        n = s.n
+        slot = np.argsort(s.pid.to_numpy()[:n])  # solver index of each particle
+        data = {"acceleration": s.acc.to_numpy()[:n][slot],
+                "density_rate": s.drho.to_numpy()[:n][slot],
+                "volume": s.vol.to_numpy()[:n][slot],
+                "smoothing_length": s.h.to_numpy()[:n][slot],
+                "body_id": s.body_id.to_numpy()[:n][slot],
+                "body_offset": s.local.to_numpy()[:n][slot],
+                "slot": slot.astype(np.int32)}
+        nb = len(self.scene.bodies)
+        attrs = {"dt": float(s.dt[None]), "restart_version": RESTART_VERSION}
+        for key, fld in _BODY_FIELDS:
+            attrs["body_" + key] = fld(s).to_numpy()[:nb].astype(np.float64)
+        return data, attrs
+
+    def _restore(self, st):
+        s = self.solver
+        n, N = s.n, s.capacity
+        slot = st["slot"]
+        pid = np.empty(n, np.int64)
+        pid[slot] = np.arange(n)  # pid[k]: the particle at solver index k
+        real = np.float32 if s.precision == "f32" else np.float64
+
+        def put(field, a, dtype):
+            a = np.asarray(a)[pid].astype(dtype)
+            out = np.zeros((N,) + a.shape[1:], dtype)
+            out[:n] = a
+            field.from_numpy(out)
+        for fld, key, dtype in ((s.x, "position", real), (s.v, "velocity", real),
+                                (s.acc, "acceleration", real), (s.rho, "density", real),
+                                (s.drho, "density_rate", real), (s.p, "pressure", real),
+                                (s.mass, "mass", real), (s.vol, "volume", real),
+                                (s.h, "smoothing_length", real), (s.phase, "phase", np.int32),
+                                (s.kind, "kind", np.int32), (s.body_id, "body_id", np.int32),
+                                (s.local, "body_offset", real)):
+            put(fld, st["data"][key], dtype)
+        put(s.pid, np.arange(n), np.int32)
+        for b in range(len(self.scene.bodies)):
+            for key, fld in _BODY_FIELDS:
+                v = st["bodies"][key][b]
+                fld(s)[b] = v.tolist() if np.ndim(v) else float(v)
+        s.t[None] = st["time"]
+        s.dt[None] = st["dt"]
+        self.time = float(st["time"])
+        self.steps = int(st["step"])
 
     # -------------------------------------------------------------------- stepping
     def _check(self):
@@ -205,12 +285,31 @@ class Simulation:
             if hasattr(frames, "bind"):
                 frames.bind(self)
         writer = None
+        restart = self.restarted
+        append = (restart is not None and out is not None
+                  and _same_file(os.path.join(out, "run.h5"), restart["path"]))
+        if append and not restart["last"]:
+            raise SceneError("out", out, f"another folder: appending the continuation of "
+                             f"snapshot {restart['index']} to {restart['path']} would drop "
+                             f"its later snapshots")
+        self.restarted = None
         if out is not None:
             os.makedirs(out, exist_ok=True)
             cfg = scene_config(scene)
             cfg["particles"] = self.info
-            writer = RunWriter(os.path.join(out, "run.h5"), cfg,
-                               [b.name for b in scene.bodies])
+            path = os.path.join(out, "run.h5")
+            if append:  # drop what follows the snapshot (a killed or failed run's tail)
+                writer = RunWriter(path, cfg, mode="a")
+                writer.truncate(restart["index"] + 1, restart["time"])
+                writer.set_attr("config", json.dumps(cfg))
+                if "error" in writer.f.attrs:
+                    del writer.f.attrs["error"]
+                runs = json.loads(writer.f.attrs.get("restarts", "[]"))
+                runs.append({"snapshot": restart["index"], "time": restart["time"],
+                             "step": restart["step"]})
+                writer.set_attr("restarts", json.dumps(runs))
+            else:
+                writer = RunWriter(path, cfg, [b.name for b in scene.bodies])
         if progress is None:
             progress = sys.stderr.isatty()
         flushed = [len(self.body_history())]
@@ -221,19 +320,27 @@ class Simulation:
                     writer.append_bodies(name, ser)
                 flushed[0] = len(self.body_history())
 
-        def output():
-            if writer is not None:
-                writer.write_snapshot(self.time, self.steps, self.particles())
-                flush_bodies()
+        def output(write=True):
+            if writer is not None and write:
+                flush_bodies()  # first: a snapshot in the file has its body series before it
+                p = self.particles()
+                data, attrs = self._state_data()
+                writer.write_snapshot(self.time, self.steps, {**p, **data}, attrs)
             if on_output is not None:
                 on_output(self)
             if frames is not None:
                 frames(self)
 
         interval = scene.output_interval if scene.output_interval > 0 else t_end
-        output()
-        next_out = self.time + interval
+        output(write=not append)
+        if restart is None:
+            next_out = self.time + interval
+        else:  # the schedule of the run continued: t0 + interval + interval + ...
+            next_out = self.t0 + interval
+            while next_out <= self.time + 1e-12 * max(1.0, abs(self.time)):
+                next_out += interval
         t_wall0 = _time.perf_counter()
+        time0, steps0 = self.time, self.steps
         last_print = [0.0]
 
         def report(sim):
@@ -241,8 +348,8 @@ class Simulation:
             if now - last_print[0] > 1.0:
                 last_print[0] = now
                 el = now - t_wall0
-                rate = sim.steps * sim.solver.n / max(el, 1e-9)
-                frac = (sim.time - self.t0) / max(t_end - self.t0, 1e-12)
+                rate = (sim.steps - steps0) * sim.solver.n / max(el, 1e-9)
+                frac = (sim.time - time0) / max(t_end - time0, 1e-12)
                 eta = el * (1 - frac) / max(frac, 1e-9)
                 sys.stderr.write(f"\r t = {sim.time:.4f}/{t_end:.4f} s  step {sim.steps}  "
                                  f"dt = {sim.solver.dt[None]:.2e}  {rate / 1e6:.2f} M "
@@ -283,3 +390,98 @@ _SERIES_KEYS = ("time", "position", "angle", "velocity", "angular_velocity", "ac
 def run(scene, out=None, arch="cpu", progress=None, t_end=None):
     """Run a scene to its t_end (or `t_end`); write out/run.h5 if `out` is given."""
     return Simulation(scene, arch=arch).run(out=out, t_end=t_end, progress=progress)
+
+
+def restart(run_dir, arch="cpu", progress=None, t_end=None, output_interval=None):
+    """Continue the run in run_dir from the last snapshot of its run.h5 to its t_end (or
+    `t_end`), appending to that file."""
+    sim = Simulation.from_snapshot(run_dir, arch=arch, t_end=t_end,
+                                   output_interval=output_interval)
+    return sim.run(out=os.path.dirname(sim.restarted["path"]), progress=progress)
+
+
+# ------------------------------------------------------------------------ restart data
+RESTART_VERSION = 1
+RESTART_DATASETS = ("position", "velocity", "density", "pressure", "mass", "phase", "kind",
+                    "acceleration", "density_rate", "volume", "smoothing_length", "body_id",
+                    "body_offset", "slot")
+_BODY_FIELDS = (("position", lambda s: s.bpos), ("angle", lambda s: s.bang),
+                ("velocity", lambda s: s.bvel), ("angular_velocity", lambda s: s.bomg),
+                ("acceleration", lambda s: s.bacc), ("angular_acceleration", lambda s: s.balp),
+                ("force", lambda s: s.bforce), ("torque", lambda s: s.btorque))
+
+
+def _same_file(a, b):
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def _restart_ready(g, n_bodies):
+    if not all(k in g for k in RESTART_DATASETS):
+        return False
+    need = ["time", "step", "dt"] + ["body_" + k for k, _ in _BODY_FIELDS]
+    if not all(k in g.attrs for k in (need if n_bodies else need[:3])):
+        return False
+    n = g["position"].shape[0]
+    return all(g[k].shape[:1] == (n,) for k in RESTART_DATASETS)
+
+
+def read_snapshot(path, snapshot=None):
+    """The state saved in a snapshot of a run.h5 (path: the file or its folder; snapshot:
+    index, default the last one holding restart data): scene, particle data, body state,
+    time, step, dt.  SceneError if there is none; the file is only read."""
+    import h5py
+    path = os.fspath(path)
+    h5 = os.path.join(path, "run.h5") if os.path.isdir(path) else path
+    what = "a run folder whose run.h5 holds a snapshot with restart data"
+    if not os.path.isfile(h5):
+        raise SceneError("restart", path, what + " (there is no run.h5)")
+    try:
+        f = h5py.File(h5, "r", locking=False)
+    except OSError as e:
+        raise SceneError("restart", path, f"{what} (run.h5 cannot be read: {e})") from None
+    with f:
+        try:
+            cfg = json.loads(f.attrs["config"])
+            scene = scene_from_config(cfg)
+            parts = f["particles"]
+            keys = sorted(parts.keys(), key=int)
+        except (KeyError, ValueError, TypeError) as e:
+            raise SceneError("restart", path, f"{what} (not a taichi-sph run file: "
+                             f"{type(e).__name__} {e})") from None
+        nb = len(scene.bodies)
+        ready = [k for k in keys if _restart_ready(parts[k], nb)]
+        if not ready:
+            why = ("it holds no snapshot" if not keys else
+                   f"none of its {len(keys)} snapshots holds restart data (written by an "
+                   f"older version, or cut short)")
+            raise SceneError("restart", path, f"{what} ({why})")
+        if snapshot is None:
+            key = ready[-1]
+        else:  # a snapshot number; negative: counted back from the last one with restart data
+            k = int(snapshot)
+            key = ready[k] if -len(ready) <= k < 0 else str(k)
+            if key not in ready:
+                raise SceneError("snapshot", snapshot, f"one of the snapshots with restart "
+                                 f"data: {ready[0]} .. {ready[-1]}")
+        g = parts[key]
+        data = {k: g[k][()] for k in RESTART_DATASETS}
+        bodies = {k: np.asarray(g.attrs["body_" + k]) for k, _ in _BODY_FIELDS} if nb else {}
+        time, step, dt = float(g.attrs["time"]), int(g.attrs["step"]), float(g.attrs["dt"])
+        later = [k for k in keys if int(k) > int(key)]
+        info = cfg.get("particles")
+    slot = data["slot"].astype(np.int64)
+    if sorted(slot.tolist()) != list(range(len(slot))):
+        raise SceneError("restart", path, f"{what} (snapshot {key}: slot is not a permutation)")
+    if not info:
+        kind = data["kind"]
+        info = {"n_fluid": int((kind == 0).sum()), "n_total": len(kind)}
+    arrays = {"x": data["position"], "v": data["velocity"], "rho": data["density"],
+              "mass": data["mass"], "vol": data["volume"], "h": data["smoothing_length"],
+              "phase": data["phase"], "kind": data["kind"], "body_id": data["body_id"],
+              "local": data["body_offset"]}
+    return {"scene": scene, "arrays": arrays, "info": info, "data": data, "bodies": bodies,
+            "slot": slot, "time": time, "step": step, "dt": dt, "index": int(key),
+            "last": key == ready[-1], "later": len(later), "path": os.path.abspath(h5)}

@@ -54,7 +54,7 @@ class Solver:
         self.drho = ti.field(real, N)
         self.p = ti.field(real, N)
         self.mass = ti.field(real, N)
-        self.vol = ti.field(real, N)       # boundary particles: their volume dx^2
+        self.vol = ti.field(real, N)       # volume m / rho (boundary particles: dx^2)
         self.h = ti.field(real, N)
         self.phase = ti.field(ti.i32, N)   # fluid phase index; -1 for boundary particles
         self.kind = ti.field(ti.i32, N)    # FLUID, WALL or BODY
@@ -295,6 +295,7 @@ class Solver:
             if k >= 0:
                 self.p[i] = eos.pressure(self.rho[i], self.ph_rho0[k], self.ph_kappa[k],
                                          self.ph_gamma[k], self.ph_pb[k])
+                self.vol[i] = self.mass[i] / self.rho[i]
 
     @ti.kernel
     def wall_pressure(self, n: ti.i32):
@@ -354,6 +355,7 @@ class Solver:
                 self.rho[i] = r
                 self.p[i] = eos.pressure(r, self.ph_rho0[k], self.ph_kappa[k],
                                          self.ph_gamma[k], self.ph_pb[k])
+                self.vol[i] = self.mass[i] / r
 
     @ti.kernel
     def body_loads(self, n: ti.i32):
@@ -597,6 +599,30 @@ class Solver:
                               self.bforce[b][0], self.bforce[b][1], self.btorque[b]], dt=ti.f64)
             for c in ti.static(range(HIST_COLS)):
                 self.bhist[row, b, c] = vals[c]
+
+    @ti.kernel
+    def count_pairs(self, n: ti.i32) -> ti.types.vector(3, ti.i64):
+        """Diagnostics: (fluid-particle neighbour pairs within the support, boundary-particle
+        pairs with fluid within the support, candidates scanned by fluid particles)."""
+        fluid = ti.cast(0, ti.i64)
+        bnd = ti.cast(0, ti.i64)
+        cand = ti.cast(0, ti.i64)
+        for i in range(n):
+            xi = self.x[i]
+            hi = self.h[i]
+            cx, cy = self.grid.cell_xy(xi)
+            for dy in ti.static(range(-1, 2)):
+                begin, end = self.grid.row_range(cx, cy + dy)
+                for j in range(begin, end):
+                    hij = 0.5 * (hi + self.h[j])
+                    inside = (xi - self.x[j]).norm() < 2.0 * hij
+                    if self.phase[i] >= 0:
+                        cand += 1
+                        if inside:
+                            fluid += 1
+                    elif inside and self.phase[j] >= 0:
+                        bnd += 1
+        return ti.Vector([fluid, bnd, cand])
 
     # ------------------------------------------------------------------ read-back
     def particles(self):

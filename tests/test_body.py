@@ -184,8 +184,8 @@ def _oger_run(air, dx=0.02, t_end=0.364):
     snap = {}
 
     def grab(s):
-        # air pressure field 1.5 ms before keel contact
-        if not snap and s.time >= scene.info["contact_time"] - 1.5e-3:
+        # air pressure field 3 ms before keel contact (the keel ~ 10 mm above the water)
+        if not snap and s.time >= scene.info["contact_time"] - 3e-3:
             snap.update(s.particles())
             snap["body"] = (np.array(s.solver.bpos[0]), s.solver.bang[0])
 
@@ -214,20 +214,25 @@ def test_oger2005_air_cushion_delays_and_softens_the_impact():
     al = h["angular_acceleration"]
     first = int(np.argmax(np.abs(al) > 0.05 * np.abs(al).max()))
     assert al[first] > 0 and h["angle"][first] < 0
-    # overpressure under the keel before contact
+    # overpressure under the keel before contact: air between the water and the hull's
+    # bottom (keel to chines), against air at the same height far from the body
     body = scene_a.bodies[0]
     pos, ang = snap["body"]
     wv = body.world_vertices(pos, ang)
-    keel = wv[np.argmin(wv[:, 1])]
+    k = int(np.argmin(wv[:, 1]))
+    chain = wv[[k - 1, k, (k + 1) % len(wv)]]           # chine, keel, chine
+    chain = chain[np.argsort(chain[:, 0])]
     x, p, ph = snap["position"], snap["pressure"], snap["phase"]
     level = scene_a.info["water_level"]
+    hull = np.interp(x[:, 0], chain[:, 0], chain[:, 1], left=-np.inf, right=-np.inf)
     air = ph == 1
-    band = air & (x[:, 1] > level) & (x[:, 1] < keel[1])
-    under = band & (np.abs(x[:, 0] - keel[0]) < 0.2)
-    free = air & (np.abs(x[:, 1] - keel[1]) < 2 * scene_a.dx) & (np.abs(x[:, 0] - keel[0]) > 0.8)
-    assert under.sum() >= 3 and free.sum() >= 10
+    under = air & (x[:, 1] > level) & (x[:, 1] < hull)
+    keel = wv[k]
+    free = air & (x[:, 1] < keel[1] + 2 * scene_a.dx) & (x[:, 1] > level) \
+        & (np.abs(x[:, 0] - keel[0]) > 0.8)
+    assert under.sum() >= 5 and free.sum() >= 10, (under.sum(), free.sum())
     over = p[under].mean() - p[free].mean()
-    print(f"air under the keel: {over:.0f} Pa above free stream (free-stream std "
-          f"{p[free].std():.0f} Pa)")
+    print(f"air under the hull 3 ms before contact: {over:.0f} Pa above free stream "
+          f"({under.sum()} particles; free-stream std {p[free].std():.0f} Pa)")
     assert over > 3 * p[free].std()
     assert over > 0.5 * 1.29 * 3.46**2  # above the stagnation pressure of the fall

@@ -1,0 +1,89 @@
+"""Benchmark: the whole time step of the dam break at ~10k, 50k and 230k particles.
+
+    python benchmarks/bench.py [--sizes 10000 50000 230000] [--steps 40] [--precisions f32 f64]
+                               [--integrators symplectic predictor_corrector] [--arch cpu]
+                               [--scene dam_break|air_water_tank]
+
+For each case: particles, steps, wall seconds, particle-steps/s and neighbour interactions/s
+(pairs within the kernel support evaluated per step: two fluid passes for the symplectic
+scheme (density, forces), one for the predictor-corrector, plus the wall extrapolation),
+excluding the first steps (compilation and warm-up).  Figures, not tests.
+"""
+import argparse
+import math
+import os
+import platform
+import sys
+import time
+
+import taichi_sph as ts
+from taichi_sph import scenes
+
+
+def build(scene_name, n_target):
+    if scene_name == "dam_break":
+        dx = math.sqrt(2.0 / n_target)  # column 1 x 2
+        return scenes.dam_break(dx=dx)
+    if scene_name == "hydrostatic_tank":
+        dx = math.sqrt(2.0 * 0.9 / n_target)
+        return scenes.hydrostatic_tank(dx=dx)
+    if scene_name in scenes.SCENES:
+        builder = scenes.SCENES[scene_name]
+        probe = builder()
+        # area of fluid in the probe scene -> dx for the target count
+        area = sum((b.hi[0] - b.lo[0]) * (b.hi[1] - b.lo[1]) for b in probe.blocks)
+        return builder(dx=math.sqrt(area / n_target))
+    raise SystemExit(f"unknown scene {scene_name}")
+
+
+def run_case(scene_name, n_target, precision, integrator, steps, arch, warm=5):
+    scene = build(scene_name, n_target)
+    scene.precision = precision
+    scene.integrator = integrator
+    scene.t_end = 1e9
+    sim = ts.Simulation(scene, arch=arch)
+    for _ in range(warm):
+        sim.step()
+    fluid_pairs, bnd_pairs, cand = sim.solver.count_pairs(sim.solver.n)
+    passes = 2 if integrator == "symplectic" else 1
+    pairs_per_step = passes * int(fluid_pairs) + int(bnd_pairs)
+    t = time.perf_counter()
+    for _ in range(steps):
+        sim.step()
+    el = time.perf_counter() - t
+    n = sim.solver.n
+    return {"scene": scene_name, "precision": precision, "integrator": integrator,
+            "particles": n, "fluid": sim.info["n_fluid"], "steps": steps, "wall_s": el,
+            "psps": n * steps / el, "nips": pairs_per_step * steps / el,
+            "neighbours": int(fluid_pairs) / max(sim.info["n_fluid"], 1),
+            "candidates_per_neighbour": int(cand) / max(int(fluid_pairs), 1)}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scene", default="dam_break")
+    ap.add_argument("--sizes", type=int, nargs="+", default=[10000, 50000, 230000])
+    ap.add_argument("--steps", type=int, default=40)
+    ap.add_argument("--precisions", nargs="+", default=["f32", "f64"])
+    ap.add_argument("--integrators", nargs="+", default=["symplectic", "predictor_corrector"])
+    ap.add_argument("--arch", default="cpu")
+    a = ap.parse_args(argv)
+    ts.init(a.arch)
+    print(f"# taichi-sph {ts.__version__} benchmark: {a.scene}, arch={a.arch}, "
+          f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
+          f"python {platform.python_version()}")
+    print(f"{'particles':>9} {'fluid':>7} {'prec':>4} {'integrator':>19} {'steps':>5} "
+          f"{'wall s':>7} {'M p-steps/s':>11} {'M nbr-int/s':>11} {'nbrs':>5} {'cand/nbr':>8}")
+    for n_target in a.sizes:
+        for prec in a.precisions:
+            for integ in a.integrators:
+                r = run_case(a.scene, n_target, prec, integ, a.steps, a.arch)
+                print(f"{r['particles']:>9} {r['fluid']:>7} {prec:>4} {integ:>19} "
+                      f"{r['steps']:>5} {r['wall_s']:>7.2f} {r['psps'] / 1e6:>11.2f} "
+                      f"{r['nips'] / 1e6:>11.1f} {r['neighbours']:>5.1f} "
+                      f"{r['candidates_per_neighbour']:>8.2f}")
+                sys.stdout.flush()
+
+
+if __name__ == "__main__":
+    main()

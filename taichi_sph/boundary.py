@@ -24,7 +24,7 @@ def extrapolate(s: ti.template(), w, g):
     sw = ti.cast(0.0, s.real)
     sp = ti.cast(0.0, s.real)
     sr = ti.Vector.zero(s.real, 2)
-    for dy in ti.static(range(-1, 2)):
+    for dy in ti.static(range(-s.grid.R, s.grid.R + 1)):
         begin, end = s.grid.row_range(cx, cy + dy)
         for j in range(begin, end):
             r = xw - s.x[j]

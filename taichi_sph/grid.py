@@ -1,7 +1,9 @@
 """Neighbour grid: a cell list rebuilt by counting sort.
 
-Cells are squares of side `cell` (>= the largest kernel support 2 h_max) covering the box
-[lo, lo + n * cell].  `build` computes, for the first n particles, the new order in which
+Cells are squares of side `cell` = (largest kernel support 2 h_max) / R covering the box
+[lo, lo + n * cell]; a particle scans the (2R+1) x (2R+1) cells around its own, as 2R+1
+contiguous runs (one per row).  R = 2 (cells of side h): 25 h^2 of candidates instead of
+36 h^2 for R = 1, since every candidate costs the full (branch-free) pair arithmetic.  `build` computes, for the first n particles, the new order in which
 particles of one cell are contiguous; the solver then permutes every particle field into that
 order, so a neighbour search reads three contiguous runs of memory (one per row of 3 cells).
 
@@ -16,7 +18,8 @@ import taichi as ti
 
 @ti.data_oriented
 class NeighbourGrid:
-    def __init__(self, capacity: int, cell_capacity: int):
+    def __init__(self, capacity: int, cell_capacity: int, reach: int = 2):
+        self.R = reach  # cells scanned on each side: cell = largest support / R (static)
         self.capacity = capacity
         self.cell_capacity = cell_capacity
         self.count = ti.field(ti.i32, cell_capacity)
@@ -53,12 +56,12 @@ class NeighbourGrid:
 
     @ti.func
     def row_range(self, cx, row):
-        """[begin, end) of the particles in cells (cx-1..cx+1, row); empty if row is outside."""
+        """[begin, end) of the particles in cells (cx-R..cx+R, row); empty if row is outside."""
         nx = self.gdim[0]
         begin, end = 0, 0
         if row >= 0 and row < self.gdim[1]:
-            c0 = row * nx + ti.max(cx - 1, 0)
-            c1 = row * nx + ti.min(cx + 1, nx - 1)
+            c0 = row * nx + ti.max(cx - self.R, 0)
+            c1 = row * nx + ti.min(cx + self.R, nx - 1)
             begin = self.start[c0]
             end = self.start[c1 + 1]
         return begin, end

@@ -11,7 +11,7 @@ Restart data (Simulation.run writes it into every snapshot; Simulation.from_snap
     /particles/<k>/         datasets acceleration (N x 2), density_rate, volume,
                             smoothing_length, body_id, body_offset (N x 2, body frame),
                             slot (the particle's index in the solver's cell-sorted arrays);
-                            attrs dt, restart_version and, per body (B rows, f8), body_position
+                            attrs dt, grid_cell, restart_version and, per body (B rows, f8), body_position
                             (B x 2), body_angle, body_velocity (B x 2), body_angular_velocity,
                             body_acceleration (B x 2), body_angular_acceleration,
                             body_force (B x 2), body_torque

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 from .eos import Phase, air, water
 from .errors import SceneError
+from .zones import Zone  # noqa: F401  (refinement zones: Scene.zones)
 
 FORMULATIONS = ("standard", "multiphase")
 INTEGRATORS = ("symplectic", "predictor_corrector")
@@ -60,6 +61,7 @@ class Scene:
     t_end: float = 1.0                 # [s]
     output_interval: float = 0.1       # snapshot interval [s]; 0: first and last only
     bodies: list = field(default_factory=list)
+    zones: list = field(default_factory=list)  # refinement zones (zones.Zone); dx: far field
     info: dict = field(default_factory=dict)  # scene-specific numbers (for analysis)
 
     def phase_background_pressure(self, name):
@@ -155,6 +157,8 @@ class Scene:
                 raise SceneError(f"blocks[{k}]", (b.lo, b.hi),
                                  f"at least one particle spacing dx = {self.dx} wide")
         self._check_background_pressures()
+        from . import zones as _zones
+        _zones.validate(self)
         for body in self.bodies:
             body.validate(self)
         if len({b.name for b in self.bodies}) != len(self.bodies):

@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 
+from . import zones
 from .solver import BODY, FLUID, WALL
 
 
@@ -86,20 +87,26 @@ def build_particles(scene):
     bookkeeping the run reports (counts per phase, removed particles)."""
     dx = scene.dx
     names = [p.name for p in scene.phases]
-    xs, phs = [], []
-    for b in scene.blocks:
-        pts = lattice(b.lo, b.hi, dx)
-        xs.append(pts)
-        phs.append(np.full(len(pts), names.index(b.phase), np.int32))
-    xf = np.concatenate(xs)
-    phf = np.concatenate(phs)
+    if scene.zones:  # refinement zones: each region on its own lattice (zones.py)
+        xf, phf, dxf = zones.fluid_lattice(scene)
+    else:
+        xs, phs = [], []
+        for b in scene.blocks:
+            pts = lattice(b.lo, b.hi, dx)
+            xs.append(pts)
+            phs.append(np.full(len(pts), names.index(b.phase), np.int32))
+        xf = np.concatenate(xs)
+        phf = np.concatenate(phs)
+        dxf = np.full(len(xf), dx)
     removed = 0
     bodies_parts = []
     for bi, body in enumerate(scene.bodies):
-        keep = ~body.covers(xf, dx)
+        keep = ~body.covers(xf, dxf)
         removed += int((~keep).sum())
-        xf, phf = xf[keep], phf[keep]
-        bodies_parts.append(body.particles(dx, wall_layers(scene)))
+        xf, phf, dxf = xf[keep], phf[keep], dxf[keep]
+        db = zones.body_spacing(scene, body)
+        pts, loc = body.particles(db, wall_layers(scene))
+        bodies_parts.append((pts, loc, np.full(len(pts), db)))
     nf = len(xf)
     rho0 = np.array([scene.phases[k].rho0 for k in phf])
     if scene.hydrostatic_init:
@@ -114,27 +121,34 @@ def build_particles(scene):
         rho = _density_vec(scene, phf, p)
     else:
         rho = rho0.copy()
-    xw = tank_walls(scene)
+    if scene.zones:
+        xw, dxw = zones.tank_walls(scene, wall_layers(scene))
+    else:
+        xw = tank_walls(scene)
+        dxw = np.full(len(xw), dx)
     nw = len(xw)
     parts_x = [xf, xw]
+    spacing = [dxw]
     kind = [np.full(nf, FLUID), np.full(nw, WALL)]
     body_id = [np.full(nf, -1), np.full(nw, -1)]
     local = [np.zeros((nf, 2)), np.zeros((nw, 2))]
-    for bi, (pts, loc) in enumerate(bodies_parts):
+    for bi, (pts, loc, dxb) in enumerate(bodies_parts):
         parts_x.append(pts)
+        spacing.append(dxb)
         kind.append(np.full(len(pts), BODY))
         body_id.append(np.full(len(pts), bi))
         local.append(loc)
     x = np.concatenate(parts_x)
     n = len(x)
     nb = n - nf
+    dxb = np.concatenate(spacing)  # boundary particles' spacing: volume dx^2
     arrays = {
         "x": x,
         "v": np.zeros((n, 2)),
         "rho": np.concatenate([rho, np.zeros(nb)]),
-        "mass": np.concatenate([rho * dx * dx, np.zeros(nb)]),
-        "vol": np.concatenate([np.zeros(nf), np.full(nb, dx * dx)]),
-        "h": np.full(n, scene.h),
+        "mass": np.concatenate([rho * dxf * dxf, np.zeros(nb)]),
+        "vol": np.concatenate([np.zeros(nf), dxb * dxb]),
+        "h": scene.h_factor * np.concatenate([dxf, dxb]),
         "phase": np.concatenate([phf, np.full(nb, -1)]).astype(np.int32),
         "kind": np.concatenate(kind).astype(np.int32),
         "body_id": np.concatenate(body_id).astype(np.int32),
@@ -142,7 +156,10 @@ def build_particles(scene):
     }
     counts = {name: int((phf == k).sum()) for k, name in enumerate(names)}
     info = {"n_fluid": nf, "n_wall": nw, "n_body": nb - nw, "n_total": n,
-            "per_phase": counts, "removed_by_bodies": removed}
+            "per_phase": counts, "removed_by_bodies": removed,
+            "dx_min": float(min(dxf.min(), dxb.min()))}
+    if scene.zones:
+        info["per_spacing"] = {f"{d:.6g}": int((dxf == d).sum()) for d in np.unique(dxf)}
     return arrays, info
 
 

@@ -25,6 +25,7 @@ from .seeding import build_particles, wall_layers
 from .solver import ERR_BODY_OUT, ERR_ESCAPE, ERR_IN_BODY, ERR_NAN, ERR_SPEED, HIST, Solver
 
 _CACHE = {}
+GRID_REACH = 2  # cells scanned on each side (grid.py)
 
 
 def _bucket(n, lo=1024):
@@ -57,7 +58,9 @@ class Simulation:
         L = wall_layers(scene)
         dx = scene.dx
         hmax = float(self.arrays["h"].max())
-        cell = 2.0 * hmax
+        # a continued run takes the run's own cell size (its h was float64, the saved h may
+        # be float32: another cell size would sort the particles differently)
+        cell = 2.0 * hmax / GRID_REACH if state is None else state["grid_cell"]
         pad = (L + 1) * dx
         lo = (-pad, -pad)
         hi = (scene.tank.width + pad, scene.tank.height + pad)
@@ -124,7 +127,8 @@ class Simulation:
                 "body_offset": s.local.to_numpy()[:n][slot],
                 "slot": slot.astype(np.int32)}
         nb = len(self.scene.bodies)
-        attrs = {"dt": float(s.dt[None]), "restart_version": RESTART_VERSION}
+        attrs = {"dt": float(s.dt[None]), "grid_cell": float(s.grid.cell),
+                 "restart_version": RESTART_VERSION}
         for key, fld in _BODY_FIELDS:
             attrs["body_" + key] = fld(s).to_numpy()[:nb].astype(np.float64)
         return data, attrs
@@ -421,8 +425,8 @@ def _same_file(a, b):
 def _restart_ready(g, n_bodies):
     if not all(k in g for k in RESTART_DATASETS):
         return False
-    need = ["time", "step", "dt"] + ["body_" + k for k, _ in _BODY_FIELDS]
-    if not all(k in g.attrs for k in (need if n_bodies else need[:3])):
+    need = ["time", "step", "dt", "grid_cell"] + ["body_" + k for k, _ in _BODY_FIELDS]
+    if not all(k in g.attrs for k in (need if n_bodies else need[:4])):
         return False
     n = g["position"].shape[0]
     return all(g[k].shape[:1] == (n,) for k in RESTART_DATASETS)
@@ -445,19 +449,23 @@ def read_snapshot(path, snapshot=None):
     with f:
         try:
             cfg = json.loads(f.attrs["config"])
-            scene = scene_from_config(cfg)
             parts = f["particles"]
             keys = sorted(parts.keys(), key=int)
-        except (KeyError, ValueError, TypeError) as e:
-            raise SceneError("restart", path, f"{what} (not a taichi-sph run file: "
+            nb = len(cfg.get("bodies") or [])
+        except (KeyError, ValueError, TypeError, AttributeError) as e:
+            raise SceneError("restart", path, f"{what} (run.h5 is not a taichi-sph run file: "
                              f"{type(e).__name__} {e})") from None
-        nb = len(scene.bodies)
         ready = [k for k in keys if _restart_ready(parts[k], nb)]
         if not ready:
             why = ("it holds no snapshot" if not keys else
                    f"none of its {len(keys)} snapshots holds restart data (written by an "
                    f"older version, or cut short)")
             raise SceneError("restart", path, f"{what} ({why})")
+        try:
+            scene = scene_from_config(cfg)
+        except SceneError as e:
+            raise SceneError("restart", path, f"{what} (its config does not describe a "
+                             f"scene: {e.value})") from None
         if snapshot is None:
             key = ready[-1]
         else:  # a snapshot number; negative: counted back from the last one with restart data
@@ -470,6 +478,7 @@ def read_snapshot(path, snapshot=None):
         data = {k: g[k][()] for k in RESTART_DATASETS}
         bodies = {k: np.asarray(g.attrs["body_" + k]) for k, _ in _BODY_FIELDS} if nb else {}
         time, step, dt = float(g.attrs["time"]), int(g.attrs["step"]), float(g.attrs["dt"])
+        grid_cell = float(g.attrs["grid_cell"])
         later = [k for k in keys if int(k) > int(key)]
         info = cfg.get("particles")
     slot = data["slot"].astype(np.int64)
@@ -483,5 +492,6 @@ def read_snapshot(path, snapshot=None):
               "phase": data["phase"], "kind": data["kind"], "body_id": data["body_id"],
               "local": data["body_offset"]}
     return {"scene": scene, "arrays": arrays, "info": info, "data": data, "bodies": bodies,
-            "slot": slot, "time": time, "step": step, "dt": dt, "index": int(key),
+            "slot": slot, "time": time, "step": step, "dt": dt, "grid_cell": grid_cell,
+            "index": int(key),
             "last": key == ready[-1], "later": len(later), "path": os.path.abspath(h5)}

@@ -328,7 +328,7 @@ class Solver:
                 a = g
                 dr = ti.cast(0.0, self.real)
                 cx, cy = self.grid.cell_xy(xi)
-                for dy in ti.static(range(-1, 2)):
+                for dy in ti.static(range(-self.grid.R, self.grid.R + 1)):
                     begin, end = self.grid.row_range(cx, cy + dy)
                     for j in range(begin, end):
                         da, ddr = formulation.pair(self, j, xi, vi, rhoi, pi, hi, phi, ci,
@@ -377,7 +377,7 @@ class Solver:
                 xw = self.x[w]
                 f = ti.Vector.zero(ti.f64, 2)
                 cx, cy = self.grid.cell_xy(xw)
-                for dy in ti.static(range(-1, 2)):
+                for dy in ti.static(range(-self.grid.R, self.grid.R + 1)):
                     begin, end = self.grid.row_range(cx, cy + dy)
                     for j in range(begin, end):
                         phj = self.phase[j]
@@ -611,7 +611,7 @@ class Solver:
             xi = self.x[i]
             hi = self.h[i]
             cx, cy = self.grid.cell_xy(xi)
-            for dy in ti.static(range(-1, 2)):
+            for dy in ti.static(range(-self.grid.R, self.grid.R + 1)):
                 begin, end = self.grid.row_range(cx, cy + dy)
                 for j in range(begin, end):
                     hij = 0.5 * (hi + self.h[j])

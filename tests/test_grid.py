@@ -1,8 +1,8 @@
 """Neighbour grid (counting-sort cell list, taichi_sph/grid.py) as the solver uses it.
 
-After Solver.rebuild_grid the candidates a particle scans (the three rows of three cells
+After Solver.rebuild_grid the candidates a particle scans (the 2R+1 rows of 2R+1 cells
 around its cell, through grid.cell_xy / grid.row_range, exactly as the physics kernels do)
-must contain exactly the brute-force set of pairs closer than the cell size; particles in the
+must contain exactly the brute-force set of pairs closer than R cells (the kernel support); particles in the
 first and last cells, exactly on cell borders, on the grid's outer edges and at the same
 point included.
 """
@@ -27,10 +27,10 @@ def _scan(s: ti.template(), n: ti.i32, cell: ti.types.ndarray(dtype=ti.i32, ndim
         cx, cy = s.grid.cell_xy(s.x[i])
         cell[i, 0] = cx
         cell[i, 1] = cy
-        for dy in ti.static(range(-1, 2)):
+        for dy in ti.static(range(-s.grid.R, s.grid.R + 1)):
             b, e = s.grid.row_range(cx, cy + dy)
-            rng[i, 2 * (dy + 1)] = b
-            rng[i, 2 * (dy + 1) + 1] = e
+            rng[i, 2 * (dy + s.grid.R)] = b
+            rng[i, 2 * (dy + s.grid.R) + 1] = e
 
 
 def _positions(rng, n_random):
@@ -66,9 +66,9 @@ def _arrays(x):
     }
 
 
-def _brute_pairs(x):
+def _brute_pairs(x, reach):
     d = np.hypot(x[:, None, 0] - x[None, :, 0], x[:, None, 1] - x[None, :, 1])
-    i, j = np.nonzero(d <= CELL)
+    i, j = np.nonzero(d <= reach * CELL)
     return set(zip(i.tolist(), j.tolist()))
 
 
@@ -85,7 +85,8 @@ def _check(s, x_created):
     ncell = NX * NY
     assert start[0] == 0 and start[ncell] == n and np.all(np.diff(start[:ncell + 1]) >= 0)
     cell = np.zeros((n, 2), np.int32)
-    rng = np.zeros((n, 6), np.int32)
+    R = s.grid.R
+    rng = np.zeros((n, 2 * (2 * R + 1)), np.int32)
     _scan(s, n, cell, rng)
     # each particle sits inside its own cell's run of the sorted order
     c = cell[:, 1] * NX + cell[:, 0]
@@ -97,17 +98,18 @@ def _check(s, x_created):
     np.testing.assert_array_equal(cell, expect)
     found = set()
     for i in range(n):
-        cand = np.concatenate([np.arange(rng[i, 2 * r], rng[i, 2 * r + 1]) for r in range(3)])
+        cand = np.concatenate([np.arange(rng[i, 2 * r], rng[i, 2 * r + 1])
+                               for r in range(2 * R + 1)])
         assert len(np.unique(cand)) == len(cand), "a candidate scanned twice"
-        # candidates are exactly the particles of the 3 x 3 cells around i's cell
+        # candidates are exactly the particles of the (2R+1)^2 cells around i's cell
         cc = cell[cand]
-        assert np.all(np.abs(cc - cell[i]).max(axis=1) <= 1)
-        near = np.nonzero(np.abs(cell - cell[i]).max(axis=1) <= 1)[0]
+        assert np.all(np.abs(cc - cell[i]).max(axis=1) <= R)
+        near = np.nonzero(np.abs(cell - cell[i]).max(axis=1) <= R)[0]
         assert len(near) == len(cand)
         d = np.hypot(*(xs[cand] - xs[i]).T)
-        for j in cand[d <= CELL]:
+        for j in cand[d <= R * CELL]:
             found.add((int(pid[i]), int(pid[j])))
-    brute = _brute_pairs(x_created)
+    brute = _brute_pairs(x_created, R)
     assert len(brute) > 10 * n  # a meaningful neighbour set
     missing, extra = brute - found, found - brute
     assert not missing and not extra, (sorted(missing)[:5], sorted(extra)[:5])

@@ -7,12 +7,22 @@ over the fluid particles f (every phase) near boundary particle w; a_w is the wa
 acceleration (zero for the tank, the rigid-body acceleration at w for a body).  A boundary
 particle with no fluid near it takes the background pressure, and P_w is never below it:
 a wall does not pull fluid (no tension at walls; without the clamp, the separated flow at a
-wedge's knuckle sucks water particles into the body).  Then, for each phase p, the
-density that phase has at P_w is stored in rho_w[w, p] (inverse Tait EOS).
+wedge's knuckle sucks water particles into the body).  P_w (all phases) is stored in p[w]
+for output.  What a fluid particle of phase k feels is the same sum over the phase-k
+neighbours of w only, p_w[w, k] (clamped at phase k's own P_b; P_w where w has no phase-k
+neighbour), with rho_w[w, k] the density phase k has at that pressure (inverse Tait EOS).
+Per phase, because at a contact line the all-phase sum extrapolates water's rho g into the
+air (an error ~rho_w g h on a ~6 Pa air column) and drives an air vortex in the corner; with
+one phase p_w[w, 0] is P_w exactly.  Body particles present the all-phase P_w to every
+phase: an air particle squeezed between the water and a hull must feel the water's pressure
+through the hull, or the water drives it into the body at keel contact (oger2005 with air
+stopped at t = 0.3556 s with per-phase hull pressure, and runs through with this).
 """
 import taichi as ti
 
 from . import eos, kernel
+
+BODY = 2  # solver.BODY (not imported: solver imports this module)
 
 
 @ti.func
@@ -21,20 +31,28 @@ def extrapolate(s: ti.template(), w, g):
     xw = s.x[w]
     hw = s.h[w]
     cx, cy = s.grid.cell_xy(xw)
-    sw = ti.cast(0.0, s.real)
-    sp = ti.cast(0.0, s.real)
-    sr = ti.Vector.zero(s.real, 2)
-    for dy in ti.static(range(-s.grid.R, s.grid.R + 1)):
-        begin, end = s.grid.row_range(cx, cy + dy)
+    mp = ti.static(s.max_phases)
+    sw = ti.Vector.zero(s.real, mp)   # the sums, per phase of the fluid neighbour
+    sp = ti.Vector.zero(s.real, mp)
+    srx = ti.Vector.zero(s.real, mp)
+    sry = ti.Vector.zero(s.real, mp)
+    kr = s.grid.reach(cx, cy, hw)  # R; variable h: the particle's own (grid.py)
+    for dy in range(-kr, kr + 1):
+        begin, end = s.grid.row_range_k(cx, cy + dy, kr)
         for j in range(begin, end):
             r = xw - s.x[j]
             hij = hw
             if ti.static(s.variable_h):
                 hij = 0.5 * (hw + s.h[j])
-            wt = ti.select(s.phase[j] >= 0, kernel.w(r.norm(), hij), 0.0)
-            sw += wt
-            sp += wt * s.p[j]
-            sr += (wt * s.rho[j]) * r
+            phj = s.phase[j]
+            wt = ti.select(phj >= 0, kernel.w_of(s, r.norm(), hij), 0.0)
+            wr = (wt * s.rho[j]) * r
+            for k in ti.static(range(mp)):
+                on = phj == k
+                sw[k] += ti.select(on, wt, 0.0)
+                sp[k] += ti.select(on, wt * s.p[j], 0.0)
+                srx[k] += ti.select(on, wr[0], 0.0)
+                sry[k] += ti.select(on, wr[1], 0.0)
     aw = ti.Vector.zero(s.real, 2)
     if ti.static(s.max_bodies > 0):
         b = s.body_id[w]
@@ -44,9 +62,17 @@ def extrapolate(s: ti.template(), w, g):
             al = s.balp[b]
             aw = ti.cast(s.bacc[b] + al * ti.Vector([-rw[1], rw[0]]) - om * om * rw, s.real)
     pb = ti.cast(s.prm[s.PB], s.real)
+    ga = g - aw
+    sw_all = sw.sum()
     pw = pb
-    if sw > 0.0:
-        pw = ti.max((sp + (g - aw).dot(sr)) / sw, pb)
+    if sw_all > 0.0:
+        pw = ti.max((sp.sum() + (ga[0] * srx.sum() + ga[1] * sry.sum())) / sw_all, pb)
     s.p[w] = pw
-    for k in range(s.n_phases[None]):
-        s.rho_w[w, k] = eos.density(pw, s.ph_rho0[k], s.ph_kappa[k], s.ph_gamma[k], s.ph_pb[k])
+    for k in ti.static(range(mp)):
+        if k < s.n_phases[None]:
+            pk = pw  # a phase with no particle near w sees the all-phase value
+            if sw[k] > 0.0 and s.kind[w] != BODY:
+                pk = ti.max((sp[k] + (ga[0] * srx[k] + ga[1] * sry[k])) / sw[k], s.ph_pb[k])
+            s.p_w[w, k] = pk
+            s.rho_w[w, k] = eos.density(pk, s.ph_rho0[k], s.ph_kappa[k], s.ph_gamma[k],
+                                        s.ph_pb[k])

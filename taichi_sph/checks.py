@@ -2,7 +2,8 @@
 checks (NaN, a particle more than h outside the tank, a flow faster than sound, bodies).
 They stop the run with a SimulationError that says which particle, where and when:
 
-    bound = PhaseBound(scene, "water", y_max=interface + 2 * scene.h, label="2h above the interface")
+    bound = PhaseBound(scene, "water", y_max=interface + 2 * scene.h,
+                       label="2h above the interface")
     sim.advance_to(0.5, on_step=bound)
 
 A bound reads the particle positions back every `every` steps (a download of x and phase).

@@ -164,6 +164,30 @@ def cmd_render(args):
     return 0
 
 
+def cmd_study(args):
+    from .study import run_study
+    fixed = parse_settings(args.scene, [p for p in args.set if not p.startswith("zones=")])
+    for p in args.set:
+        if p.startswith("zones="):
+            fixed["zones"] = p.split("=", 1)[1]
+    res = run_study(args.scene, args.sweep, fixed=fixed, out=args.out, combine=args.combine,
+                    arch=args.arch, progress=None if args.quiet else print,
+                    repeat=args.repeat)
+    if not args.quiet:
+        print(res.table())
+        print("wrote " + ", ".join(res.files.values()))
+    return 0
+
+
+def cmd_validate(args):
+    from .validate import run_validation
+    report = run_validation(level=args.level, out=args.out, arch=args.arch,
+                            cases=args.case or None, progress=None if args.quiet else print)
+    if not args.quiet:
+        print(f"wrote {report['path']}: {report['passed']}/{report['total']} cases pass")
+    return 0 if report["passed"] == report["total"] else 1
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="taichi-sph", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -195,6 +219,29 @@ def main(argv=None):
     d.add_argument("--fps", type=float, default=10.0)
     d.add_argument("--out", metavar="FOLDER", help="frames folder (default DIR/frames)")
     d.add_argument("--quiet", action="store_true")
+    st = sub.add_parser("study", help="speed against accuracy: sweep settings of a scene, "
+                        "time each run and score it against the scene's reference")
+    st.add_argument("scene")
+    st.add_argument("--sweep", action="append", metavar="KEY=V1,V2,...", default=[],
+                    help="values of one setting (repeatable; combined as a product)")
+    st.add_argument("--set", action="append", metavar="KEY=VALUE", default=[],
+                    help="a setting for every run (as for run)")
+    st.add_argument("--combine", default="product", choices=["product", "each"],
+                    help="product: every combination; each: one sweep at a time")
+    st.add_argument("--repeat", type=int, default=1, metavar="N",
+                    help="time every run by the fastest of N runs (default 1)")
+    st.add_argument("--out", metavar="DIR", required=True,
+                    help="writes DIR/study.csv, study.png, convergence.csv, study.json")
+    st.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "vulkan"])
+    st.add_argument("--quiet", action="store_true")
+    va = sub.add_parser("validate", help="run the validation cases, write DIR/validation.md "
+                        "with figures, numbers, tolerances and pass/fail")
+    va.add_argument("--level", default="quick", choices=["smoke", "quick", "full"])
+    va.add_argument("--case", action="append", metavar="NAME",
+                    help="only this case (repeatable)")
+    va.add_argument("--out", metavar="DIR", required=True)
+    va.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "vulkan"])
+    va.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
     try:
         if args.cmd == "scenes":
@@ -203,6 +250,10 @@ def main(argv=None):
             return cmd_run(args)
         if args.cmd == "render":
             return cmd_render(args)
+        if args.cmd == "study":
+            return cmd_study(args)
+        if args.cmd == "validate":
+            return cmd_validate(args)
     except SceneError as e:
         print(f"taichi-sph: error: {e}", file=sys.stderr)
         return 2

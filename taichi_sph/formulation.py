@@ -14,9 +14,11 @@ Artificial viscosity (Monaghan 1992), approaching pairs only:
     mu_ij = (v_ij . r_ij) / (|r_ij|^2 + 0.01 h_ij^2)
 delta-SPH (Molteni & Colagrossi 2009), same-phase fluid pairs only:
     drho_i += delta h c0_i psi_ij . grad_i W_ij V_j,   psi_ij = 2 (rho_i - rho_j) r_ij / |r_ij|^2
-with Scene.delta_hydrostatic, rho_i - rho_j less its hydrostatic part rho_i g.r_ij / c0_i^2
-(the linearised Tait density difference of a fluid at rest), so that a stratified fluid at rest
-is not diffused: plain delta-SPH is one-sided at walls and interfaces and drifts there.
+with Scene.delta_hydrostatic (a compile-time choice, like delta on/off), rho_i - rho_j less
+its hydrostatic part rho_i g.r_ij / c0_i^2 (the linearised Tait density difference of a fluid
+at rest), so that a stratified fluid at rest is not diffused: plain delta-SPH is one-sided at
+walls and interfaces and drifts there (a still 1:1 two-phase tank: 7.6 % of rho g H after
+0.5 s and growing, 3.3 % and steady with the correction).
 
 Penetration guard (boundary particles only): closer than r0 = dx -- the rest distance
 between a fluid particle and the first boundary layer, so it is zero at rest -- a fluid
@@ -57,12 +59,15 @@ def pair(s: ti.template(), j, xi, vi, rhoi, pi, hi, phi, ci, alpha, delta, rep,
     inv_h = 1.0 / hij
     inv_r = ti.rsqrt(r2 + 1e-12 * hij * hij)
     rr = r2 * inv_r
-    fw = kernel.grad_factor_fast(rr, inv_r, hij, inv_h)
+    fw = kernel.grad_fast_of(s, rr, inv_r, hij, inv_h)  # cubic spline or Wendland C2
     gw = fw * r
     phj_raw = s.phase[j]
     bnd = phj_raw < 0
     vj = s.vol[j]
-    pj = s.p[j]
+    pj_all = s.p[j]  # for a wall: extrapolated from every phase
+    pj = pj_all
+    if ti.static(want_acc):
+        pj = ti.select(bnd, s.p_w[j, phi], pj)  # the wall as phase phi's fluid sees it
     vij = vi - s.v[j]
     eta2 = 0.01 * hij * hij
     inv_re = 1.0 / (r2 + eta2)
@@ -86,7 +91,7 @@ def pair(s: ti.template(), j, xi, vi, rhoi, pi, hi, phi, ci, alpha, delta, rep,
         # penetration guard: closer than r0 = rep h_ij to a boundary particle, a linear
         # repulsion |P_i + P_j| / rho_i (1 - r/r0) / r0 along r
         inv_r0 = inv_h / ti.max(rep, 1e-6)
-        stiff = ti.abs(pi + pj) * inv_rhoi
+        stiff = ti.abs(pi + pj_all) * inv_rhoi  # the squeeze comes from every phase
         push = ti.max(1.0 - rr * inv_r0, 0.0) * stiff * inv_r0 * inv_r
         da += ti.select(bnd and rep > 0.0, push, 0.0) * r
     if ti.static(want_drho):
@@ -97,5 +102,7 @@ def pair(s: ti.template(), j, xi, vi, rhoi, pi, hi, phi, ci, alpha, delta, rep,
             dr = ti.select(bnd, rhoi, rhoj) * vj * vg
         if ti.static(s.delta_on):
             psi = 2.0 * (rhoi - rhoj) * fw * r2 * inv_re
+            if ti.static(s.delta_hydro):  # less the hydrostatic part rho_i g.r_ij / c_i^2
+                psi -= 2.0 * (rhoi * s.gravity().dot(r) / (ci * ci)) * fw * r2 * inv_re
             dr += ti.select(phj_raw == phi, delta * hij * ci * psi * vj, 0.0)
     return da, dr

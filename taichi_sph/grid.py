@@ -10,16 +10,45 @@ order, so a neighbour search reads three contiguous runs of memory (one per row 
 Counting sort: count per cell (atomic), exclusive prefix sum (serial, one pass over cells),
 scatter.  Within a cell the order depends on thread scheduling; it is deterministic with one
 thread.
+
+Variable smoothing length (refinement zones, `h` given): with cells sized on the largest
+support, a particle of a fine zone would scan (h_max / h_min)^2 times more candidates than it
+has neighbours (x16 for a 4:1 zone).  So the cells are sized on the *smallest* support
+(cell = 2 h_min / R) and each particle scans its own reach of K_i cells on each side,
+
+    K_i = ceil((h_i + H_i) / cell),   H_i = max of hnear over the cells within d_i of i's,
+    d_i = ceil((h_i - h_min) / cell),  hnear[c] = max of h_j over the cells c_j with
+          cheb(c, c_j) <= ceil((h_j + h_min) / cell)   (cheb: cells apart in x or y)
+
+A pair closer than 2 h_ij = h_i + h_j has cheb(c_i, c_j) <= ceil((h_i + h_j) / cell) <=
+d_i + ceil((h_j + h_min) / cell), so a cell within d_i of c_i has hnear >= h_j: H_i >= h_j
+and j lies within K_i cells.  hnear is rebuilt with the cell list: the largest h of each cell
+(atomic max), then for each band of h values (h_min 2^(m-1), h_min 2^m] a separable running
+max of that band's cells over the band's radius ceil((h_min 2^m + h_min) / cell), the bands
+max-ed together (3 bands for a 4:1 range).  A particle deep in a fine zone (d_i = 0) scans R
+cells as with uniform h, one within ~h_c + h_f of a coarser region a little more, a coarse
+one ~2 h_c / cell.  `reach` and `row_range_k` are what the physics kernels use; without
+variable h, reach is the static R.
 """
 import math
 
 import taichi as ti
 
+N_BANDS = 6  # bands of h (factors of 2) in the reach bound; the last takes the rest
+
 
 @ti.data_oriented
 class NeighbourGrid:
-    def __init__(self, capacity: int, cell_capacity: int, reach: int = 2):
+    def __init__(self, capacity: int, cell_capacity: int, reach: int = 2, h=None):
         self.R = reach  # cells scanned on each side: cell = largest support / R (static)
+        self.variable = h is not None  # per-particle reach from the local largest h (static)
+        if self.variable:
+            self.h_of = h                                  # the solver's smoothing lengths
+            self.hcell = ti.field(ti.f64, cell_capacity)   # largest h in each cell
+            self.hrow = ti.field(ti.f64, cell_capacity)    # ... over +-kd cells of its row
+            self.hnear = ti.field(ti.f64, cell_capacity)   # ... over +-kd cells in x and y
+            self.hmax = ti.field(ti.f64, ())
+            self.hmin = ti.field(ti.f64, ())
         self.capacity = capacity
         self.cell_capacity = cell_capacity
         self.count = ti.field(ti.i32, cell_capacity)
@@ -66,6 +95,35 @@ class NeighbourGrid:
             end = self.start[c1 + 1]
         return begin, end
 
+    @ti.func
+    def row_range_k(self, cx, row, k):
+        """[begin, end) of the particles in cells (cx-k..cx+k, row); empty outside."""
+        nx = self.gdim[0]
+        begin, end = 0, 0
+        if row >= 0 and row < self.gdim[1]:
+            c0 = row * nx + ti.max(cx - k, 0)
+            c1 = row * nx + ti.min(cx + k, nx - 1)
+            begin = self.start[c0]
+            end = self.start[c1 + 1]
+        return begin, end
+
+    @ti.func
+    def reach(self, cx, cy, h):
+        """Cells to scan on each side of cell (cx, cy) for a particle of smoothing length h:
+        the static R, or with variable h ceil((h + H_c) / cell) (module docstring)."""
+        k = self.R
+        if ti.static(self.variable):
+            hi = ti.cast(h, ti.f64)
+            cell = self.geom[2]
+            nx, ny = self.gdim[0], self.gdim[1]
+            d = ti.max(ti.cast(ti.ceil((hi - self.hmin[None]) / cell), ti.i32), 0)
+            hc = ti.cast(0.0, ti.f64)
+            for yy in range(ti.max(cy - d, 0), ti.min(cy + d, ny - 1) + 1):
+                for xx in range(ti.max(cx - d, 0), ti.min(cx + d, nx - 1) + 1):
+                    hc = ti.max(hc, self.hnear[yy * nx + xx])
+            k = ti.max(ti.cast(ti.ceil((hi + hc) / cell), ti.i32), 1)
+        return k
+
     @ti.kernel
     def _count(self, x: ti.template(), n: ti.i32):
         self.f__count(x, n)
@@ -75,11 +133,21 @@ class NeighbourGrid:
         ncell = self.gdim[0] * self.gdim[1]
         for c in range(ncell):
             self.count[c] = 0
+            if ti.static(self.variable):
+                self.hcell[c] = 0.0
+        if ti.static(self.variable):
+            self.hmax[None] = 0.0
+            self.hmin[None] = 1e30
         for i in range(n):
             cx, cy = self.cell_xy(x[i])
             c = cy * self.gdim[0] + cx
             self.cell_of[i] = c
             self.rank[i] = ti.atomic_add(self.count[c], 1)
+            if ti.static(self.variable):
+                hi = ti.cast(self.h_of[i], ti.f64)
+                ti.atomic_max(self.hcell[c], hi)
+                ti.atomic_max(self.hmax[None], hi)
+                ti.atomic_min(self.hmin[None], hi)
 
     @ti.kernel
     def _scan_scatter(self, n: ti.i32):
@@ -96,6 +164,49 @@ class NeighbourGrid:
         self.start[ncell] = acc
         for i in range(n):
             self.perm[self.start[self.cell_of[i]] + self.rank[i]] = i
+        if ti.static(self.variable):
+            self.f__dilate()
+
+    @ti.func
+    def f__dilate(self):
+        """hnear (module docstring): per band of h, a running max over the band's radius in
+        x, then in y, max-ed over the bands."""
+        nx, ny = self.gdim[0], self.gdim[1]
+        for c in range(nx * ny):
+            self.hnear[c] = 0.0
+        for b in ti.static(range(N_BANDS)):  # unrolled: every pass a parallel loop
+            for c in range(nx * ny):
+                low, top, kd = self.band(b)
+                if low < self.hmax[None]:
+                    cx, cy = c % nx, c // nx
+                    m = ti.cast(0.0, ti.f64)
+                    for k in range(ti.max(cx - kd, 0), ti.min(cx + kd, nx - 1) + 1):
+                        v = self.hcell[cy * nx + k]
+                        if v > low and v <= top:
+                            m = ti.max(m, v)
+                    self.hrow[c] = m
+            for c in range(nx * ny):
+                low, top, kd = self.band(b)
+                if low < self.hmax[None]:
+                    cx, cy = c % nx, c // nx
+                    m = self.hnear[c]
+                    for k in range(ti.max(cy - kd, 0), ti.min(cy + kd, ny - 1) + 1):
+                        m = ti.max(m, self.hrow[k * nx + cx])
+                    self.hnear[c] = m
+
+    @ti.func
+    def band(self, b: ti.template()):
+        """(low, top, radius in cells) of h band b: (h_min 2^(b-1), h_min 2^b], the first
+        from 0, the last to h_max; radius ceil((top + h_min) / cell)."""
+        hmin = self.hmin[None]
+        top = hmin * (2.0 ** b) * (1.0 + 1e-9)
+        low = ti.cast(0.0, ti.f64)
+        if ti.static(b > 0):
+            low = 0.5 * hmin * (2.0 ** b) * (1.0 + 1e-9)
+        if ti.static(b == N_BANDS - 1):
+            top = ti.max(top, self.hmax[None])
+        kd = ti.cast(ti.ceil((top + hmin) / self.geom[2]), ti.i32)
+        return low, top, kd
 
     def build(self, x, n: int):
         """Sort the first n particles of position field x into cells; fills perm and start."""

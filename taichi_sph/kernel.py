@@ -60,3 +60,60 @@ def w_np(r, h):
     w1 = 1.0 - 1.5 * q**2 + 0.75 * q**3
     w2 = 0.25 * np.clip(2.0 - q, 0.0, None) ** 3
     return c * np.where(q < 1.0, w1, w2)
+
+
+# ------------------------------------------------------------------- Wendland C2 (addition)
+# Wendland C2 (Wendland 1995), 2D, the same support 2h:
+#     W(q) = 7/(4 pi h^2) (1 - q/2)^4 (2q + 1),   q = r/h < 2
+#     (1/r) dW/dr = -35/(4 pi h^4) (1 - q/2)^3
+# An addition (Scene.kernel = "wendland_c2"), not a replacement.  Its Fourier transform is
+# positive, so it has no pairing instability at any neighbour number (Dehnen & Aly 2012):
+# where refinement zones meet, a coarse particle sees the fine lattice with h_ij = 1.5 h_fine,
+# i.e. ~2 fine spacings, which is where the cubic spline pairs particles (measured: at a 2:1
+# transition of a still tank the cubic spline clumps particles to 0.04 dx by 0.8 s; Wendland
+# keeps them above 0.7 dx).  Lattice normalisation sum_j x_j dW/dx_j dx^2: 0.979 at
+# h = 1.33 dx, 0.997 at h = 1.5 dx (cubic spline: 1.0145 at 1.33).
+KERNELS = ("cubic_spline", "wendland_c2")
+WENDLAND = 7.0 / (4.0 * math.pi)
+
+
+@ti.func
+def w_wendland(r, h):
+    q = r / h
+    t = ti.max(1.0 - 0.5 * q, 0.0)
+    return (WENDLAND / (h * h)) * t * t * t * t * (2.0 * q + 1.0)
+
+
+@ti.func
+def grad_factor_wendland_fast(r, inv_r, h, inv_h):
+    """(1/r) dW/dr of Wendland C2 from precomputed 1/r, 1/h (finite at r = 0)."""
+    t = ti.max(1.0 - 0.5 * r * inv_h, 0.0)
+    ih2 = inv_h * inv_h
+    return (-5.0 * WENDLAND) * ih2 * ih2 * t * t * t
+
+
+@ti.func
+def w_of(s: ti.template(), r, h):
+    """W(r, h) of the solver's kernel (s.wendland, static)."""
+    out = ti.cast(0.0, s.real)
+    if ti.static(s.wendland):
+        out = w_wendland(r, h)
+    else:
+        out = w(r, h)
+    return out
+
+
+@ti.func
+def grad_fast_of(s: ti.template(), r, inv_r, h, inv_h):
+    """`grad_factor_fast` of the solver's kernel (s.wendland, static)."""
+    out = ti.cast(0.0, s.real)
+    if ti.static(s.wendland):
+        out = grad_factor_wendland_fast(r, inv_r, h, inv_h)
+    else:
+        out = grad_factor_fast(r, inv_r, h, inv_h)
+    return out
+
+
+def w_np_wendland(r, h):
+    q = np.asarray(r, dtype=float) / h
+    return WENDLAND / (h * h) * np.clip(1.0 - 0.5 * q, 0.0, None) ** 4 * (2.0 * q + 1.0)

@@ -148,6 +148,10 @@ def scene_from_config(cfg):
                                         "velocity": tuple(b["velocity"])})
                        for b in d.get("bodies") or []]
         d["gravity"] = tuple(d.get("gravity", (0.0, -9.81)))
+        if d.get("zones"):
+            from .zones import Zone
+            d["zones"] = [make(Zone, {**z, "lo": tuple(z["lo"]), "hi": tuple(z["hi"])})
+                          for z in d["zones"]]
         return make(Scene, d)
     except (KeyError, TypeError, ValueError, AttributeError) as e:
         raise SceneError("config", type(e).__name__ + ": " + str(e),

@@ -22,6 +22,8 @@ from .zones import Zone  # noqa: F401  (refinement zones: Scene.zones)
 FORMULATIONS = ("standard", "multiphase")
 INTEGRATORS = ("symplectic", "predictor_corrector")
 PRECISIONS = ("f32", "f64")
+PC_CFL_STABLE = 0.25  # predictor_corrector: largest cfl measured stable (tests/test_stability.py)
+KERNELS = ("cubic_spline", "wendland_c2")  # kernel.KERNELS
 
 
 @dataclass
@@ -60,6 +62,7 @@ class Scene:
     hydrostatic_init: bool = True      # start from hydrostatic pressure/density
     t_end: float = 1.0                 # [s]
     output_interval: float = 0.1       # snapshot interval [s]; 0: first and last only
+    kernel: str = "cubic_spline"       # cubic_spline (eq. 4) | wendland_c2 (kernel.py)
     bodies: list = field(default_factory=list)
     zones: list = field(default_factory=list)  # refinement zones (zones.Zone); dx: far field
     info: dict = field(default_factory=dict)  # scene-specific numbers (for analysis)
@@ -114,7 +117,7 @@ class Scene:
         if not (0.0 < self.cfl <= 1.0):
             raise SceneError("cfl", self.cfl, "0 < cfl <= 1")
         for name, allowed in (("formulation", FORMULATIONS), ("integrator", INTEGRATORS),
-                              ("precision", PRECISIONS)):
+                              ("precision", PRECISIONS), ("kernel", KERNELS)):
             if getattr(self, name) not in allowed:
                 raise SceneError(name, getattr(self, name), f"one of {allowed}")
         if self.viscosity < 0 or self.viscosity > 1:
@@ -171,6 +174,15 @@ class Scene:
                               f"{max(ratios) / min(ratios):.0f}: eqs. 11-12 carry grad(rho) "
                               f"across the interface and are unstable at large density ratios "
                               f"(paper section 2); use formulation='multiphase'", stacklevel=2)
+        if self.integrator == "predictor_corrector" and self.cfl > PC_CFL_STABLE:
+            import warnings
+            warnings.warn(f"integrator='predictor_corrector' with cfl = {self.cfl} > "
+                          f"{PC_CFL_STABLE}: unstable in long runs, and the solver's fault "
+                          f"checks do not catch it (measured, hydrostatic_tank dx = 0.1: the "
+                          f"pressure error is 9 rho g H after 2 s at cfl 0.4 and 47 rho g H "
+                          f"after 0.8 s at cfl 0.5, with no NaN and no supersonic particle; "
+                          f"2.5 % after 10 s at cfl 0.25); use cfl <= {PC_CFL_STABLE} or "
+                          f"integrator='symplectic'", stacklevel=2)
         for ph in self.phases:
             vmax = self.info.get("max_speed")
             if vmax and vmax / ph.c0 > 0.1:
@@ -205,7 +217,10 @@ def hydrostatic_tank(dx: float = 0.02, depth: float = 0.9, width: float = 2.0,
         blocks=[Block("water", (0.0, 0.0), (width, depth))], phases=[water(sound_speed)],
         dx=dx, t_end=t_end, gravity_ramp=gravity_ramp, hydrostatic_init=False,
         output_interval=0.1, viscosity=0.05,
-        info={"depth": depth, "width": width, "max_speed": 0.0})
+        info={"depth": depth, "width": width,
+              # the speed scale that sets c0 (free fall over the depth): still water at
+              # c0 < 10 sqrt(2 g H) is compressed by more than ~1 % (g H / c0^2)
+              "max_speed": math.sqrt(2 * 9.81 * depth)})
 
 
 DAM_BREAK_VARIANTS = ("koshizuka_oka", "martin_moyce")
@@ -253,16 +268,19 @@ def _wedge_tank(scene_name, breadth, deadrise_deg, side_height, cog_height, heel
     if air:
         phases.append(globals()["air"]())
         blocks.append(Block("air", (0.0, water_depth), (W, H)))
-        pb = phases[1].kappa
+        # P_b = 0 (gauge) and cfl 0.15 with air, as the air-water scenes: any P_b > 0 makes
+        # the air lattice unstable (with P_b = kappa_air this wedge's air goes faster than
+        # sound at t = 0.3625 s, dx = 0.02), and cfl 0.25 is unstable at 775:1
     ring = wedge(breadth, deadrise_deg, side_height, cog_height)
     body = RigidBody("wedge", ring, mass, inertia, (0.5 * W, 0.0),
                      angle=-math.radians(heel_deg), velocity=(0.0, -velocity), motion=motion)
     low = body.lowest_point()
     body.position = (0.5 * W, water_depth + start_height - low)
     info = dict(info, water_level=water_depth, breadth=breadth, deadrise_deg=deadrise_deg,
-                t0=t0, max_speed=abs(velocity) * 1.2)
+                t0=t0, max_speed=1.2 * max(abs(velocity), info.get("entry_velocity", 0.0)))
     return Scene(name=scene_name, tank=Tank(W, H), blocks=blocks, phases=phases, dx=dx,
                  t_end=t_end, bodies=[body], background_pressure=pb, viscosity=0.02, delta=0.1,
+                 cfl=0.15 if air else 0.25,
                  output_interval=0.002, info=info)
 
 
@@ -315,19 +333,47 @@ def wedge_drop(breadth: float = 0.8, deadrise_deg: float = 10.0, side_height: fl
                         "drop_height": drop_height, "mass": mass, "heel_deg": heel_deg})
 
 
-def oger2005(dx: float = 0.01, air: bool = True, gap: float = 0.04, heel_deg: float = 5.0,
+# finest spacing dx [m] of each oger2005 resolution (zones: dx, 2 dx, 4 dx; the particle count
+# with air in brackets): "coarse" a CPU test (~10k), "medium" (~38k), "fine" (~150k),
+# "paper" the paper's ~230,000 particles
+OGER2005_RESOLUTIONS = {"coarse": 0.0125, "medium": 0.00625, "fine": 0.003125, "paper": 0.0025}
+
+
+def oger2005(dx: float = 0.0, resolution: str = "medium", zones: bool = True,
+             air: bool = True, gap: float = 0.04, heel_deg: float = 5.0,
              t_end: float = 0.40) -> Scene:
     """The paper's case: wedge dropped 0.61 m with a 5 deg heel, through air, onto water.
 
     Values from ../shared/reference/oger2005_wedge.json (the section's breadth, deadrise,
     mass, inertia and centre of gravity are that file's defaults, not the paper's).  air=false
-    gives the monophasic comparison."""
+    gives the monophasic comparison.  dx is the finest spacing (0: that of `resolution`:
+    coarse 0.0125, medium 0.00625, fine 0.003125, paper 0.0025 m).  zones (default): the
+    paper's variable smoothing length -- dx around the wedge's path and the impact area,
+    2 dx across the tank at the free surface, 4 dx towards the walls, the bottom and the top
+    (zones.wedge_impact_zones), with the Wendland C2 kernel at h = 1.5 dx_i and delta-SPH
+    less its hydrostatic part; the tank is then snapped to whole far-field spacings (water
+    depth to 2 dx).  zones=false: one uniform spacing dx, cubic spline, h = 1.33 dx."""
+    if resolution not in OGER2005_RESOLUTIONS:
+        raise SceneError("resolution", resolution, f"one of {sorted(OGER2005_RESOLUTIONS)}")
+    d = dx or OGER2005_RESOLUTIONS[resolution]
+    _positive("dx", d)
+    depth, half_width, air_height = 1.0, 1.6, 0.9
+    if zones:
+        depth = _snap(depth, 2.0 * d)
+        half_width = _snap(half_width, 2.0 * d)  # width: whole far-field spacings 4 dx
+        air_height = _snap(depth + air_height, 4.0 * d) - depth
     scene = wedge_drop(breadth=0.8, deadrise_deg=10.0, side_height=0.2, mass=990.0,
                        inertia=60.0, cog_height=0.12, heel_deg=heel_deg, drop_height=0.61,
-                       gap=gap, air=air, water_depth=1.0, tank_half_width=1.6,
-                       air_height=0.9, dx=dx, t_end=t_end)
+                       gap=gap, air=air, water_depth=depth, tank_half_width=half_width,
+                       air_height=air_height, dx=d, t_end=t_end)
     scene.name = "oger2005"
     scene.info["paper_peak_time"] = 0.365
+    scene.info["resolution"] = resolution if not dx else f"dx = {dx}"
+    if zones:
+        from .zones import wedge_impact_zones
+        wedge_impact_zones(scene, d)
+        scene.kernel, scene.h_factor = "wendland_c2", 1.5
+        scene.delta_hydrostatic = True
     return scene
 
 
@@ -389,8 +435,11 @@ def air_water_tank(dx: float = 0.025, width: float = 1.0, water_depth: float = 0
     from the hydrostatic pressure summed down from the tank top (continuous at the
     interface), each particle's density from its own phase's EOS.  Lengths are rounded to
     whole multiples of dx.  background_pressure: the shared P_b (default 0, gauge pressures;
-    see _air_background_pressure for why not the air's kappa).  delta-SPH (0.1, same phase
-    only) damps the checkerboard pressure mode that the start excites in the water.
+    see _air_background_pressure for why not the air's kappa).  delta-SPH 0.1 (same phase
+    only, less its hydrostatic part) damps the checkerboard pressure mode that the start
+    excites in the water without drifting; viscosity 0.1 (0.05 lets an air vortex at the
+    contact lines reach 0.83 m/s at 1000:1); cfl 0.15 (0.25 blows up at 1000:1 within 100
+    steps: a light particle against the stiff heavy phase).
     air_density changes the light phase's rho0 (density-ratio studies)."""
     for name, val in (("dx", dx), ("width", width), ("water_depth", water_depth),
                       ("tank_height", tank_height)):
@@ -407,10 +456,11 @@ def air_water_tank(dx: float = 0.025, width: float = 1.0, water_depth: float = 0
         blocks=[Block("water", (0.0, 0.0), (width, water_depth)),
                 Block("air", (0.0, water_depth), (width, tank_height))],
         phases=[w, a], dx=dx, t_end=t_end, background_pressure=pb, hydrostatic_init=True,
-        gravity_ramp=0.0, viscosity=0.05, delta=0.1, delta_hydrostatic=True, cfl=0.15,
+        gravity_ramp=0.0, viscosity=0.1, delta=0.1, delta_hydrostatic=True, cfl=0.15,
         output_interval=0.1, info={"interface": water_depth, "water_depth": water_depth,
               "air_height": tank_height - water_depth, "width": width,
-              "density_ratio": w.rho0 / a.rho0, "max_speed": 0.0})
+              "density_ratio": w.rho0 / a.rho0,
+              "max_speed": math.sqrt(2 * 9.81 * water_depth)})  # c0 scale (hydrostatic_tank)
 
 
 def air_water_dam_break(dx: float = 0.02, column_width: float = 1.2,
@@ -477,7 +527,7 @@ UNITS = {
     "t_end": "s", "gravity_ramp": "s", "variant": "-", "h_factor": "-", "cfl": "-",
     "viscosity": "- (alpha)", "delta": "-", "gravity": "m/s^2", "background_pressure": "Pa",
     "output_interval": "s", "formulation": "-", "integrator": "-", "precision": "-",
-    "hydrostatic_init": "-",
+    "hydrostatic_init": "-", "kernel": "-", "resolution": "-", "zones": "-",
     "tank_height": "m", "tank_width": "m", "column_height": "m", "air_density": "kg/m^3",
     "water_sound_speed": "m/s", "air_sound_speed": "m/s", "delta_hydrostatic": "-",
     "breadth": "m", "deadrise_deg": "deg", "side_height": "m", "velocity": "m/s", "air": "-",
@@ -488,8 +538,8 @@ UNITS = {
 
 # Scene fields a user may set on any scene (besides the builder's own parameters).
 COMMON = ("dx", "h_factor", "formulation", "integrator", "precision", "cfl", "viscosity",
-          "delta", "gravity", "gravity_ramp", "background_pressure", "hydrostatic_init",
-          "t_end", "output_interval")
+          "delta", "delta_hydrostatic", "gravity", "gravity_ramp", "background_pressure",
+          "hydrostatic_init", "t_end", "output_interval", "kernel")
 
 
 def scene_parameters(name):

@@ -107,13 +107,19 @@ def build_particles(scene):
         db = zones.body_spacing(scene, body)
         pts, loc = body.particles(db, wall_layers(scene))
         bodies_parts.append((pts, loc, np.full(len(pts), db)))
+    if scene.zones and scene.info.get("relax_zones", True):  # sum_j V_j grad W_ij -> 0
+        xw_, dxw_ = zones.tank_walls(scene, wall_layers(scene))
+        xb_ = np.concatenate([xw_] + [p[0] for p in bodies_parts])
+        db_ = np.concatenate([dxw_] + [p[2] for p in bodies_parts])
+        xf = zones.relax(scene, xf, dxf, phf, xb_, db_)
     nf = len(xf)
     rho0 = np.array([scene.phases[k].rho0 for k in phf])
     if scene.hydrostatic_init:
         init = scene.info.get("initial_pressure", "hydrostatic")
         if init not in INITIAL_PRESSURES:
             from .errors import SceneError
-            raise SceneError("info['initial_pressure']", init, f"one of {sorted(INITIAL_PRESSURES)}")
+            raise SceneError("info['initial_pressure']", init,
+                             f"one of {sorted(INITIAL_PRESSURES)}")
         p = INITIAL_PRESSURES[init](scene, xf)
         if any(ph.background_pressure is not None for ph in scene.phases):
             own = np.array([scene.phase_background_pressure(ph.name) for ph in scene.phases])

@@ -32,13 +32,14 @@ def _bucket(n, lo=1024):
     return max(lo, 1 << int(math.ceil(math.log2(max(n, 1)))))
 
 
-def get_solver(n, n_cells, precision, formulation, variable_h, delta_on, pc, n_bodies):
+def get_solver(n, n_cells, precision, formulation, variable_h, delta_on, pc, n_bodies,
+               kernel="cubic_spline"):
     key = (_bucket(n), _bucket(n_cells, 256), precision, formulation, bool(variable_h),
-           bool(delta_on), bool(pc), 0 if n_bodies == 0 else max(4, n_bodies))
+           int(delta_on), bool(pc), 0 if n_bodies == 0 else max(4, n_bodies), kernel)
     if key not in _CACHE:
         _CACHE[key] = Solver(key[0], key[1], precision=precision, formulation=formulation,
                              variable_h=variable_h, delta_on=delta_on, predictor_corrector=pc,
-                             max_bodies=key[7])
+                             max_bodies=key[7], kernel=kernel)
     return _CACHE[key]
 
 
@@ -61,6 +62,10 @@ class Simulation:
         # a continued run takes the run's own cell size (its h was float64, the saved h may
         # be float32: another cell size would sort the particles differently)
         cell = 2.0 * hmax / GRID_REACH if state is None else state["grid_cell"]
+        if state is None and np.ptp(self.arrays["h"]) > 0:
+            # variable h (zones): cells on the finest support, each particle its own reach
+            # (grid.py); the 1e-5 keeps a fine particle's reach at R despite rounding
+            cell = 2.0 * float(self.arrays["h"].min()) / GRID_REACH * (1.0 + 1e-5)
         pad = (L + 1) * dx
         lo = (-pad, -pad)
         hi = (scene.tank.width + pad, scene.tank.height + pad)
@@ -69,8 +74,10 @@ class Simulation:
         margin = scene.h
         domain = ((-margin, -margin), (scene.tank.width + margin, scene.tank.height + margin))
         s = get_solver(len(self.arrays["x"]), n_cells, scene.precision, scene.formulation,
-                       np.ptp(self.arrays["h"]) > 0, scene.delta > 0,
-                       scene.integrator == "predictor_corrector", len(scene.bodies))
+                       np.ptp(self.arrays["h"]) > 0,
+                       (2 if scene.delta_hydrostatic else 1) if scene.delta > 0 else 0,
+                       scene.integrator == "predictor_corrector", len(scene.bodies),
+                       kernel=scene.kernel)
         self.solver = s
         bodies = [b.initial_state(scene) for b in scene.bodies]
         self.t0 = float(scene.info.get("t0", 0.0))
@@ -78,8 +85,8 @@ class Simulation:
                dict(gravity=tuple(scene.gravity), gravity_ramp=scene.gravity_ramp,
                     alpha=scene.viscosity, delta=scene.delta, cfl=scene.cfl,
                     background_pressure=scene.background_pressure, t0=self.t0,
-                    delta_hydrostatic=scene.delta_hydrostatic,
-                    body_tolerance=0.5 * dx, repulsion_radius=1.0 / scene.h_factor))
+                    body_tolerance=0.5 * self.info.get("dx_min", dx),
+                    repulsion_radius=1.0 / scene.h_factor))
         self.step_fn = integrator.STEPS[scene.integrator]
         self.steps = 0
         self.time = self.t0
@@ -303,7 +310,11 @@ class Simulation:
             cfg["particles"] = self.info
             path = os.path.join(out, "run.h5")
             if append:  # drop what follows the snapshot (a killed or failed run's tail)
-                writer = RunWriter(path, cfg, mode="a")
+                try:
+                    writer = RunWriter(path, cfg, mode="a")
+                except OSError as e:  # e.g. held open by a run still going on
+                    raise SceneError("out", out, f"a run.h5 that can be opened for writing "
+                                     f"({e})") from None
                 writer.truncate(restart["index"] + 1, restart["time"])
                 writer.set_attr("config", json.dumps(cfg))
                 if "error" in writer.f.attrs:

@@ -2,10 +2,11 @@
 kernels of one time step (the order in which they run is written out in `integrator.py`).
 
 Static choices (they change the code path, so they are compile-time): precision, formulation,
-variable smoothing length, delta-SPH on/off, whether predictor-corrector state is kept, and
-the maximum number of phases and bodies.  Everything a user tweaks between runs (gravity and
-its ramp, viscosity alpha, delta, CFL, background pressure, phase constants, body mass and
-inertia) lives in fields, so changing it costs no recompilation.
+variable smoothing length, delta-SPH on/off (and its hydrostatic correction), whether
+predictor-corrector state is kept, and the maximum number of phases and bodies.  Everything
+a user tweaks between runs (gravity and its ramp, viscosity alpha, delta, CFL, background
+pressure, phase constants, body mass and inertia) lives in fields, so changing it costs no
+recompilation.
 """
 import numpy as np
 import taichi as ti
@@ -27,18 +28,20 @@ HIST_COLS = 13  # t, x, y, angle, vx, vy, omega, ax, ay, alpha, fx, fy, torque
 @ti.data_oriented
 class Solver:
     # indices into the runtime parameter field `prm`
-    GX, GY, GRAMP, ALPHA, DELTA, CFL, PB, DX0, DY0, DX1, DY1, BODY_TOL, REP, DHYD = range(14)
-    N_PRM = 14
+    GX, GY, GRAMP, ALPHA, DELTA, CFL, PB, DX0, DY0, DX1, DY1, BODY_TOL, REP = range(13)
+    N_PRM = 13
 
     def __init__(self, capacity, cell_capacity, precision="f32", formulation="multiphase",
                  variable_h=False, delta_on=False, predictor_corrector=False,
-                 max_phases=4, max_bodies=0):
+                 max_phases=4, max_bodies=0, kernel="cubic_spline"):
         self.capacity = capacity
+        self.wendland = kernel == "wendland_c2"  # smoothing kernel (kernel.py), static
         self.real = ti.f32 if precision == "f32" else ti.f64
         self.precision = precision
         self.multiphase = formulation == "multiphase"
         self.variable_h = bool(variable_h)
         self.delta_on = bool(delta_on)
+        self.delta_hydro = delta_on == 2  # delta-SPH less its hydrostatic part
         self.keep_saved = bool(predictor_corrector)
         self.max_phases = max_phases
         self.max_bodies = max_bodies
@@ -62,6 +65,7 @@ class Solver:
         self.body_id = ti.field(ti.i32, N) # -1 unless a body particle
         self.local = ti.Vector.field(2, real, N)  # body frame offset from the body's CoG
         self.rho_w = ti.field(real, (N, max_phases))
+        self.p_w = ti.field(real, (N, max_phases))  # boundary pressure seen by each phase
         if self.keep_saved:
             self.xn = ti.Vector.field(2, real, N)
             self.vn = ti.Vector.field(2, real, N)
@@ -107,7 +111,8 @@ class Solver:
         self.bnv = ti.field(ti.i32, nb)
         self.brad = ti.field(ti.f64, nb)  # circumradius about the CoG
         self.bhist = ti.field(ti.f64, (HIST, nb, HIST_COLS))
-        self.grid = NeighbourGrid(capacity, cell_capacity)
+        self.grid = NeighbourGrid(capacity, cell_capacity,
+                                  h=self.h if self.variable_h else None)
 
     # ------------------------------------------------------------------ loading
     def load(self, arrays, phases, bodies, grid_lo, grid_hi, cell, domain, params):
@@ -180,14 +185,13 @@ class Solver:
         self._own_pb = [getattr(ph, "background_pressure", None) for ph in phases]
 
     def set_params(self, gravity=(0.0, -9.81), gravity_ramp=0.0, alpha=0.02, delta=0.0,
-                   cfl=0.25, background_pressure=0.0, delta_hydrostatic=False, **_ignored):
+                   cfl=0.25, background_pressure=0.0, **_ignored):
         self.prm[self.GX], self.prm[self.GY] = gravity
         self.prm[self.GRAMP] = gravity_ramp
         self.prm[self.ALPHA] = alpha
         self.prm[self.DELTA] = delta
         self.prm[self.CFL] = cfl
         self.prm[self.PB] = background_pressure
-        self.prm[self.DHYD] = 1.0 if delta_hydrostatic else 0.0
         for k, own in enumerate(self._own_pb):
             self.ph_pb[k] = background_pressure if own is None else own
 
@@ -197,7 +201,7 @@ class Solver:
 
     # ------------------------------------------------------------------ helpers
     @ti.func
-    def gravity(self):
+    def gravity64(self):
         """g(t) = g (1 - cos(pi t / t_ramp)) / 2 for t < t_ramp, then g: a smooth ramp leaves
         a residual acoustic oscillation ~ (pi / omega t_ramp)^2 instead of ~ 2 / (omega t_ramp)
         for a linear one."""
@@ -205,16 +209,12 @@ class Solver:
         tr = self.prm[self.GRAMP]
         if tr > 0.0 and self.t[None] < tr:
             ramp = 0.5 * (1.0 - ti.cos(3.141592653589793 * self.t[None] / tr))
-        return ti.Vector([ti.cast(self.prm[self.GX] * ramp, self.real),
-                          ti.cast(self.prm[self.GY] * ramp, self.real)])
+        return ti.Vector([self.prm[self.GX] * ramp, self.prm[self.GY] * ramp])
 
     @ti.func
-    def gravity64(self):
-        ramp = ti.cast(1.0, ti.f64)
-        tr = self.prm[self.GRAMP]
-        if tr > 0.0 and self.t[None] < tr:
-            ramp = 0.5 * (1.0 - ti.cos(3.141592653589793 * self.t[None] / tr))
-        return ti.Vector([self.prm[self.GX] * ramp, self.prm[self.GY] * ramp])
+    def gravity(self):
+        """gravity64 in the solver's precision."""
+        return ti.cast(self.gravity64(), self.real)
 
     # ------------------------------------------------------------------ neighbour grid
     @ti.kernel
@@ -328,8 +328,9 @@ class Solver:
                 a = g
                 dr = ti.cast(0.0, self.real)
                 cx, cy = self.grid.cell_xy(xi)
-                for dy in ti.static(range(-self.grid.R, self.grid.R + 1)):
-                    begin, end = self.grid.row_range(cx, cy + dy)
+                kr = self.grid.reach(cx, cy, hi)  # R; variable h: the particle's own (grid.py)
+                for dy in range(-kr, kr + 1):
+                    begin, end = self.grid.row_range_k(cx, cy + dy, kr)
                     for j in range(begin, end):
                         da, ddr = formulation.pair(self, j, xi, vi, rhoi, pi, hi, phi, ci,
                                                    alpha, delta, rep, want_acc, want_drho)
@@ -377,8 +378,9 @@ class Solver:
                 xw = self.x[w]
                 f = ti.Vector.zero(ti.f64, 2)
                 cx, cy = self.grid.cell_xy(xw)
-                for dy in ti.static(range(-self.grid.R, self.grid.R + 1)):
-                    begin, end = self.grid.row_range(cx, cy + dy)
+                kr = self.grid.reach(cx, cy, self.h[w])  # R; variable h: its own (grid.py)
+                for dy in range(-kr, kr + 1):
+                    begin, end = self.grid.row_range_k(cx, cy + dy, kr)
                     for j in range(begin, end):
                         phj = self.phase[j]
                         if phj >= 0:
@@ -611,8 +613,9 @@ class Solver:
             xi = self.x[i]
             hi = self.h[i]
             cx, cy = self.grid.cell_xy(xi)
-            for dy in ti.static(range(-self.grid.R, self.grid.R + 1)):
-                begin, end = self.grid.row_range(cx, cy + dy)
+            kr = self.grid.reach(cx, cy, hi)  # R; variable h: the particle's own (grid.py)
+            for dy in range(-kr, kr + 1):
+                begin, end = self.grid.row_range_k(cx, cy + dy, kr)
                 for j in range(begin, end):
                     hij = 0.5 * (hi + self.h[j])
                     inside = (xi - self.x[j]).norm() < 2.0 * hij

@@ -188,6 +188,12 @@ def validate(scene):
                                  f"a {c} extent {r.hi[axis] - r.lo[axis]:.6g} m that is a whole "
                                  f"multiple of its dx = {r.dx:.6g} m")
     _check_grading(scene, root)
+    if getattr(scene, "kernel", "cubic_spline") == "cubic_spline":
+        import warnings
+        warnings.warn("zones with kernel='cubic_spline': where zones meet, a coarse particle "
+                      "sees the fine lattice at h_ij ~ 2 fine spacings, where the cubic spline "
+                      "pairs particles (clumping at the transition); kernel='wendland_c2' "
+                      "does not", stacklevel=3)
 
 
 def _where(region):
@@ -345,4 +351,208 @@ def snap_box(lo, hi, anchor, d, bounds=None):
     if bounds is not None:
         lo2 = [max(lo2[a], bounds[0][a]) for a in (0, 1)]
         hi2 = [min(hi2[a], bounds[1][a]) for a in (0, 1)]
-    return tuple(lo2), tuple(hi2)
+    return tuple(round(v, 12) for v in lo2), tuple(round(v, 12) for v in hi2)
+
+
+# ------------------------------------------------------------------------------ relaxation
+def _kernel_grad(kind):
+    """(1/r) dW/dr as a NumPy function of (r, h) for Scene.kernel."""
+    from . import kernel as K
+    if kind == "wendland_c2":
+        def f(r, h):
+            t = np.clip(1.0 - 0.5 * r / h, 0.0, None)
+            return -(5.0 * K.WENDLAND) / h**4 * t**3
+    else:
+        def f(r, h):
+            q = r / h
+            t = np.clip(2.0 - q, 0.0, None)
+            return K.SIGMA / h**4 * np.where(q < 1.0, -3.0 + 2.25 * q,
+                                             -0.75 * t * t / np.maximum(q, 1e-9))
+    return f
+
+
+def _pairs(x, y, reach):
+    """Index pairs (i into x, j into y) closer than reach[i] (a cell list in NumPy)."""
+    cell = float(reach.max())
+    lo = np.minimum(x.min(0), y.min(0)) - cell
+    cy_ = np.floor((y - lo) / cell).astype(np.int64)
+    ncx = int(cy_[:, 0].max()) + 3
+    key = cy_[:, 1] * ncx + cy_[:, 0]
+    order = np.argsort(key, kind="stable")
+    skey = key[order]
+    cx_ = np.floor((x - lo) / cell).astype(np.int64)
+    I, J = [], []
+    for ox in (-1, 0, 1):
+        for oy in (-1, 0, 1):
+            k = (cx_[:, 1] + oy) * ncx + cx_[:, 0] + ox
+            a = np.searchsorted(skey, k, "left")
+            b = np.searchsorted(skey, k, "right")
+            cnt = b - a
+            if cnt.sum() == 0:
+                continue
+            ii = np.repeat(np.arange(len(x)), cnt)
+            offs = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+            jj = order[np.repeat(a, cnt) + offs]
+            d = np.hypot(*(x[ii] - y[jj]).T)
+            m = d < reach[ii]
+            I.append(ii[m])
+            J.append(jj[m])
+    return np.concatenate(I), np.concatenate(J)
+
+
+def relax(scene, xf, dxf, phf, xb, dxb, iterations=150, step=0.2):
+    """Move the fluid particles next to zone edges so that sum_j V_j grad W_ij = 0 (the
+    zeroth-order consistency that a (P_i + P_j) pressure term needs: on the two lattices as
+    seeded it is up to 0.18 / h at a 2:1 edge, i.e. a spurious 2 P * 0.18 / (rho h) force).
+
+    Gradient flow x_i -= step h_i^2 sum_j V_j grad_i W(r_ij, h_ij), V_j = dx_j^2, over the fluid
+    particles within 2 h of a zone edge whose kernel support is all one phase and complete
+    (not near a free surface or another phase); walls, bodies and everything else fixed.
+    Each move is capped at dx_i / 20.  Returns the new fluid positions (a copy)."""
+    if not scene.zones:
+        return xf
+    hf = scene.h_factor
+    grad = _kernel_grad(getattr(scene, "kernel", "cubic_spline"))
+    xa = np.concatenate([xf, xb])
+    da = np.concatenate([dxf, dxb])
+    ha = hf * da
+    va = da * da
+    pa = np.concatenate([phf, np.full(len(xb), -1)])
+    nf = len(xf)
+    hmax = float(ha.max())
+    # near a zone edge: within 2 h_max of one
+    near = np.zeros(nf, bool)
+    for z in scene.zones:
+        ox = np.maximum(np.maximum(z.lo[0] - xf[:, 0], xf[:, 0] - z.hi[0]), 0.0)
+        oy = np.maximum(np.maximum(z.lo[1] - xf[:, 1], xf[:, 1] - z.hi[1]), 0.0)
+        out = np.hypot(ox, oy)
+        inn = np.minimum.reduce([xf[:, 0] - z.lo[0], z.hi[0] - xf[:, 0],
+                                 xf[:, 1] - z.lo[1], z.hi[1] - xf[:, 1]])
+        near |= np.where(out > 0, out, inn) < 2.0 * hmax
+    if not near.any():
+        return xf
+    # a complete, single-phase support: no free surface or other phase within h_i + h_max,
+    # i.e. that far from every edge of the particle's block that is not a tank wall
+    W, H = scene.tank.width, scene.tank.height
+    eps = 1e-9 * max(W, H)
+    dfree = np.full(nf, np.inf)
+    for b in scene.blocks:
+        inb = ((xf[:, 0] >= b.lo[0]) & (xf[:, 0] < b.hi[0])
+               & (xf[:, 1] >= b.lo[1]) & (xf[:, 1] < b.hi[1]))
+        for axis, v, wall in ((0, b.lo[0], 0.0), (0, b.hi[0], W), (1, b.lo[1], 0.0),
+                              (1, b.hi[1], H)):
+            if abs(v - wall) > eps:
+                dfree[inb] = np.minimum(dfree[inb], np.abs(xf[inb, axis] - v))
+    mov = np.nonzero(near & (dfree >= hf * dxf + hmax))[0]
+    if len(mov) == 0:
+        return xf
+    x = xa.copy()
+    skin = 2.0 * float(da.min())
+    moved_since = np.full(len(mov), np.inf)
+    for it in range(iterations):
+        if moved_since.max() > 0.5 * skin:
+            pi_, pj = _pairs(x[mov], x, ha[mov] + hmax + skin)  # h_j <= h_max
+            gi, gj = mov[pi_], pj
+            keep = (gi != gj) & (np.hypot(*(x[gi] - x[gj]).T) < ha[gi] + ha[gj] + skin)
+            pi_, gi, gj = pi_[keep], gi[keep], gj[keep]
+            hp = 0.5 * (ha[gi] + ha[gj])
+            moved_since[:] = 0.0
+        rv = x[gi] - x[gj]
+        rr = np.hypot(*rv.T)
+        f = (va[gj] * grad(rr, hp))[:, None] * rv
+        G = np.stack([np.bincount(pi_, f[:, 0], minlength=len(mov)),
+                      np.bincount(pi_, f[:, 1], minlength=len(mov))], 1)
+        dxm = -step * ha[mov, None] ** 2 * G
+        cap = 0.05 * da[mov]
+        nrm = np.hypot(*dxm.T)
+        dxm *= np.minimum(1.0, cap / np.maximum(nrm, 1e-300))[:, None]
+        x[mov] += dxm
+        moved_since += np.hypot(*dxm.T)
+    return x[:nf].copy()
+
+
+# ------------------------------------------------------------------------------ layouts
+def wedge_impact_zones(scene, dx_fine, half_width_margin=0.35, below=0.22, above=0.06,
+                       band_below=0.4, band_above=0.3):
+    """Two nested zones for a wedge falling onto water (scene from scenes._wedge_tank):
+
+        "impact" (dx_fine):       the wedge's path and the impact area -- the wedge's breadth
+                                  plus `half_width_margin` on each side, from `below` under
+                                  the free surface to `above` over the wedge's top at start;
+        "surface" (2 dx_fine):    the full tank width from `band_below` under the free
+                                  surface to `band_above` over it (and at least one far-field
+                                  spacing over the impact zone): the free surface, the jets
+                                  and the pressure wave near the body;
+        far field (4 dx_fine):    the rest (bottom, walls, upper air): scene.dx.
+
+    Edges are snapped outward to the lattice lines of the region around them.  The tank
+    width and height must be whole multiples of 4 dx_fine and the water depth of 2 dx_fine
+    (scenes.oger2005 snaps them).  Sets scene.dx = 4 dx_fine and scene.zones; returns
+    scene."""
+    d1, d2, d4 = dx_fine, 2.0 * dx_fine, 4.0 * dx_fine
+    W, H = scene.tank.width, scene.tank.height
+    level = scene.info["water_level"]
+    body = scene.bodies[0]
+    w = body.world_vertices()
+    top = float(w[:, 1].max())
+    xmid = 0.5 * float(w[:, 0].min() + w[:, 0].max())
+    half = 0.5 * float(w[:, 0].max() - w[:, 0].min()) + half_width_margin
+    tank = ((0.0, 0.0), (W, H))
+    f_lo = (xmid - half, level - below)
+    f_hi = (xmid + half, top + above)
+    b_lo, b_hi = snap_box((0.0, level - band_below), (W, max(level + band_above, f_hi[1])),
+                          (0.0, 0.0), d4, tank)
+    f_lo, f_hi = snap_box(f_lo, f_hi, b_lo, d2, (b_lo, b_hi))
+    if b_hi[1] < H - 1e-9 and b_hi[1] - f_hi[1] < d4 - 1e-9:  # impact zone off the far field
+        b_hi = (b_hi[0], min(H, b_hi[1] + d4))
+    scene.dx = d4
+    scene.zones = [Zone("surface", b_lo, b_hi, d2), Zone("impact", f_lo, f_hi, d1)]
+    return scene
+
+
+# ------------------------------------------------------------------------------ diagnostics
+import taichi as ti  # noqa: E402
+
+
+@ti.kernel
+def _count_neighbours(s: ti.template(), n: ti.i32, cand: ti.types.ndarray(),
+                      pairs: ti.types.ndarray()):
+    """Per particle: candidates scanned and pairs within the support 2 h_ij, through the
+    grid as the physics kernels scan it."""
+    for i in range(n):
+        xi = s.x[i]
+        hi = s.h[i]
+        cx, cy = s.grid.cell_xy(xi)
+        kr = s.grid.reach(cx, cy, hi)
+        c = 0
+        p = 0
+        for dy in range(-kr, kr + 1):
+            begin, end = s.grid.row_range_k(cx, cy + dy, kr)
+            for j in range(begin, end):
+                c += 1
+                if j != i and (xi - s.x[j]).norm() < hi + s.h[j]:
+                    p += 1
+        cand[s.pid[i]] = c
+        pairs[s.pid[i]] = p
+
+
+def neighbour_stats(sim):
+    """(candidates, neighbours, candidates of a grid with cells on the largest support) per
+    particle in creation order, for the particles as they are now (sim: a Simulation).  The
+    last is what the uniform-h grid (cell = 2 h_max / R, (2R+1)^2 cells) would scan."""
+    s = sim.solver
+    cand = np.zeros(s.n, np.int32)
+    pairs = np.zeros(s.n, np.int32)
+    _count_neighbours(s, s.n, cand, pairs)
+    x = s.x.to_numpy()[:s.n].astype(np.float64)[np.argsort(s.pid.to_numpy()[:s.n])]
+    R = s.grid.R
+    cell = 2.0 * float(s.h.to_numpy()[:s.n].max()) / R
+    c = np.floor((x - x.min(0)) / cell).astype(np.int64)
+    nx, ny = c[:, 0].max() + 1, c[:, 1].max() + 1
+    cnt = np.zeros((ny + 2 * R, nx + 2 * R), np.int64)
+    np.add.at(cnt, (c[:, 1] + R, c[:, 0] + R), 1)
+    box = np.zeros_like(cnt)
+    for oy in range(-R, R + 1):
+        for ox in range(-R, R + 1):
+            box += np.roll(np.roll(cnt, oy, 0), ox, 1)
+    return cand, pairs, box[c[:, 1] + R, c[:, 0] + R]

@@ -15,6 +15,7 @@ and the phase bounds, during it:
     air at c0 = 150 m/s, and is reported, not asserted);
   - peak speed over the run < 1 % of the water sound speed (0.8 m/s).
 """
+import contextlib
 import math
 
 import numpy as np
@@ -22,6 +23,7 @@ import pytest
 
 import taichi_sph
 from taichi_sph import SceneError, SimulationError, scenes
+from taichi_sph import simulation as simulation_module
 from taichi_sph.checks import PhaseBound, all_of
 
 G = 9.81
@@ -98,7 +100,8 @@ def run_still(ratio=775, formulation="multiphase"):
                        PhaseBound(sc, "air", y_min=Hi - 2 * h, every=50,
                                   label="2h below the interface"))
         err, metrics = None, None
-        with pytest.warns(UserWarning) if (formulation == "standard" and ratio > 10) else _null():
+        warns = formulation == "standard" and ratio > 10  # validate() warns about it
+        with pytest.warns(UserWarning) if warns else contextlib.nullcontext():
             sim = taichi_sph.Simulation(sc)
         try:
             sim.advance_to(sc.t_end, on_step=watch)
@@ -110,14 +113,6 @@ def run_still(ratio=775, formulation="multiphase"):
             peak.peak = max(peak.peak, metrics["speed_end"])
         _RUNS[key] = (metrics, peak.peak, err, sim.wall_seconds, sim.time, sc)
     return _RUNS[key]
-
-
-class _null:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *a):
-        return False
 
 
 def holds(metrics, peak, sc):
@@ -171,7 +166,7 @@ def test_density_ratio_sweep(ratio):
 
 
 # ----------------------------------------------------------------------------- dam break
-DAM_DX = 0.05
+DAM_DX = 0.06
 FRONT_T = (0.5, 0.75, 1.0, 1.25, 1.5)
 
 
@@ -193,9 +188,10 @@ def _run_dam(air):
 
 
 def test_air_water_dam_break():
-    """Runs to T = t sqrt(g/H) = 5 without NaN or escape (a SimulationError would fail the
-    test); early surge front (T <= 1.5) within 10 % of the run without air: the front
-    position x / a, and its advance x - a from T = 1 on."""
+    """Coarse (dx = 0.06: 10 rows of water).  Runs to T = t sqrt(g/H) = 5 without NaN or
+    escape (a SimulationError would fail the test); early surge front (T <= 1.5, the furthest
+    water particle) within 10 % of the same geometry without air: the front position x / a,
+    and its advance x - a from T = 1 on."""
     sim, sc, fb = _run_dam(True)
     sim.advance_to(sc.t_end)
     P = sim.particles()
@@ -221,49 +217,56 @@ def test_air_water_dam_break():
 
 
 # ----------------------------------------------------------------------------- bad input
-def test_bad_phase_constants():
+@pytest.fixture
+def no_kernels(monkeypatch):
+    """Fail the test if a Simulation gets as far as a solver (and so as any kernel)."""
+    def refuse(*args, **kwargs):
+        raise AssertionError("a solver was requested: bad input was not caught first")
+    monkeypatch.setattr(simulation_module, "get_solver", refuse)
+    monkeypatch.setattr(simulation_module.integrator, "initialise", refuse)
+
+
+def _raises(make, parameter):
+    """make() (a builder call, or Simulation of a scene) raises SceneError naming parameter."""
+    with pytest.raises(SceneError) as e:
+        make()
+    assert e.value.parameter == parameter, (e.value.parameter, str(e.value))
+    assert parameter in str(e.value)
+
+
+def test_bad_phase_constants(no_kernels):
     for attr, value in (("gamma", 0.0), ("gamma", -1.4), ("c0", 0.0), ("c0", -150.0)):
         for phase in ("water", "air"):
             sc = scenes.air_water_tank(dx=0.05)
             setattr(sc.phase(phase), attr, value)
-            with pytest.raises(SceneError, match=rf"{phase}\.{attr}"):
-                taichi_sph.Simulation(sc)
-    with pytest.raises(SceneError, match="air.gamma"):
-        scenes.build("air_water_tank", **{"air.gamma": 0.0}).validate()
-    with pytest.raises(SceneError, match="air_sound_speed"):
-        scenes.air_water_tank(air_sound_speed=0.0)
-    with pytest.raises(SceneError, match="water_sound_speed"):
-        scenes.air_water_dam_break(water_sound_speed=-80.0)
+            _raises(lambda: taichi_sph.Simulation(sc), f"{phase}.{attr}")
+    _raises(lambda: taichi_sph.Simulation(scenes.build("air_water_tank", **{"air.gamma": 0.0})),
+            "air.gamma")
+    _raises(lambda: scenes.air_water_tank(air_sound_speed=0.0), "air_sound_speed")
+    _raises(lambda: scenes.air_water_dam_break(water_sound_speed=-80.0), "water_sound_speed")
 
 
-def test_interface_above_tank_top():
-    with pytest.raises(SceneError, match="water_depth"):
-        scenes.air_water_tank(water_depth=1.2, tank_height=1.0)
-    with pytest.raises(SceneError, match="water_depth"):
-        scenes.air_water_tank(water_depth=1.0, tank_height=1.0)
-    with pytest.raises(SceneError, match="column_height"):
-        scenes.air_water_dam_break(column_height=2.0)
+def test_interface_above_tank_top(no_kernels):
+    _raises(lambda: scenes.air_water_tank(water_depth=1.2, tank_height=1.0), "water_depth")
+    _raises(lambda: scenes.air_water_tank(water_depth=1.0, tank_height=1.0), "water_depth")
+    _raises(lambda: scenes.air_water_dam_break(column_height=2.0), "column_height")
     sc = scenes.air_water_tank(dx=0.05)  # a block outside the tank, built by hand
     sc.blocks[0].hi = (sc.tank.width, sc.tank.height + 0.2)
     sc.blocks[1].lo = (0.0, sc.tank.height + 0.2)
     sc.blocks[1].hi = (sc.tank.width, sc.tank.height + 0.4)
-    with pytest.raises(SceneError, match=r"blocks\[0\]"):
-        taichi_sph.Simulation(sc)
+    _raises(lambda: taichi_sph.Simulation(sc), "blocks[0]")
 
 
-def test_touching_phases_need_one_background_pressure():
+def test_touching_phases_need_one_background_pressure(no_kernels):
     sc = scenes.air_water_tank(dx=0.05)
     sc.phase("air").background_pressure = 1000.0
-    with pytest.raises(SceneError, match="air.background_pressure"):
-        taichi_sph.Simulation(sc)
+    _raises(lambda: taichi_sph.Simulation(sc), "air.background_pressure")
     sc.phase("air").background_pressure = sc.background_pressure  # the same value: fine
     sc.validate()
     sc = scenes.air_water_tank(dx=0.05)
     sc.phase("water").background_pressure = float("nan")
-    with pytest.raises(SceneError, match="water.background_pressure"):
-        sc.validate()
-    with pytest.raises(SceneError, match="background_pressure"):
-        scenes.air_water_tank(background_pressure=-1.0)
+    _raises(lambda: taichi_sph.Simulation(sc), "water.background_pressure")
+    _raises(lambda: scenes.air_water_tank(background_pressure=-1.0), "background_pressure")
 
 
 def test_separate_phases_keep_their_own_background_pressure():

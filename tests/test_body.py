@@ -181,16 +181,37 @@ def test_covered_fluid_removed_and_counted():
 def _oger_run(air, dx=0.02, t_end=0.364):
     scene = scenes.oger2005(dx=dx, air=air, gap=0.04, t_end=t_end)
     sim = ts.Simulation(scene)
-    snap = {}
+    snaps = {}
 
     def grab(s):
-        # air pressure field 3 ms before keel contact (the keel ~ 10 mm above the water)
-        if not snap and s.time >= scene.info["contact_time"] - 3e-3:
-            snap.update(s.particles())
-            snap["body"] = (np.array(s.solver.bpos[0]), s.solver.bang[0])
+        # the air pressure field 3 ms and 1 ms before keel contact
+        for before in (3e-3, 1e-3):
+            if before not in snaps and s.time >= scene.info["contact_time"] - before:
+                snaps[before] = dict(s.particles(), body=(np.array(s.solver.bpos[0]),
+                                                          s.solver.bang[0]))
 
     sim.advance_to(scene.t_end, on_step=grab)
-    return scene, sim, snap
+    return scene, sim, snaps
+
+
+def _keel_air_pressure(scene, snap):
+    """Mean pressure of the air under the hull within 0.1 m of the keel, and the free-stream
+    mean and standard deviation (air at the same height, > 0.8 m from the keel)."""
+    body = scene.bodies[0]
+    wv = body.world_vertices(*snap["body"])
+    k = int(np.argmin(wv[:, 1]))
+    chain = wv[[k - 1, k, (k + 1) % len(wv)]]           # chine, keel, chine
+    chain = chain[np.argsort(chain[:, 0])]
+    x, p, ph = snap["position"], snap["pressure"], snap["phase"]
+    level = scene.info["water_level"]
+    hull = np.interp(x[:, 0], chain[:, 0], chain[:, 1], left=-np.inf, right=-np.inf)
+    air = ph == 1
+    keel = wv[k]
+    under = air & (x[:, 1] > level) & (x[:, 1] < hull) & (np.abs(x[:, 0] - keel[0]) < 0.1)
+    free = air & (x[:, 1] < keel[1] + 2 * scene.dx) & (x[:, 1] > level) \
+        & (np.abs(x[:, 0] - keel[0]) > 0.8)
+    assert under.sum() >= 3 and free.sum() >= 10, (under.sum(), free.sum())
+    return p[under].mean(), p[free].mean(), p[free].std()
 
 
 def _half_peak_time(sim):
@@ -214,25 +235,13 @@ def test_oger2005_air_cushion_delays_and_softens_the_impact():
     al = h["angular_acceleration"]
     first = int(np.argmax(np.abs(al) > 0.05 * np.abs(al).max()))
     assert al[first] > 0 and h["angle"][first] < 0
-    # overpressure under the keel before contact: air between the water and the hull's
-    # bottom (keel to chines), against air at the same height far from the body
-    body = scene_a.bodies[0]
-    pos, ang = snap["body"]
-    wv = body.world_vertices(pos, ang)
-    k = int(np.argmin(wv[:, 1]))
-    chain = wv[[k - 1, k, (k + 1) % len(wv)]]           # chine, keel, chine
-    chain = chain[np.argsort(chain[:, 0])]
-    x, p, ph = snap["position"], snap["pressure"], snap["phase"]
-    level = scene_a.info["water_level"]
-    hull = np.interp(x[:, 0], chain[:, 0], chain[:, 1], left=-np.inf, right=-np.inf)
-    air = ph == 1
-    under = air & (x[:, 1] > level) & (x[:, 1] < hull)
-    keel = wv[k]
-    free = air & (x[:, 1] < keel[1] + 2 * scene_a.dx) & (x[:, 1] > level) \
-        & (np.abs(x[:, 0] - keel[0]) > 0.8)
-    assert under.sum() >= 5 and free.sum() >= 10, (under.sum(), free.sum())
-    over = p[under].mean() - p[free].mean()
-    print(f"air under the hull 3 ms before contact: {over:.0f} Pa above free stream "
-          f"({under.sum()} particles; free-stream std {p[free].std():.0f} Pa)")
-    assert over > 3 * p[free].std()
-    assert over > 0.5 * 1.29 * 3.46**2  # above the stagnation pressure of the fall
+    # the cushion: under the keel the air pressure rises above the free stream as the gap
+    # closes (3 ms before contact the start transient -- air at rest around a body already
+    # falling at 3.3 m/s -- has decayed; 1 ms before, the cushion builds)
+    p3, _, _ = _keel_air_pressure(scene_a, snap[3e-3])
+    p1, free, std = _keel_air_pressure(scene_a, snap[1e-3])
+    print(f"air under the keel: {p3:.0f} Pa 3 ms and {p1:.0f} Pa 1 ms before contact; "
+          f"free stream {free:.0f} +- {std:.0f} Pa")
+    assert p1 > free + 3 * std
+    assert p1 > p3
+    assert p1 - free > 0.5 * 1.29 * 3.46**2  # above the stagnation pressure of the fall

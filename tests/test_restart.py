@@ -9,6 +9,7 @@ comparison therefore runs in a subprocess started with taichi_sph.init('cpu', th
 (this file run as a script); the other tests share the session's Taichi.
 """
 import json
+import math
 import os
 import subprocess
 import sys
@@ -34,8 +35,20 @@ def _cases():
         sc = scenes.zhao1996(dx=0.03, motion="free")
         sc.integrator = "predictor_corrector"
         return sc
-    return [("oger2005_air_symplectic", oger, 0.005, 0.02, 2),
-            ("zhao1996_free_predictor_corrector", zhao, 0.004, 0.024, 2)]
+    def zoned():  # variable smoothing length: a refinement zone around the impact
+        from taichi_sph.zones import Zone
+        hc = 0.25 * math.tan(math.radians(30.0))
+        sc = scenes.wedge_drop(breadth=0.5, deadrise_deg=30.0, side_height=0.29 - hc,
+                               mass=241.0, inertia=5.0, cog_height=0.15, entry_velocity=6.15,
+                               gap=0.05, water_depth=1.0, tank_half_width=1.2, air_height=0.5,
+                               dx=0.05)
+        sc.zones = [Zone("impact", (0.7, 0.7), (1.7, 1.4), 0.025)]
+        return sc
+    # the air case stops at keel contact: air loads on the body, and no dependence on how
+    # well a 0.04 m resolution copes with the impact itself
+    return [("oger2005_air_symplectic", oger, 0.003, 0.012, 1),
+            ("zhao1996_free_predictor_corrector", zhao, 0.004, 0.024, 2),
+            ("wedge_drop_zones_symplectic", zoned, 0.004, 0.024, 2)]
 
 
 def _schedule(t0, interval, k):

@@ -1,0 +1,187 @@
+"""taichi-sph against PySPH, side by side: the 2D dam break at matched particle counts.
+
+    python benchmarks/pysph_compare.py [--dx 0.02 0.01] [--steps 200] [--repeats 3]
+                                       [--threads 1] [--pysph-venv /tmp/pysph-venv]
+
+Not part of the test suite.  Installs PySPH into its own virtual environment the first time
+(`python3 -m venv /tmp/pysph-venv && /tmp/pysph-venv/bin/pip install pysph`, a build from
+source of ~2 min; reused when present), then, for each dx, runs alternately (PySPH, ours,
+PySPH, ours, ...; each run a fresh process) and prints particle-steps per second of both and
+their ratio.
+
+The two runs:
+  PySPH 1.0b2  pysph.examples.dam_break_2d, scheme wcsph (Tait EOS, Monaghan viscosity
+               alpha = 0.1, WendlandQuintic kernel, h = 1.3 dx, PECIntegrator: one force
+               evaluation per step, adaptive dt), column 1 x 2 in a 4 x 4 tank, 4 layers of
+               boundary particles.  The example's --dx changes the spacing but keeps the
+               module-level h and mass of dx = 0.03 for the particles; here a subclass sets
+               h = hdx dx and m = rho0 dx^2 for the run's dx (the scheme's h0 already follows).
+  taichi-sph   scenes.dam_break (the same column and tank), integrator predictor_corrector
+               (PEC, one fused neighbour pass per step), cubic spline h = 1.33 dx, f32,
+               delta-SPH 0.1, ceil(2 h / dx) = 3 wall layers.
+Both: OpenMP / Taichi CPU threads = --threads; the first `--warm` steps (compilation,
+start-up) are not timed; wall time of the next --steps steps.  Reported: total particles
+(fluid + boundary), fluid particles, particle-steps/s counted both ways; the ratio uses
+fluid particle-steps/s (the boundary treatments differ: 4 layers against 3).
+"""
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import textwrap
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+PYSPH_DRIVER = textwrap.dedent(r'''
+    import json, os, sys, time
+    dx, steps, warm, out = float(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
+    from pysph.base.config import get_config
+    get_config().use_openmp = os.environ.get("OMP_NUM_THREADS", "1") != "0"
+    import pysph.examples.dam_break_2d as db
+
+    class Matched(db.DamBreak2D):
+        """The example with h and the particle mass following --dx (the example keeps the
+        module-level values of dx = 0.03 for its particles)."""
+        def create_particles(self):
+            db.h = self.hdx * self.dx
+            db.m = self.dx ** 2 * db.ro
+            return super().create_particles()
+
+    app = Matched(fname="db", output_dir=out)
+    app.setup(["--dx", str(dx), "--tf", "100", "--max-steps", str(warm + steps),
+               "--disable-output", "--quiet", "--pfreq", "1000000000"])
+    mark = {}
+
+    def pre(solver):
+        if solver.count == warm:
+            mark["t0"] = time.perf_counter()
+
+    def post(solver):
+        if solver.count + 1 == warm + steps:
+            mark["t1"] = time.perf_counter()
+    app.solver.add_pre_step_callback(pre)
+    app.solver.add_post_step_callback(post)
+    app.solve()
+    fluid = app.particles[0].get_number_of_particles()
+    total = sum(pa.get_number_of_particles() for pa in app.particles)
+    print("RESULT " + json.dumps({"code": "pysph", "dx": dx, "particles": total,
+                                  "fluid": fluid, "steps": steps,
+                                  "seconds": mark["t1"] - mark["t0"],
+                                  "h": db.h, "mass": db.m}))
+''')
+
+OURS_DRIVER = textwrap.dedent(r'''
+    import json, sys, time
+    dx, steps, warm, threads = float(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
+    import taichi_sph as ts
+    ts.init("cpu", threads=threads)
+    sc = ts.dam_break(dx=dx)
+    sc.integrator = "predictor_corrector"
+    sc.t_end = 1e9
+    sim = ts.Simulation(sc)
+    for _ in range(warm):
+        sim.step()
+    sim.solver.dt.to_numpy()
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        sim.step()
+    t1 = time.perf_counter()
+    print("RESULT " + json.dumps({"code": "taichi-sph", "dx": dx, "particles": sim.solver.n,
+                                  "fluid": sim.info["n_fluid"], "steps": steps,
+                                  "seconds": t1 - t0}))
+''')
+
+
+def ensure_pysph(venv):
+    py = os.path.join(venv, "bin", "python")
+    ok = os.path.exists(py) and subprocess.run(
+        [py, "-c", "import pysph.examples.dam_break_2d"], capture_output=True).returncode == 0
+    if ok:
+        return py
+    print(f"installing PySPH into {venv} (a build from source, a few minutes) ...", flush=True)
+    subprocess.run(["python3", "-m", "venv", venv], check=True)
+    subprocess.run([os.path.join(venv, "bin", "pip"), "install", "-q", "pysph"], check=True)
+    return py
+
+
+def _run(cmd, env):
+    p = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    for line in p.stdout.splitlines():
+        if line.startswith("RESULT "):
+            return json.loads(line[7:])
+    raise RuntimeError(f"{cmd[0]} failed (exit {p.returncode}):\n{p.stdout[-2000:]}\n"
+                       f"{p.stderr[-3000:]}")
+
+
+def run_pair(pysph_py, dx, steps, warm, threads, workdir):
+    env = dict(os.environ, OMP_NUM_THREADS=str(threads))
+    with tempfile.NamedTemporaryFile("w", suffix=".py", delete=False, dir=workdir) as f:
+        f.write(PYSPH_DRIVER)
+        pysph_script = f.name
+    a = _run([pysph_py, pysph_script, str(dx), str(steps), str(warm),
+              os.path.join(workdir, f"pysph_{dx}")], env)
+    b = _run([sys.executable, "-c", OURS_DRIVER, str(dx), str(steps), str(warm),
+              str(threads)], env)
+    return a, b
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dx", type=float, nargs="+", default=[0.02, 0.01])
+    ap.add_argument("--steps", type=int, default=200)
+    ap.add_argument("--warm", type=int, default=10)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--pysph-venv", default="/tmp/pysph-venv")
+    ap.add_argument("--json", metavar="FILE", help="also write the results as JSON")
+    a = ap.parse_args(argv)
+    pysph_py = ensure_pysph(a.pysph_venv)
+    load = os.getloadavg() if hasattr(os, "getloadavg") else ("?",)
+    print(f"# taichi-sph vs PySPH, 2D dam break; {platform.machine()} "
+          f"{platform.processor() or ''}, {os.cpu_count()} CPUs, load average "
+          f"{load[0]:.2f}, threads {a.threads}, {a.steps} timed steps after {a.warm}, "
+          f"{a.repeats} alternating repeats")
+    results = []
+    with tempfile.TemporaryDirectory() as work:
+        # compile both once (PySPH's Cython, Taichi's kernels) before anything is timed
+        run_pair(pysph_py, max(a.dx), 2, 1, a.threads, work)
+        for dx in a.dx:
+            runs = {"pysph": [], "taichi-sph": []}
+            for _ in range(a.repeats):
+                p, o = run_pair(pysph_py, dx, a.steps, a.warm, a.threads, work)
+                runs["pysph"].append(p)
+                runs["taichi-sph"].append(o)
+            row = {"dx": dx}
+            for code, rs in runs.items():
+                row[code] = {
+                    "particles": rs[0]["particles"], "fluid": rs[0]["fluid"],
+                    "psps": statistics.median(r["particles"] * r["steps"] / r["seconds"]
+                                              for r in rs),
+                    "fluid_psps": statistics.median(r["fluid"] * r["steps"] / r["seconds"]
+                                                    for r in rs),
+                    "seconds": [round(r["seconds"], 3) for r in rs]}
+            row["ratio_fluid"] = row["taichi-sph"]["fluid_psps"] / row["pysph"]["fluid_psps"]
+            row["ratio_total"] = row["taichi-sph"]["psps"] / row["pysph"]["psps"]
+            results.append(row)
+    print(f"{'dx':>6} {'code':>10} {'particles':>9} {'fluid':>7} {'M p-steps/s':>11} "
+          f"{'M fluid p-steps/s':>17} {'seconds per run':>24}")
+    for r in results:
+        for code in ("pysph", "taichi-sph"):
+            c = r[code]
+            print(f"{r['dx']:>6} {code:>10} {c['particles']:>9} {c['fluid']:>7} "
+                  f"{c['psps'] / 1e6:>11.3f} {c['fluid_psps'] / 1e6:>17.3f} "
+                  f"{str(c['seconds']):>24}")
+        print(f"{'':>6} {'ratio':>10} taichi-sph / PySPH: {r['ratio_fluid']:.2f} (fluid "
+              f"particle-steps/s), {r['ratio_total']:.2f} (all particles)")
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(results, f, indent=1)
+    return results
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,311 @@
+"""Air cushion under a falling wedge: the paper's case (scene oger2005), with and without air.
+
+    python demos/wedge_air_cushion.py [--dx 0.02] [--t-end 0.40] [--out out/wedge_air_cushion]
+                                      [--arch cpu] [--no-frames]
+
+The heeled wedge of Oger, Ferrant & Alessandrini falls 0.61 m onto still water (it starts
+`gap` = 4 cm above the water with the free-fall speed, the clock counting from the release),
+once through air (biphasic, the paper's run) and once without air (monophasic).  Written to
+--out:
+
+    air/run.h5, no_air/run.h5     the two runs (and run.xdmf for ParaView)
+    frames/frame_00000.png ...    the air run every 1 ms, zoomed on the keel: pressure in the
+    frames/movie.gif              air squeezed under the hull and in the water (colour range
+                                  fixed for all frames), free surface / interface in black,
+                                  the body outlined (the paper's Fig. 3)
+    accelerations.png             vertical acceleration (fluid force / mass) and angular
+                                  acceleration against time, both runs, keel contact marked,
+                                  von Karman / Wagner momentum theory for the symmetric
+                                  section (the paper's Fig. 2)
+    summary.txt                   the summary printed at the end
+
+The default (dx = 0.02 m, to t = 0.40 s) takes one to two minutes on 2 CPU cores
+(16.5k particles and 1770 steps with air, 9.8k and 790 without; air's sound speed sets the
+step).  Plotting needs matplotlib: pip install -e '.[plot]'.  Exit code 0; 2 for bad input; 3 if a run went
+unstable (what it produced up to then is still plotted and summarised).
+"""
+import argparse
+import json
+import math
+import os
+import sys
+import time
+
+import numpy as np
+
+import taichi_sph as ts
+from taichi_sph import scenes, theory
+
+GAP = 0.04            # start height of the keel above the water [m] (scene default)
+FRAME_INTERVAL = 1e-3  # [s] of simulated time between frames
+FRAME_SIZE = (1280, 540)
+SMOOTH = 1e-3          # [s] width of the moving average of the accelerations
+RUNS = (("air", True), ("no_air", False))
+
+
+def parse(argv):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dx", type=float, default=0.02, help="particle spacing [m] (default 0.02)")
+    ap.add_argument("--t-end", type=float, default=0.40,
+                    help="end of the runs [s] from the release (keel contact at 0.3527 s; "
+                         "default 0.40)")
+    ap.add_argument("--out", default=os.path.join("out", "wedge_air_cushion"),
+                    help="output folder (default out/wedge_air_cushion)")
+    ap.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "vulkan"])
+    ap.add_argument("--no-frames", action="store_true", help="skip the PNG frames and the GIF")
+    return ap.parse_args(argv)
+
+
+def need_matplotlib():
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        return plt
+    except ImportError:
+        raise SystemExit("wedge_air_cushion: the acceleration plot needs matplotlib, the "
+                         "optional extra 'plot': pip install -e '.[plot]' (or pip install "
+                         "matplotlib)") from None
+
+
+def smooth(t, y, width):
+    """Centred moving average over `width` seconds (the step is nearly uniform)."""
+    if len(t) < 3:
+        return y.copy()
+    k = max(1, int(round(width / np.median(np.diff(t)))))
+    if k <= 1:
+        return y.copy()
+    ker = np.ones(k) / k
+    pad = np.concatenate([np.full(k // 2, y[0]), y, np.full(k - 1 - k // 2, y[-1])])
+    return np.convolve(pad, ker, mode="valid")
+
+
+def keel_crossing(series, body, level):
+    """Time at which the body's lowest point first reaches the water level (interpolated);
+    None if it never does."""
+    v = body.vertices()
+    ang, pos = series["angle"], series["position"]
+    c, s = np.cos(ang)[:, None], np.sin(ang)[:, None]
+    y = pos[:, 1:2] + s * v[None, :, 0] + c * v[None, :, 1]
+    low = y.min(axis=1)
+    below = np.nonzero(low <= level)[0]
+    if len(below) == 0:
+        return None
+    i = below[0]
+    if i == 0:
+        return float(series["time"][0])
+    t0, t1, y0, y1 = series["time"][i - 1], series["time"][i], low[i - 1], low[i]
+    return float(t0 + (level - y0) / (y1 - y0) * (t1 - t0))
+
+
+def analyse(sim, scene):
+    """Accelerations of the wedge and the numbers of the summary."""
+    body = scene.bodies[0]
+    ser = sim.bodies()[body.name]
+    t = ser["time"]
+    acc = ser["force"][:, 1] / body.mass            # fluid force / mass: upward deceleration
+    alpha = ser["angular_acceleration"]
+    acc_s = smooth(t, acc, SMOOTH)
+    alpha_s = smooth(t, alpha, SMOOTH)
+    out = {"time": t, "acc": acc, "alpha": alpha, "acc_s": acc_s, "alpha_s": alpha_s,
+           "contact": keel_crossing(ser, body, scene.info["water_level"])}
+    if len(t):
+        k = int(np.argmax(acc_s))
+        out["peak"], out["peak_time"] = float(acc_s[k]), float(t[k])
+        out["peak_raw"] = float(acc.max())
+        half = np.nonzero(acc_s >= 0.5 * acc_s[k])[0]
+        out["half_time"] = float(t[half[0]]) if len(half) else None
+        pre = t < scene.info["contact_time"]
+        out["pre_contact_max"] = float(acc_s[pre].max()) if pre.any() else None
+        out["alpha_peak"] = float(alpha_s[np.argmax(np.abs(alpha_s))])
+    return out
+
+
+def theory_curves(info, mass):
+    """Momentum theory for the symmetric section (PHYSICS.md section 9): deceleration against
+    time for von Karman and Wagner, and their peaks."""
+    v0, beta, tc = info["entry_velocity"], info["deadrise_deg"], info["contact_time"]
+    res = {}
+    for name in ("von_karman", "wagner"):
+        ystar = theory.peak_time(v0, mass, beta, theory=name) * v0 * 15.0 / 16.0  # y*
+        y = np.linspace(0.0, 4.0 * ystar, 400)
+        res[name] = {"t": tc + theory.drop_time(y, v0, mass, beta, theory=name),
+                     "a": theory.drop_deceleration(y, v0, mass, beta, theory=name),
+                     "peak": theory.peak_deceleration(v0, mass, beta, theory=name),
+                     "peak_time": tc + theory.peak_time(v0, mass, beta, theory=name)}
+    return res
+
+
+def plot(path, results, th, info, t_end, plt):
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(12, 7.5), sharex=True)
+    tc = info["contact_time"]
+    t_lo = max(tc - 0.008, min((r["an"]["time"][0] for r in results.values()
+                                if len(r["an"]["time"])), default=tc - 0.008))
+    # theory band: between von Karman and Wagner on a common time grid
+    vk, wa = th["von_karman"], th["wagner"]
+    tg = np.linspace(tc, min(t_end, max(vk["t"][-1], wa["t"][-1])), 400)
+    a_vk = np.interp(tg, vk["t"], vk["a"], right=np.nan)
+    a_wa = np.interp(tg, wa["t"], wa["a"], right=np.nan)
+    ok = np.isfinite(a_vk) & np.isfinite(a_wa)
+    ax1.fill_between(tg[ok], np.minimum(a_vk, a_wa)[ok], np.maximum(a_vk, a_wa)[ok],
+                     color="0.85", label="momentum theory band (von Kármán – Wagner)")
+    ax1.plot(vk["t"], vk["a"], color="0.55", lw=1, ls="--")
+    ax1.plot(wa["t"], wa["a"], color="0.35", lw=1, ls="-.")
+    for name, mk, lab in (("von_karman", "v", "von Kármán"), ("wagner", "^", "Wagner")):
+        ax1.plot(th[name]["peak_time"], th[name]["peak"], mk, color="0.2", ms=8,
+                 label=f"{lab} peak {th[name]['peak']:.1f} m/s² at {th[name]['peak_time']:.4f} s")
+    colours = {"air": "tab:blue", "no_air": "tab:red"}
+    names = {"air": "SPH, air + water", "no_air": "SPH, water only"}
+    for key, r in results.items():
+        an = r["an"]
+        if not len(an["time"]):
+            continue
+        c = colours[key]
+        ax1.plot(an["time"], an["acc"], color=c, lw=0.5, alpha=0.35)
+        ax1.plot(an["time"], an["acc_s"], color=c, lw=1.8,
+                 label=f"{names[key]} (thin: raw, thick: {SMOOTH * 1e3:.0f} ms average)")
+        ax2.plot(an["time"], an["alpha"], color=c, lw=0.5, alpha=0.35)
+        ax2.plot(an["time"], an["alpha_s"], color=c, lw=1.8, label=names[key])
+        if an.get("half_time") is not None:
+            ax1.plot(an["half_time"], 0.5 * an["peak"], "o", color=c, mfc="white", ms=6)
+        if r.get("error"):
+            for ax, y in ((ax1, an["acc_s"]), (ax2, an["alpha_s"])):
+                ax.plot(an["time"][-1], y[-1], "x", color=c, ms=9, mew=2)
+    ax1.plot([], [], "o", color="0.3", mfc="white", label="half of the run's peak (the delay "
+             "is measured between these)")
+    if any(r.get("error") for r in results.values()):
+        ax1.plot([], [], "x", color="0.3", mew=2, label="run stopped (unstable)")
+    for ax in (ax1, ax2):
+        ax.axvline(tc, color="k", lw=1, ls=":")
+        ax.axhline(0.0, color="k", lw=0.5)
+        ax.grid(alpha=0.3)
+    ax1.text(tc, 0.98, f" keel contact {tc:.4f} s", transform=ax1.get_xaxis_transform(),
+             va="top", fontsize=9)
+    ax1.set_ylabel("vertical acceleration  F$_y$ / M  [m/s²]")
+    ax2.set_ylabel("angular acceleration  [rad/s²]")
+    ax2.set_xlabel("time from release  t  [s]")
+    ax1.set_xlim(t_lo, t_end)
+    ax1.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    ax2.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    ax1.set_title(f"oger2005 wedge drop (0.61 m, 5° heel), dx = {info['dx']:g} m: "
+                  "accelerations with and without air", fontsize=10)
+    fig.tight_layout()
+    tmp = path + ".tmp.png"
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    os.replace(tmp, path)
+
+
+def summary_text(results, th, info, args, wall):
+    L = []
+    tc = info["contact_time"]
+    L.append(f"wedge_air_cushion: scene oger2005, dx = {args.dx:g} m, t = "
+             f"{info['t0']:.4f} .. {args.t_end:.4f} s (start {GAP * 100:.0f} cm above the "
+             f"water at {info['start_velocity']:.3f} m/s)")
+    L.append(f"keel contact (free fall from 0.61 m): t = {tc:.4f} s at "
+             f"{info['entry_velocity']:.3f} m/s; paper's load peak at 0.365 s")
+    L.append(f"theory (momentum, symmetric section, M = {info['mass']:g} kg/m): peak "
+             f"deceleration {th['von_karman']['peak']:.1f} (von Karman) .. "
+             f"{th['wagner']['peak']:.1f} (Wagner) m/s^2 at t = "
+             f"{th['von_karman']['peak_time']:.4f} .. {th['wagner']['peak_time']:.4f} s")
+    L.append("")
+    L.append(f"{'run':<8}{'particles':>10}{'steps':>8}{'wall [s]':>10}{'keel at water':>15}"
+             f"{'peak F/M':>10}{'at t':>9}{'half peak':>11}{'max alpha':>11}")
+    L.append(f"{'':<8}{'':>10}{'':>8}{'':>10}{'[s]':>15}{'[m/s^2]':>10}{'[s]':>9}"
+             f"{'at t [s]':>11}{'[rad/s^2]':>11}")
+    for key, r in results.items():
+        an = r["an"]
+        f = (lambda v, fmt: format(v, fmt) if v is not None else "-")
+        L.append(f"{key:<8}{r['n']:>10}{r['steps']:>8}{r['wall']:>10.1f}"
+                 f"{f(an.get('contact'), '.4f'):>15}{f(an.get('peak'), '.1f'):>10}"
+                 f"{f(an.get('peak_time'), '.4f'):>9}{f(an.get('half_time'), '.4f'):>11}"
+                 f"{f(an.get('alpha_peak'), '.0f'):>11}")
+    L.append(f"(accelerations averaged over {SMOOTH * 1e3:.0f} ms; the raw peak is "
+             + ", ".join(f"{k} {r['an']['peak_raw']:.1f}" for k, r in results.items()
+                         if "peak_raw" in r["an"]) + " m/s^2)")
+    a, m = results.get("air", {}).get("an", {}), results.get("no_air", {}).get("an", {})
+    stopped = [k for k, r in results.items() if r.get("error")]
+    if stopped:
+        L.append("")
+        L.append(f"no air-cushion delay: run {', '.join(stopped)} stopped before t_end, so "
+                 f"its peak is only the largest load before it stopped")
+    elif a.get("half_time") is not None and m.get("half_time") is not None:
+        d = a["half_time"] - m["half_time"]
+        L.append("")
+        L.append(f"air-cushion delay (time to half the peak deceleration, air minus no air): "
+                 f"{d * 1e3:+.2f} ms   (paper: order 1 ms, load starts later and gentler)")
+        if a.get("pre_contact_max") is not None and m.get("pre_contact_max") is not None:
+            L.append(f"largest load before keel contact: {a['pre_contact_max']:.2f} m/s^2 "
+                     f"with air, {m['pre_contact_max']:.2f} without (air cushion)")
+        L.append(f"peak deceleration: {a['peak']:.1f} m/s^2 with air, {m['peak']:.1f} without "
+                 f"({(a['peak'] / m['peak'] - 1) * 100:+.0f} %)")
+    for key, r in results.items():
+        if r.get("error"):
+            L.append(f"!! run {key} stopped: {r['error']}")
+    L.append("")
+    L.append(f"wrote {args.out}: air/run.h5, no_air/run.h5, accelerations.png, summary.txt"
+             + ("" if args.no_frames else ", frames/ (PNG + movie.gif)")
+             + f"; total {wall:.0f} s wall")
+    return "\n".join(L) + "\n"
+
+
+def main(argv=None):
+    args = parse(argv)
+    t_wall = time.perf_counter()
+    plt = need_matplotlib()
+    from taichi_sph.render import FrameRecorder, prepare_folder
+    try:  # all input checked before anything is written
+        made = {key: scenes.oger2005(dx=args.dx, air=air, gap=GAP, t_end=args.t_end)
+                for key, air in RUNS}
+        for sc in made.values():
+            sc.validate()
+            if args.t_end <= sc.info["t0"]:
+                raise ts.SceneError("--t-end", args.t_end, f"a time after the start "
+                                    f"t0 = {sc.info['t0']:.4f} s")
+        prepare_folder(args.out, "--out")
+    except ts.SceneError as e:
+        print(f"wedge_air_cushion: error: {e}", file=sys.stderr)
+        return 2
+    ts.init(args.arch)
+    results = {}
+    progress = sys.stderr.isatty()
+    for key, air in RUNS:
+        scene = made[key]
+        sim = ts.Simulation(scene, arch=args.arch)
+        frames = None
+        if air and not args.no_frames:
+            x0 = scene.tank.width / 2
+            lvl = scene.info["water_level"]
+            pb = scene.background_pressure
+            frames = FrameRecorder(os.path.join(args.out, "frames"), FRAME_INTERVAL,
+                                   field="pressure", size=FRAME_SIZE,
+                                   roi=(x0 - 0.5, lvl - 0.16, x0 + 0.5, lvl + 0.24),
+                                   vrange=(pb - 2000.0, pb + 10000.0))
+        print(f"{key}: {sim.solver.n} particles "
+              f"({', '.join(f'{v} {k}' for k, v in sim.info['per_phase'].items())}), "
+              f"t = {sim.time:.4f} .. {args.t_end:.4f} s", flush=True)
+        err = None
+        try:
+            sim.run(out=os.path.join(args.out, key), frames=frames, progress=progress)
+        except ts.SimulationError as e:
+            err = str(e)
+            print(f"{key}: run stopped: {e}", file=sys.stderr)
+        results[key] = {"an": analyse(sim, scene), "n": sim.solver.n, "steps": sim.steps,
+                        "wall": sim.wall_seconds, "error": err}
+    info = dict(made["air"].info, dx=args.dx, mass=made["air"].bodies[0].mass,
+                start_velocity=-made["air"].bodies[0].velocity[1])
+    th = theory_curves(info, info["mass"])
+    plot(os.path.join(args.out, "accelerations.png"), results, th, info, args.t_end, plt)
+    text = summary_text(results, th, info, args, time.perf_counter() - t_wall)
+    with open(os.path.join(args.out, "summary.txt"), "w") as f:
+        f.write(text)
+    with open(os.path.join(args.out, "summary.json"), "w") as f:
+        json.dump({k: {n: v for n, v in r["an"].items() if not isinstance(v, np.ndarray)}
+                   | {"error": r["error"], "steps": r["steps"], "particles": r["n"]}
+                   for k, r in results.items()}, f, indent=1)
+    print(text, end="")
+    return 3 if any(r["error"] for r in results.values()) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,453 @@
+"""The validation report: every validation case run at a chosen level, one Markdown page.
+
+    taichi-sph validate --level quick --out report      # report/validation.md + figures
+    from taichi_sph.validate import run_validation
+    run_validation(level="quick", out="report")
+
+Levels: `smoke` (seconds: the machinery only, resolutions far too coarse for the tolerances
+to mean anything), `quick` (a few minutes on 2 CPU cores: coarse, every case),
+`full` (the resolutions of the test suite and finer, the biphasic cases and the convergence
+studies; tens of minutes).  Each case writes a figure (PNG), a table of its numbers with
+their tolerances and a pass/fail; the tolerances are those of PHYSICS.md section 9 and of
+the tests (tests/test_hydrostatic.py, test_dam_break.py, test_body.py, test_biphasic.py).
+A case that goes unstable fails with the solver's message.
+"""
+import datetime
+import math
+import os
+import platform
+import subprocess
+import time
+import traceback
+
+import numpy as np
+
+from . import __version__, scenes, theory
+from .errors import SceneError, SimulationError
+from .study import (OGER_CONTACT, OGER_PEAK, Panel, dam_break_front_error, hydrostatic_error,
+                    load_reference, oger_times, run_study, save_figure, smooth,
+                    wedge_drop_peak)
+
+LEVELS = ("smoke", "quick", "full")
+
+# per case and level: the settings
+SETTINGS = {
+    "hydrostatic_tank": {"smoke": dict(dx=0.15, t_end=0.5, gravity_ramp=0.2),
+                         "quick": dict(dx=0.05, t_end=1.2),
+                         "full": dict(dx=0.02, t_end=1.5)},
+    "dam_break": {"smoke": dict(dx=0.1, T_end=1.0), "quick": dict(dx=0.05, T_end=2.5),
+                  "full": dict(dx=0.025, T_end=2.5)},
+    "wedge_entry": {"smoke": dict(dx=0.025), "quick": dict(dx=0.015), "full": dict(dx=0.01)},
+    "zhao1996": {"smoke": dict(dx=0.03, t_after=0.022), "quick": dict(dx=0.02, t_after=0.03),
+                 "full": dict(dx=0.01, t_after=0.03)},
+    "oger2005": {"smoke": dict(dx=0.04, air=False, t_end=0.375),
+                 "quick": dict(dx=0.02, air=False, t_end=0.39),
+                 "full": dict(dx=0.02, air=True, t_end=0.39)},
+    "air_water_tank": {"smoke": dict(dx=0.05, t_end=0.05), "quick": dict(dx=0.025, t_end=0.3),
+                       "full": dict(dx=0.025, t_end=1.0)},
+    "convergence": {"full": dict(zhao=[0.02, 0.014, 0.01], dam_break=[0.05, 1 / 30, 0.025])},
+}
+
+
+class Check:
+    def __init__(self, name, value, tolerance, passed, unit=""):
+        self.name, self.value, self.tolerance = name, value, tolerance
+        self.passed, self.unit = (None if passed is None else bool(passed)), unit
+
+
+def _fmt(v):
+    if isinstance(v, (float, np.floating)):
+        if not np.isfinite(v):
+            return str(v)
+        return f"{v:.4g}"
+    return str(v)
+
+
+# ------------------------------------------------------------------------------ cases
+def case_hydrostatic(lv, out, arch):
+    from .simulation import Simulation
+    sc = scenes.hydrostatic_tank(dx=lv["dx"], t_end=lv["t_end"])
+    if "gravity_ramp" in lv:
+        sc.gravity_ramp = lv["gravity_ramp"]
+    sim = Simulation(sc, arch=arch)
+    H, rho0, g = sc.info["depth"], sc.phases[0].rho0, abs(sc.gravity[1])
+    t_s, ke, errs, last = [], [], [], None
+    W, Ht = sc.tank.width, sc.tank.height
+    crossed = 0
+    for t in np.arange(0.02, sc.t_end + 1e-9, 0.02):
+        sim.advance_to(t)
+        p = sim.particles()
+        f = p["kind"] == 0
+        x = p["position"][f].astype(float)
+        v = p["velocity"][f].astype(float)
+        t_s.append(sim.time)
+        ke.append(0.5 * float((p["mass"][f] * (v * v).sum(1)).sum()))
+        crossed = max(crossed, int(((x[:, 0] < 0) | (x[:, 0] > W) | (x[:, 1] < 0)
+                                    | (x[:, 1] > Ht)).sum()))
+        if sim.time >= sc.gravity_ramp + 0.1:
+            errs.append(hydrostatic_error(x, p["pressure"][f].astype(float), H, rho0, g,
+                                          sc.dx, sc.h))
+        last = (x, p["pressure"][f].astype(float))
+    t_s, ke = np.array(t_s), np.array(ke)
+    late = t_s >= sc.t_end - 0.4 * (sc.t_end - sc.gravity_ramp)
+    mid = (t_s > sc.gravity_ramp) & ~late
+    ke_ok = ke[late].mean() < ke[mid].mean() if mid.any() and late.any() else None
+    x, pr = last
+    p1 = Panel("pressure at the end against rho g (H - y)", "depth H - y [m]", "P [Pa]")
+    p1.line(H - x[:, 1], pr, "particles", "o")
+    yy = np.linspace(0, H, 20)
+    p1.line(H - yy, rho0 * g * (H - yy), "rho g (H - y)", "-", colour="k")
+    p2 = Panel("kinetic energy", "t [s]", "KE [J/m]", logy=True)
+    p2.line(t_s, ke, "fluid", "-")
+    p2.hline(sc.gravity_ramp, None)
+    fig = save_figure([p1, p2], os.path.join(out, "hydrostatic_tank.png"))
+    err = max(errs) if errs else math.inf
+    return {"title": "Hydrostatic tank (Adami et al. 2012)", "figure": fig,
+            "setup": f"dx = {sc.dx} m, depth {H} m, width {W} m, c0 = {sc.phases[0].c0} m/s, "
+                     f"gravity ramped over {sc.gravity_ramp} s, to t = {sc.t_end} s; "
+                     f"{sim.solver.n} particles, {sim.steps} steps",
+            "checks": [Check("depth-binned pressure error (>= 3 h below the surface, every "
+                             "0.02 s from ramp + 0.1 s)", err, "< 0.03 of rho g H", err < 0.03),
+                       Check("kinetic energy, last 40 % of the run / middle", 
+                             ke[late].mean() / max(ke[mid].mean(), 1e-300) if mid.any() else
+                             math.nan, "< 1 (decays)", ke_ok),
+                       Check("fluid particles outside the tank", crossed, "0", crossed == 0)],
+            "wall": sim.wall_seconds}
+
+
+def case_dam_break(lv, out, arch):
+    from .simulation import Simulation
+    sc = scenes.dam_break(dx=lv["dx"])
+    a, tau = sc.info["column_width"], sc.info["time_scale"]
+    sc.t_end = lv["T_end"] * tau
+    sim = Simulation(sc, arch=arch)
+    T, Z, Hc = [], [], []
+    for Ts in np.arange(0.0, lv["T_end"] + 1e-9, 0.05):
+        sim.advance_to(Ts * tau)
+        s = sim.solver
+        fl = s.phase.to_numpy()[:s.n] >= 0
+        x = s.x.to_numpy()[:s.n][fl].astype(float)
+        T.append(sim.time / tau)
+        Z.append(x[:, 0].max() / a)
+        wall = x[:, 0] < 2 * sc.dx
+        Hc.append(x[wall, 1].max() / a if wall.any() else 0.0)
+    T, Z, Hc = np.array(T), np.array(Z), np.array(Hc)
+    ref = load_reference("dam_break")
+    hi = min(2.5, lv["T_end"])
+    mps = dam_break_front_error(T, Z, 0.5, hi)
+    py = ref["pysph_deltasph_dx0.015"]
+    win = (T >= 0.5) & (T <= hi + 1e-9)
+    dev_py = float(np.abs(Z[win] - np.interp(T[win], py["T"], py["Z"])).max())
+    hw = T <= hi + 1e-9
+    Href = py["column_height_at_left_wall_H"]
+    dev_h = float(np.abs(Hc[hw] - np.interp(T[hw], Href["T"], Href["H"])).max())
+    exp = ref["koshizuka_oka_1996"]
+    ew = T <= max(exp["T"])
+    behind = float((np.interp(T[ew], exp["T"], exp["Z"]) / Z[ew]).max() - 1.0)
+    p1 = Panel("surge front", "T = t sqrt(2 g / a)", "Z = front / a")
+    p1.line(T, Z, f"taichi-sph dx = a/{a / sc.dx:.0f}", "-")
+    p1.line(ref["koshizuka_oka_1996_mps"]["T"], ref["koshizuka_oka_1996_mps"]["Z"],
+            "Koshizuka & Oka MPS", "--", colour="k")
+    p1.line(py["T"], py["Z"], "PySPH (dx = 0.015)", "s", colour="grey")
+    p1.line(exp["T"], exp["Z"], "experiment", "o", colour="tab:red")
+    p2 = Panel("column height at the left wall", "T", "H / a")
+    p2.line(T, Hc, "taichi-sph", "-")
+    p2.line(Href["T"], Href["H"], "PySPH (dx = 0.015)", "s", colour="grey")
+    fig = save_figure([p1, p2], os.path.join(out, "dam_break.png"))
+    return {"title": "Dam break (Koshizuka & Oka 1996 geometry)", "figure": fig,
+            "setup": f"column a = {a} m x 2a in a 4a x 4a tank, dx = a/{a / sc.dx:.0f}, "
+                     f"c0 = {sc.phases[0].c0:.1f} m/s, delta = {sc.delta}, to T = "
+                     f"{lv['T_end']}; {sim.solver.n} particles, {sim.steps} steps",
+            "checks": [Check(f"front vs MPS, max |dZ| over 0.5 <= T <= {hi}", mps["error"],
+                             "<= 0.07", mps["error"] <= 0.07),
+                       Check(f"front vs PySPH, max |dZ| over 0.5 <= T <= {hi}", dev_py,
+                             "<= 0.07", dev_py <= 0.07),
+                       Check(f"column height vs PySPH, max |dH| for T <= {hi}", dev_h,
+                             "<= 0.05", dev_h <= 0.05),
+                       Check("front behind the experiment (slower: gate, friction), worst",
+                             behind, "<= 0.05 (5 %)", behind <= 0.05)],
+            "wall": sim.wall_seconds}
+
+
+def case_wedge_entry(lv, out, arch):
+    from .simulation import Simulation
+    dx, V = lv["dx"], 5.0
+    t_knuckle = 0.25 / float(theory.wetted_half_width(1.0, V, 30.0, "wagner"))
+    sc = scenes.wedge_entry(dx=dx, velocity=V, t_end=t_knuckle + 0.001)
+    sim = Simulation(sc, arch=arch)
+    sim.advance_to(sc.t_end)
+    h = sim.bodies()["wedge"]
+    t, F = h["time"], h["force"][:, 1]
+    Fs = smooth(t, F)
+    win = (V * t >= 3 * dx) & (t <= t_knuckle - 0.5e-3)
+    lo = 0.85 * theory.von_karman_force(t[win], V, 30.0)
+    hi = 1.15 * theory.wagner_force(t[win], V, 30.0)
+    below = float((Fs[win] / lo).min()) if win.any() else math.nan
+    above = float((Fs[win] / hi).max()) if win.any() else math.nan
+    p = Panel("30 deg wedge at 5 m/s: vertical force", "t after contact [ms]", "F [N/m]")
+    p.line(t * 1e3, F, "SPH (raw)", "-", colour="grey")
+    p.line(t * 1e3, Fs, "SPH (1 ms average)", "-")
+    tt = np.linspace(0, t_knuckle, 50)
+    p.line(tt * 1e3, theory.wagner_force(tt, V, 30.0), "Wagner", "--", colour="tab:red")
+    p.line(tt * 1e3, theory.von_karman_force(tt, V, 30.0), "von Karman", "--", colour="k")
+    fig = save_figure([p], os.path.join(out, "wedge_entry.png"))
+    return {"title": "Constant-velocity wedge entry (von Karman / Wagner)", "figure": fig,
+            "setup": f"breadth 0.5 m, deadrise 30 deg, V = {V} m/s, dx = {dx} m; window "
+                     f"3 dx <= V t <= knuckle wetting (Wagner) - 0.5 ms, {int(win.sum())} "
+                     f"steps; {sim.solver.n} particles",
+            "checks": [Check("min F / (0.85 F_von_Karman) over the window", below, ">= 1",
+                             win.sum() > 10 and below >= 1.0),
+                       Check("max F / (1.15 F_Wagner) over the window", above, "<= 1",
+                             win.sum() > 10 and above <= 1.0)],
+            "wall": sim.wall_seconds}
+
+
+def case_zhao(lv, out, arch):
+    from .simulation import Simulation
+    sc = scenes.zhao1996(dx=lv["dx"])
+    sc.t_end = sc.info["contact_time"] + lv["t_after"]
+    sim = Simulation(sc, arch=arch)
+    sim.advance_to(sc.t_end)
+    h = sim.bodies()["wedge"]
+    r = wedge_drop_peak(h["time"], h["force"][:, 1], sc.info, 30.0)
+    (alo, ahi), (tlo, thi) = r["band"], r["time_band_ms"]
+    try:  # the published band (PHYSICS.md section 9), as the test uses it
+        zr = load_reference("wedge_drops")["zhao_faltinsen_aarsnes_1996"]
+        alo, ahi = (zr["theory_peak_deceleration_m_s2"][k] for k in ("von_karman", "wagner"))
+        tlo, thi = (zr["theory_peak_time_after_contact_ms"][k] for k in ("wagner",
+                                                                          "von_karman"))
+    except (KeyError, OSError):
+        pass
+    a_ok = 0.85 * alo <= r["peak_deceleration"] <= 1.15 * ahi
+    t_ok = 0.7 * tlo <= r["peak_time_ms"] <= 1.3 * thi
+    t = (h["time"] - sc.info["contact_time"]) * 1e3
+    p = Panel("Zhao et al. (1996) drop: deceleration", "t after contact [ms]", "F_y / M [m/s^2]")
+    p.line(t, h["force"][:, 1] / 241.0, "SPH (raw)", "-", colour="grey")
+    p.vline(r["peak_time_ms"], None, ":", "grey")
+    p.line(t, smooth(h["time"], h["force"][:, 1]) / 241.0, "SPH (1 ms average)", "-")
+    for name, col in (("von_karman", "k"), ("wagner", "tab:red")):
+        y = np.linspace(0, 0.15, 200)
+        tt = theory.drop_time(y, 6.15, 241.0, 30.0, theory=name) * 1e3
+        p.line(tt, theory.drop_deceleration(y, 6.15, 241.0, 30.0, theory=name),
+               name.replace("_", " ") + " (momentum theory)", "--", colour=col)
+    fig = save_figure([p], os.path.join(out, "zhao1996.png"))
+    return {"title": "Zhao, Faltinsen & Aarsnes (1996) free drop", "figure": fig,
+            "setup": f"30 deg, 241 kg/m, 6.15 m/s at contact, guided vertical, dx = {sc.dx} m; "
+                     f"{sim.solver.n} particles, {sim.steps} steps",
+            "checks": [Check("peak deceleration (1 ms average)", r["peak_deceleration"],
+                             f"in [0.85 x {alo:.1f}, 1.15 x {ahi:.1f}] m/s^2", a_ok, "m/s^2"),
+                       Check("peak deceleration (raw)", r["peak_deceleration_raw"],
+                             "reported", None, "m/s^2"),
+                       Check("time of the peak after contact", r["peak_time_ms"],
+                             f"in [0.7 x {tlo:.1f}, 1.3 x {thi:.1f}] ms", t_ok, "ms")],
+            "wall": sim.wall_seconds}
+
+
+def case_oger(lv, out, arch):
+    from .simulation import Simulation
+    sc = scenes.oger2005(dx=lv["dx"], air=lv["air"], t_end=lv["t_end"])
+    sim = Simulation(sc, arch=arch)
+    sim.advance_to(sc.t_end)
+    h = sim.bodies()["wedge"]
+    r = oger_times(h, sc.bodies[0], sc.info)
+    al = h["angular_acceleration"]
+    first = int(np.argmax(np.abs(al) > 0.05 * np.abs(al).max())) if np.abs(al).max() > 0 else 0
+    rights = bool(al[first] > 0 and h["angle"][first] < 0)
+    t = h["time"]
+    p1 = Panel("heeled wedge: vertical deceleration", "t [s]", "F_y / M [m/s^2]")
+    p1.line(t, h["force"][:, 1] / 990.0, "SPH (raw)", "-", colour="grey")
+    p1.line(t, smooth(t, h["force"][:, 1]) / 990.0, "SPH (1 ms average)", "-")
+    p1.hline(0.0, None, "-", "grey")
+    p2 = Panel("angular acceleration", "t [s]", "rad/s^2")
+    p2.line(t, h["angular_acceleration"], "SPH", "-")
+    for p in (p1, p2):
+        p.vline(OGER_CONTACT, "keel contact 0.3527 s", ":", "grey")
+        p.vline(OGER_PEAK, "paper's load peak 0.365 s", "--", "k")
+    fig = save_figure([p1, p2], os.path.join(out, "oger2005.png"))
+    return {"title": "Oger et al. (2005): the paper's heeled wedge" +
+                     (" through air" if lv["air"] else " (water only)"),
+            "figure": fig,
+            "setup": f"0.61 m drop, 5 deg heel, dx = {sc.dx} m, air = {lv['air']}, gap "
+                     f"0.04 m; {sim.solver.n} particles, {sim.steps} steps",
+            "checks": [Check("keel contact time - 0.3527 s", r["contact_error_ms"],
+                             "|.| <= 2 ms", abs(r["contact_error_ms"]) <= 2.0, "ms"),
+                       Check("peak-load time - 0.365 s (1 ms average)", r["peak_error_ms"],
+                             "|.| <= 7 ms (Wagner 0.365 s .. von Karman 0.372 s)",
+                             abs(r["peak_error_ms"]) <= 7.0, "ms"),
+                       Check("peak deceleration", r["peak_deceleration"],
+                             "reported (Wagner, symmetric: 69.4)", None, "m/s^2"),
+                       Check("first angular acceleration rights the wedge", rights, "true",
+                             rights)],
+            "wall": sim.wall_seconds}
+
+
+def case_air_water_tank(lv, out, arch):
+    from .simulation import Simulation
+    sc = scenes.air_water_tank(dx=lv["dx"], width=0.25, water_depth=0.5, tank_height=1.0,
+                               t_end=lv["t_end"])
+    sim = Simulation(sc, arch=arch)
+    peak = [0.0]
+
+    def watch(s):
+        if s.steps % 20 == 0:
+            so = s.solver
+            v = so.v.to_numpy()[:so.n][so.phase.to_numpy()[:so.n] >= 0]
+            peak[0] = max(peak[0], float(np.sqrt((v**2).sum(1)).max()))
+    sim.advance_to(sc.t_end, on_step=watch)
+    P = sim.particles()
+    fl = P["kind"] == 0
+    x, p, ph = P["position"][fl], P["pressure"][fl], P["phase"][fl]
+    Hi, H = sc.info["interface"], sc.tank.height
+    rw, ra, g = sc.phases[0].rho0, sc.phases[1].rho0, 9.81
+    wa, ai = ph == 0, ph == 1
+    phyd = sc.background_pressure + np.where(wa, ra * g * (H - Hi) + rw * g * (Hi - x[:, 1]),
+                                             ra * g * (H - x[:, 1]))
+    scale = rw * g * Hi + ra * g * (H - Hi)
+    perr = float(np.abs(p - phyd)[wa].max() / scale)
+    mix = float(max((Hi - x[ai, 1]).max(), (x[wa, 1] - Hi).max()) / sc.h)
+    p1 = Panel("still air-water tank: pressure", "y [m]", "P [Pa]")
+    p1.line(x[wa, 1], p[wa], "water", "o")
+    p1.line(x[ai, 1], p[ai], "air", "o")
+    yy = np.linspace(0, H, 50)
+    p1.line(yy, sc.background_pressure + np.where(yy < Hi, ra * g * (H - Hi) + rw * g * (Hi - yy),
+                                                  ra * g * (H - yy)), "hydrostatic", "-", "k")
+    fig = save_figure([p1], os.path.join(out, "air_water_tank.png"))
+    return {"title": "Still air-water tank, density ratio 775 (multiphase formulation)",
+            "figure": fig,
+            "setup": f"0.25 m wide, 0.5 m water under 0.5 m air, dx = {sc.dx} m, to t = "
+                     f"{sc.t_end} s; {sim.solver.n} particles, {sim.steps} steps",
+            "checks": [Check("water pressure error / (rho_w g H_w + rho_a g H_a)", perr,
+                             "< 0.05", perr < 0.05),
+                       Check("deepest phase crossing of the interface", mix, "< 2 h", mix < 2),
+                       Check("peak speed", peak[0], "< 0.8 m/s (1 % of c_water)",
+                             peak[0] < 0.8, "m/s")],
+            "wall": sim.wall_seconds}
+
+
+def case_convergence(lv, out, arch):
+    checks, figs, wall = [], [], 0.0
+    for scene, dxs, label in (("zhao1996", lv["zhao"], "peak deceleration"),
+                              ("dam_break", lv["dam_break"], "mean front 0.5 <= T <= 2.5")):
+        sub = os.path.join(out, f"convergence_{scene}")
+        res = run_study(scene, {"dx": dxs}, out=sub, progress=None)
+        wall += sum(float(r["step_s"]) for r in res.rows)
+        for c in res.convergence:
+            checks.append(Check(f"{scene}: observed order of the {label} (Richardson, dx "
+                                f"{', '.join(f'{d:.4g}' for d in c['dx'])})",
+                                c["order_richardson_finest"], "reported", None))
+            checks.append(Check(f"{scene}: {label} at dx = {c['dx'][-1]:.4g} / extrapolated",
+                                f"{c['quantity'][-1]:.4g} / {c['extrapolated']:.4g}",
+                                "reported", None))
+        figs.append(os.path.relpath(res.files["png"], out))
+    return {"title": "Convergence with resolution", "figure": figs,
+            "setup": "taichi_sph.study.run_study over dx; Richardson extrapolation on the "
+                     "three finest", "checks": checks, "wall": wall}
+
+
+CASES = {"hydrostatic_tank": case_hydrostatic, "dam_break": case_dam_break,
+         "wedge_entry": case_wedge_entry, "zhao1996": case_zhao, "oger2005": case_oger,
+         "air_water_tank": case_air_water_tank, "convergence": case_convergence}
+
+
+# ------------------------------------------------------------------------------ report
+def _cell(text):
+    return str(text).replace("|", "\\|")
+
+
+def _git_revision():
+    try:
+        here = os.path.dirname(os.path.abspath(__file__))
+        rev = subprocess.run(["git", "-C", here, "rev-parse", "--short", "HEAD"],
+                             capture_output=True, text=True, timeout=5).stdout.strip()
+        dirty = subprocess.run(["git", "-C", here, "status", "--porcelain"],
+                               capture_output=True, text=True, timeout=5).stdout.strip()
+        return rev + (" (with uncommitted changes)" if dirty else "") if rev else "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def run_validation(level="quick", out="validation", arch="cpu", cases=None, progress=print):
+    """Run the cases of `level` (all that have settings at that level, or those named in
+    `cases`) and write out/validation.md.  Returns {'path', 'passed', 'total', 'cases'}."""
+    if level not in LEVELS:
+        raise SceneError("level", level, f"one of {LEVELS}")
+    names = [n for n in CASES if level in SETTINGS[n]]
+    if cases:
+        bad = [c for c in cases if c not in CASES]
+        if bad:
+            raise SceneError("case", bad[0], f"one of {list(CASES)}")
+        missing = [c for c in cases if level not in SETTINGS[c]]
+        if missing:
+            raise SceneError("case", missing[0], f"a case run at level {level!r} "
+                             f"(it has {sorted(SETTINGS[missing[0]])})")
+        names = [n for n in names if n in cases]
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise SceneError("--out", out, "a folder (this is a file)")
+    os.makedirs(out, exist_ok=True)
+    t0 = time.perf_counter()
+    results = []
+    for name in names:
+        if progress:
+            progress(f"validate [{level}] {name} ...")
+        ts = time.perf_counter()
+        try:
+            r = CASES[name](SETTINGS[name][level], out, arch)
+            r["error"] = None
+        except SimulationError as e:
+            r = {"title": name, "figure": None, "setup": "", "checks": [], "wall": math.nan,
+                 "error": f"the run went unstable: {e}"}
+        except Exception as e:  # report it, go on with the other cases
+            r = {"title": name, "figure": None, "setup": "", "checks": [], "wall": math.nan,
+                 "error": f"{type(e).__name__}: {e}\n\n```\n{traceback.format_exc()}```"}
+        r["name"] = name
+        r["elapsed"] = time.perf_counter() - ts
+        judged = [c.passed for c in r["checks"] if c.passed is not None]
+        r["passed"] = r["error"] is None and all(judged)
+        results.append(r)
+        if progress:
+            progress(f"  {'PASS' if r['passed'] else 'FAIL'} ({r['elapsed']:.0f} s)")
+    path = os.path.join(out, "validation.md")
+    with open(path, "w") as f:
+        f.write(_markdown(results, level, time.perf_counter() - t0))
+    passed = sum(r["passed"] for r in results)
+    return {"path": path, "passed": passed, "total": len(results), "cases": results}
+
+
+def _markdown(results, level, elapsed):
+    passed = sum(r["passed"] for r in results)
+    lines = [f"# taichi-sph validation report ({level})", "",
+             f"taichi-sph {__version__}, revision {_git_revision()}; "
+             f"{datetime.datetime.now().strftime('%Y-%m-%d %H:%M')}; "
+             f"{platform.machine()} {platform.processor() or ''}, {os.cpu_count()} CPUs, "
+             f"python {platform.python_version()}; {elapsed:.0f} s in all.", ""]
+    if level == "smoke":
+        lines += ["**Level smoke**: resolutions far too coarse for the tolerances to mean "
+                  "anything; this checks that the machinery runs. Use `--level quick` or "
+                  "`full` for a verdict.", ""]
+    lines += [f"**{passed} of {len(results)} cases pass.**", "",
+              "| case | result | time loop [s] | case total [s] |", "|---|---|---|---|"]
+    for r in results:
+        lines.append(f"| [{r['name']}](#{r['name'].replace('_', '-')}) | "
+                     f"{'PASS' if r['passed'] else 'FAIL'} | {_fmt(r['wall'])} | "
+                     f"{r['elapsed']:.0f} |")
+    for r in results:
+        lines += ["", f"## {r['name']}", "", f"**{r['title']}** — "
+                  f"{'PASS' if r['passed'] else 'FAIL'}", ""]
+        if r["setup"]:
+            lines += [r["setup"], ""]
+        if r["error"]:
+            lines += [f"Stopped: {r['error']}", ""]
+        if r["checks"]:
+            lines += ["| quantity | value | tolerance | result |", "|---|---|---|---|"]
+            for c in r["checks"]:
+                res = "—" if c.passed is None else ("pass" if c.passed else "**FAIL**")
+                val = _fmt(c.value) + (f" {c.unit}" if c.unit else "")
+                lines.append(f"| {_cell(c.name)} | {_cell(val)} | {_cell(c.tolerance)} | "
+                             f"{res} |")
+            lines.append("")
+        figs = r["figure"] if isinstance(r["figure"], list) else [r["figure"]]
+        for fig in figs:
+            if fig:
+                rel = os.path.basename(fig) if not isinstance(r["figure"], list) else fig
+                lines += [f"![{r['name']}]({rel})", ""]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,325 @@
+"""Refinement zones (issue 6; PHYSICS.md section 7): a particle spacing that varies by region,
+h_i = h_factor dx_i, m_i = rho_i dx_i^2, pairs at h_ij = (h_i + h_j) / 2.
+
+Seeding (lattices meet without gap or overlap, walls and bodies at the local spacing), the
+neighbour grid's per-particle reach (every pair found, candidates per neighbour measured),
+pair-force antisymmetry and momentum conservation with variable h, a still tank with a refined
+box (single phase and air-water), the zhao1996 drop zoned vs uniform fine, oger2005's presets,
+and bad input.
+"""
+import math
+import time
+
+import numpy as np
+import pytest
+
+import taichi_sph as ts
+from taichi_sph import scenes, zones
+from taichi_sph import simulation as simulation_module
+from taichi_sph.eos import Phase, water
+from taichi_sph.kernel import SIGMA, WENDLAND
+from taichi_sph.seeding import build_particles
+from taichi_sph.solver import BODY, FLUID, WALL, Solver
+from taichi_sph.zones import Zone
+
+
+def _tank(dx=0.05, zone_list=(), **changes):
+    scene = ts.hydrostatic_tank(dx=dx)
+    scene.zones = list(zone_list)
+    scene.kernel, scene.h_factor = "wendland_c2", 1.5
+    for k, v in changes.items():
+        setattr(scene, k, v)
+    return scene
+
+
+NESTED = [Zone("mid", (0.6, 0.2), (1.4, 0.7), 0.025),
+          Zone("inner", (0.8, 0.3), (1.2, 0.6), 0.0125),
+          Zone("corner", (0.0, 0.0), (0.4, 0.3), 0.025)]   # touches two walls
+
+
+def _nearest(x):
+    d = np.hypot(x[:, None, 0] - x[None, :, 0], x[:, None, 1] - x[None, :, 1])
+    np.fill_diagonal(d, np.inf)
+    return d.min(axis=1), d.argmin(axis=1)
+
+
+# ------------------------------------------------------------------------------ seeding
+def test_lattices_meet_without_gap_or_overlap():
+    """Three regions nested two deep plus a zone in a corner: the fluid volumes sum_i dx_i^2
+    are the block's area, every particle's nearest neighbour is between 0.75 and 1 local
+    spacing (0.75: a fine and a coarse particle across an edge, (dx_c + dx_f) / 2 apart
+    diagonally less), each region holds its own spacing, m = rho dx^2, h = h_factor dx."""
+    scene = _tank(zone_list=NESTED, info={"depth": 0.9, "relax_zones": False})
+    scene.validate()
+    a, info = build_particles(scene)
+    fl = a["kind"] == FLUID
+    x, d = a["x"], a["h"] / scene.h_factor
+    assert np.sum(d[fl] ** 2) == pytest.approx(2.0 * 0.9, rel=1e-12)
+    np.testing.assert_allclose(a["mass"][fl], a["rho"][fl] * d[fl] ** 2, rtol=1e-12)
+    np.testing.assert_allclose(d[fl], zones.spacing_at(scene, x[fl]), rtol=1e-12)
+    assert info["per_spacing"] == {"0.0125": 768, "0.025": 448 + 192, "0.05": 512}
+    nn, j = _nearest(x[fl])
+    local = np.maximum(d[fl], d[fl][j])
+    assert nn.min() / local[np.argmin(nn)] > 0.74
+    assert np.all(nn <= d[fl] * (1 + 1e-9))
+
+
+def test_walls_take_the_local_spacing():
+    """The wall next to the corner zone is that zone's lattice continued, to the same
+    thickness (3 far-field spacings) as elsewhere: wall volumes fill the wall band exactly,
+    and wall particles below / left of the corner zone have its spacing."""
+    scene = _tank(zone_list=NESTED, info={"relax_zones": False})
+    a, info = build_particles(scene)
+    w = a["kind"] == WALL
+    T = 3 * scene.dx
+    W, H = scene.tank.width, scene.tank.height
+    band = (W + 2 * T) * (H + 2 * T) - W * H
+    assert np.sum(a["vol"][w]) == pytest.approx(band, rel=1e-12)
+    xw, dw = a["x"][w], np.sqrt(a["vol"][w])
+    np.testing.assert_allclose(a["h"][w], scene.h_factor * dw, rtol=1e-12)
+    under = (xw[:, 0] > 0.0) & (xw[:, 0] < 0.4) & (xw[:, 1] < 0.0)
+    left = (xw[:, 1] > 0.0) & (xw[:, 1] < 0.3) & (xw[:, 0] < 0.0)
+    corner = (xw[:, 0] < 0.0) & (xw[:, 1] < 0.0)
+    assert np.allclose(dw[under | left | corner], 0.025)
+    assert np.allclose(dw[~(under | left | corner)], 0.05)
+    assert under.sum() == round(0.4 / 0.025) * round(T / 0.025)
+    nn, _ = _nearest(xw)
+    assert nn.min() >= 0.75 * 0.025 - 1e-12
+
+
+def test_body_seeded_at_the_finest_zone_it_overlaps():
+    scene = scenes.oger2005(resolution="coarse", air=False)
+    a, info = build_particles(scene)
+    b = a["kind"] == BODY
+    assert b.sum() > 0
+    np.testing.assert_allclose(a["vol"][b], 0.0125 ** 2, rtol=1e-12)
+    np.testing.assert_allclose(a["h"][b], 1.5 * 0.0125, rtol=1e-12)
+    assert info["dx_min"] == pytest.approx(0.0125)
+
+
+def test_relaxation_makes_the_zone_edges_consistent():
+    """sum_j V_j grad W_ij (what a constant pressure turns into a force through the
+    (P_i + P_j) term) at the fluid particles of a still tank with the nested zones: the
+    relaxation at seeding takes its largest value (in units of 1/h_i) down from ~0.2 to a few
+    per cent, moves no particle by more than 2 local spacings and clumps none."""
+    def consistency(relax):
+        scene = _tank(zone_list=NESTED, info={"relax_zones": relax})
+        a, _ = build_particles(scene)
+        x, h = a["x"], a["h"]
+        fl = a["kind"] == FLUID
+        vol = np.where(fl, (a["h"] / scene.h_factor) ** 2, a["vol"])
+        r = x[:, None, :] - x[None, :, :]
+        d = np.hypot(r[..., 0], r[..., 1])
+        hij = 0.5 * (h[:, None] + h[None, :])
+        t = np.clip(1.0 - 0.5 * d / hij, 0.0, None)
+        g = ((-5.0 * WENDLAND / hij ** 4 * t ** 3 * vol[None, :])[..., None] * r).sum(axis=1)
+        deep = fl & (x[:, 1] < 0.9 - 2.0 * scene.h)
+        return np.hypot(*g[deep].T) * h[deep], x[fl], a["h"][fl] / scene.h_factor
+    e0, x0, d0 = consistency(False)
+    e1, x1, d1 = consistency(True)
+    assert e0.max() > 0.15
+    assert e1.max() < 0.2 * e0.max(), (e0.max(), e1.max())
+    assert np.sqrt(np.mean(e1 ** 2)) < 0.1 * np.sqrt(np.mean(e0 ** 2))
+    assert np.max(np.hypot(*(x1 - x0).T) / d0) < 2.0
+    nn, j = _nearest(x1)
+    assert np.min(nn / np.maximum(d1, d1[j])) > 0.6
+
+
+# ------------------------------------------------------------------------------ neighbour grid
+def test_every_pair_found_with_few_candidates():
+    """With variable h the grid has cells on the finest support and each particle its own
+    reach (grid.py): every pair closer than h_i + h_j is scanned (brute force), and in the
+    finest zone the candidates per neighbour stay at the uniform grid's ~2, where cells on
+    the largest support would scan 4^2 = 16 times too many (2:1:... with a 4:1 range)."""
+    scene = _tank(zone_list=NESTED)
+    sim = ts.Simulation(scene)
+    cand, pairs, big_cells = zones.neighbour_stats(sim)
+    p = sim.particles()
+    x = p["position"].astype(np.float64)
+    h = sim.arrays["h"]
+    d = np.hypot(x[:, None, 0] - x[None, :, 0], x[:, None, 1] - x[None, :, 1])
+    np.fill_diagonal(d, np.inf)
+    brute = (d < h[:, None] + h[None, :]).sum(axis=1)
+    np.testing.assert_array_equal(pairs, brute)
+    dx = h / scene.h_factor
+    fine = np.isclose(dx, 0.0125) & (p["kind"] == FLUID)
+    ratio = cand[fine].sum() / pairs[fine].sum()
+    old = big_cells[fine].sum() / pairs[fine].sum()
+    coarse = np.isclose(dx, 0.05) & (p["kind"] == FLUID)
+    print(f"candidates per neighbour, finest zone: {ratio:.2f} (cells on the largest support: "
+          f"{old:.2f}); far field: {cand[coarse].sum() / pairs[coarse].sum():.2f} "
+          f"({big_cells[coarse].sum() / pairs[coarse].sum():.2f})")
+    assert ratio < 3.5
+    assert old > 4 * ratio
+
+
+# ------------------------------------------------------------------------------ conservation
+def _fluid_set(rng, spacing):
+    """Fluid particles on the lattices of a zoned unit box (spacings 0.04 / 0.02 / 0.01,
+    nested), perturbed, with random velocities and densities."""
+    scene = ts.Scene("box", ts.Tank(1.0, 1.0), [ts.Block("water", (0.0, 0.0), (1.0, 1.0))],
+                     [water(40.0)], dx=spacing,
+                     zones=[Zone("a", (0.24, 0.24), (0.8, 0.8), spacing / 2),
+                            Zone("b", (0.4, 0.4), (0.64, 0.64), spacing / 4)],
+                     kernel="wendland_c2", info={"relax_zones": False})
+    x, ph, d = zones.fluid_lattice(scene)
+    x = x + rng.uniform(-0.2, 0.2, x.shape) * d[:, None]
+    n = len(x)
+    phases = [water(40.0), Phase("oil", 800.0, 30.0, 7.0)]
+    ph = (x[:, 1] > 0.5).astype(np.int32)
+    rho0 = np.array([p.rho0 for p in phases])[ph]
+    return {"x": x, "v": rng.normal(0.0, 0.5, (n, 2)),
+            "rho": rho0 * (1.0 + rng.uniform(-0.01, 0.01, n)), "mass": rho0 * d * d,
+            "vol": np.zeros(n), "h": 1.5 * d, "phase": ph,
+            "kind": np.full(n, FLUID, np.int32), "body_id": np.full(n, -1, np.int32),
+            "local": np.zeros((n, 2))}, phases
+
+
+def _loaded(arrays, phases, formulation, kernel, s=None):
+    n = len(arrays["x"])
+    hmin = arrays["h"].min()
+    lo, hi = (-0.1, -0.1), (1.1, 1.1)
+    if s is None:
+        s = Solver(max(1024, 1 << int(math.ceil(math.log2(n)))), 16384, precision="f64",
+                   formulation=formulation, variable_h=True, delta_on=True, kernel=kernel)
+    s.load(arrays, phases, [], lo, hi, hmin * (1 + 1e-5), (lo, hi),
+           dict(gravity=(0.0, 0.0), alpha=0.1, delta=0.1, background_pressure=500.0))
+    s.rebuild_grid()
+    s.equation_of_state(n)
+    s.fluid_rates(n, True, True)
+    return s
+
+
+@pytest.mark.parametrize("kernel", ["wendland_c2", "cubic_spline"])
+@pytest.mark.parametrize("formulation", ["standard", "multiphase"])
+def test_momentum_conserved_across_zones(formulation, kernel):
+    """sum_i m_i a_i = 0 to round-off over a fluid on three nested lattices (4:2:1), two
+    phases, pressure and artificial viscosity active, through the zoned grid."""
+    rng = np.random.default_rng(7)
+    arrays, phases = _fluid_set(rng, 0.04)
+    n = len(arrays["x"])
+    s = _loaded(arrays, phases, formulation, kernel)
+    f = s.mass.to_numpy()[:n, None] * s.acc.to_numpy()[:n]
+    scale = np.abs(f).sum()
+    assert scale > 0 and np.ptp(s.h.to_numpy()[:n]) > 0
+    assert np.all(np.abs(f.sum(axis=0)) <= 1e-12 * scale), (f.sum(axis=0), scale)
+
+
+@pytest.mark.parametrize("kernel", ["wendland_c2", "cubic_spline"])
+def test_pair_force_antisymmetric_with_variable_h(kernel):
+    """Two particles of spacings 0.02 and 0.01 (h 1:2), at distances across the whole
+    support and in every direction: m_i a_i = -m_j a_j to round-off."""
+    rng = np.random.default_rng(11)
+    phases = [water(40.0)]
+    worst = 0.0
+    s = None
+    for _ in range(40):
+        hs = np.array([0.03, 0.015])
+        r = rng.uniform(0.05, 1.99) * hs.mean()
+        th = rng.uniform(0, 2 * np.pi)
+        x = np.array([[0.5, 0.5], [0.5 + r * np.cos(th), 0.5 + r * np.sin(th)]])
+        arrays = {"x": x, "v": rng.normal(0, 1.0, (2, 2)),
+                  "rho": 1000.0 * (1 + rng.uniform(-0.01, 0.01, 2)),
+                  "mass": 1000.0 * (hs / 1.5) ** 2, "vol": np.zeros(2), "h": hs,
+                  "phase": np.zeros(2, np.int32), "kind": np.full(2, FLUID, np.int32),
+                  "body_id": np.full(2, -1, np.int32), "local": np.zeros((2, 2))}
+        s = _loaded(arrays, phases, "multiphase", kernel, s)
+        pid = s.pid.to_numpy()[:2]
+        f = (s.mass.to_numpy()[:2, None] * s.acc.to_numpy()[:2])[np.argsort(pid)]
+        assert np.abs(f[0]).sum() > 0
+        worst = max(worst, np.abs(f[0] + f[1]).max() / np.abs(f[0]).max())
+    assert worst < 1e-13, worst
+
+
+# ------------------------------------------------------------------------------ still tanks
+def _nearest_ratio(x, d, sel):
+    """min over the particles sel of (distance to the nearest particle) / (mean spacing of
+    the two)."""
+    idx = np.nonzero(sel)[0]
+    r = np.hypot(x[idx, None, 0] - x[None, :, 0], x[idx, None, 1] - x[None, :, 1])
+    r[np.arange(len(idx)), idx] = np.inf
+    j = r.argmin(axis=1)
+    return float(np.min(r.min(axis=1) / (0.5 * (d[idx] + d[j]))))
+
+
+def _edge_distance(x, lo, hi):
+    """Distance of each point to the boundary of the box [lo, hi]."""
+    ox = np.maximum(np.maximum(lo[0] - x[:, 0], x[:, 0] - hi[0]), 0.0)
+    oy = np.maximum(np.maximum(lo[1] - x[:, 1], x[:, 1] - hi[1]), 0.0)
+    inn = np.minimum.reduce([x[:, 0] - lo[0], hi[0] - x[:, 0], x[:, 1] - lo[1], hi[1] - x[:, 1]])
+    return np.where((ox > 0) | (oy > 0), np.hypot(ox, oy), inn)
+
+
+def _still_tank_checks(scene, sim, box, level, ref, rho_ref, t_settled, samples, label):
+    """Step through `samples`; after t_settled: depth-binned pressure of phase 0 (bins of the
+    far-field spacing over the box and 2 h of transition each side; all spacings together,
+    then each spacing alone) within 3 % of the hydrostatic ref(y), at least 3 h under the
+    surface `level`; speeds within 2 h of the box edges below 1 % of their phase's sound
+    speed.  At every sample: the nearest pair of a particle within 2 h of the box edges above
+    0.5 (mean) spacing."""
+    nf = sim.info["n_fluid"]
+    d = sim.arrays["h"] / scene.h_factor
+    c0 = np.array([ph.c0 for ph in scene.phases])
+    hc = scene.h
+    lo, hi = box.lo, box.hi
+    worst = {"p": 0.0, "v": 0.0, "nn": np.inf}
+    t0 = time.perf_counter()
+    for t in samples:
+        sim.advance_to(t)
+        p = sim.particles()
+        x = p["position"].astype(np.float64)
+        edge = np.zeros(len(x), bool)
+        edge[:nf] = _edge_distance(x[:nf], lo, hi) < 2.0 * hc
+        worst["nn"] = min(worst["nn"], _nearest_ratio(x, d, edge))
+        if sim.time < t_settled:
+            continue
+        xf, P, v = x[:nf], p["pressure"][:nf].astype(np.float64), p["velocity"][:nf]
+        ph = p["phase"][:nf]
+        e = edge[:nf]
+        worst["v"] = max(worst["v"], float(np.max(np.hypot(*v[e].T) / c0[ph[e]])))
+        cols = (ph == 0) & (xf[:, 0] > lo[0] - 2 * hc) & (xf[:, 0] < hi[0] + 2 * hc) \
+            & (xf[:, 1] < level - 3.0 * hc)
+        rows = np.floor(xf[:, 1] / scene.dx).astype(int)
+        for sel in (cols, cols & np.isclose(d[:nf], box.dx), cols & np.isclose(d[:nf], scene.dx)):
+            for r in np.unique(rows[sel]):
+                s = sel & (rows == r)
+                err = abs(P[s].mean() - ref(xf[s, 1]).mean()) / rho_ref
+                worst["p"] = max(worst["p"], err)
+    print(f"{label}: {sim.info['n_total']} particles, {sim.steps} steps, "
+          f"{time.perf_counter() - t0:.1f} s: max binned pressure error {worst['p']:.4f} of "
+          f"rho g H, max speed at the box edges {worst['v']:.2e} c0, nearest pair "
+          f"{worst['nn']:.3f} spacings")
+    assert worst["p"] < 0.03
+    assert worst["v"] < 0.01
+    assert worst["nn"] > 0.5
+    return worst
+
+
+def test_still_tank_with_a_refined_box():
+    """Hydrostatic tank (depth 0.9, width 2, gravity ramped in over 0.3 s), far field
+    dx = 0.05, a box (0.6..1.4) x (0.2..0.7) at 0.025 in the middle of the water; Wendland C2,
+    h = 1.5 dx_i, delta-SPH less its hydrostatic part.  From 0.5 s to 1.0 s: pressure across
+    the transition within 3 % of rho g (H - y), no current above 1 % of c0 at the box edges;
+    no clumping at any time."""
+    box = Zone("box", (0.6, 0.2), (1.4, 0.7), 0.025)
+    scene = _tank(zone_list=[box], t_end=1.0, delta=0.1, delta_hydrostatic=True)
+    sim = ts.Simulation(scene)
+    H, rho, g = 0.9, 1000.0, 9.81
+    _still_tank_checks(scene, sim, box, H, lambda y: rho * g * (H - y), rho * g * H, 0.5,
+                       np.arange(0.05, 1.0 + 1e-9, 0.05), "still tank, refined box")
+
+
+def test_air_water_tank_with_a_refined_box():
+    """air_water_tank (water 0.5 under air 0.5, 1 m wide, 775:1), far field dx = 0.05, a box
+    (0.3..0.7)^2 at 0.025 across the interface; Wendland C2, h = 1.5 dx_i.  From 0.3 s to
+    0.6 s: water pressure across the transition within 3 % of hydrostatic, no current at the
+    box edges above 1 % of each phase's sound speed; no clumping at the transition."""
+    scene = scenes.air_water_tank(dx=0.05, t_end=0.6)
+    box = Zone("box", (0.3, 0.3), (0.7, 0.7), 0.025)
+    scene.zones, scene.kernel, scene.h_factor = [box], "wendland_c2", 1.5
+    sim = ts.Simulation(scene)
+    g, d, top = 9.81, 0.5, 1.0
+    rw, ra = scene.phase("water").rho0, scene.phase("air").rho0
+    _still_tank_checks(scene, sim, box, d, lambda y: ra * g * (top - d) + rw * g * (d - y),
+                       rw * g * d, 0.3, np.arange(0.05, 0.6 + 1e-9, 0.05),
+                       "air-water tank, refined box")

@@ -46,7 +46,7 @@ from . import kernel
 
 
 @ti.func
-def pair(s: ti.template(), j, xi, vi, rhoi, pi, hi, phi, ci, alpha, delta, rep,
+def pair(s: ti.template(), j, xi, vi, rhoi, pi, hi, phi, ci, alpha, delta, rep, g,
          want_acc: ti.template(), want_drho: ti.template()):
     """(dv_i/dt, drho_i/dt) contributions of neighbour j to fluid particle i; the static
     flags drop the parts a pass does not need.  Written for speed: one rsqrt and two
@@ -103,6 +103,6 @@ def pair(s: ti.template(), j, xi, vi, rhoi, pi, hi, phi, ci, alpha, delta, rep,
         if ti.static(s.delta_on):
             psi = 2.0 * (rhoi - rhoj) * fw * r2 * inv_re
             if ti.static(s.delta_hydro):  # less the hydrostatic part rho_i g.r_ij / c_i^2
-                psi -= 2.0 * (rhoi * s.gravity().dot(r) / (ci * ci)) * fw * r2 * inv_re
+                psi -= 2.0 * (rhoi * g.dot(r) / (ci * ci)) * fw * r2 * inv_re
             dr += ti.select(phj_raw == phi, delta * hij * ci * psi * vj, 0.0)
     return da, dr

@@ -333,7 +333,7 @@ class Solver:
                     begin, end = self.grid.row_range_k(cx, cy + dy, kr)
                     for j in range(begin, end):
                         da, ddr = formulation.pair(self, j, xi, vi, rhoi, pi, hi, phi, ci,
-                                                   alpha, delta, rep, want_acc, want_drho)
+                                                   alpha, delta, rep, g, want_acc, want_drho)
                         a += da
                         dr += ddr
                 if ti.static(want_acc):
@@ -369,6 +369,7 @@ class Solver:
         alpha = ti.cast(self.prm[self.ALPHA], self.real)
         delta = ti.cast(self.prm[self.DELTA], self.real)
         rep = ti.cast(self.prm[self.REP], self.real)
+        gr = self.gravity()
         for b in range(self.n_bodies[None]):
             self.bforce[b] = ti.Vector([0.0, 0.0], dt=ti.f64)
             self.btorque[b] = 0.0
@@ -386,7 +387,7 @@ class Solver:
                         if phj >= 0:
                             da, _ = formulation.pair(self, w, self.x[j], self.v[j], self.rho[j],
                                                      self.p[j], self.h[j], phj,
-                                                     self.ph_c0[phj], alpha, delta, rep, True,
+                                                     self.ph_c0[phj], alpha, delta, rep, gr, True,
                                                      False)
                             f -= ti.cast(self.mass[j] * da, ti.f64)
                 r = ti.cast(xw, ti.f64) - self.bpos[b]

@@ -19,7 +19,7 @@ The two runs:
   taichi-sph   scenes.dam_break (the same column and tank), integrator predictor_corrector
                (PEC, one fused neighbour pass per step), cubic spline h = 1.33 dx, f32,
                delta-SPH 0.1, ceil(2 h / dx) = 3 wall layers.
-Both: OpenMP / Taichi CPU threads = --threads; the first `--warm` steps (compilation,
+Both: --threads CPU threads (1: PySPH's serial Cython code; more: its OpenMP code); the first `--warm` steps (compilation,
 start-up) are not timed; wall time of the next --steps steps.  Reported: total particles
 (fluid + boundary), fluid particles, particle-steps/s counted both ways; the ratio uses
 fluid particle-steps/s (the boundary treatments differ: 4 layers against 3).
@@ -39,8 +39,9 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 PYSPH_DRIVER = textwrap.dedent(r'''
     import json, os, sys, time
     dx, steps, warm, out = float(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
-    from pysph.base.config import get_config
-    get_config().use_openmp = os.environ.get("OMP_NUM_THREADS", "1") != "0"
+    from compyle.config import get_config
+    # one thread: PySPH's serial Cython code; more: its OpenMP code on OMP_NUM_THREADS
+    get_config().use_openmp = int(os.environ.get("OMP_NUM_THREADS", "1")) > 1
     import pysph.examples.dam_break_2d as db
 
     class Matched(db.DamBreak2D):

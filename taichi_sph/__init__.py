@@ -10,3 +10,4 @@ from .eos import Phase, air, water  # noqa: E402
 from .runtime import init  # noqa: E402
 from .scenes import SCENES, Block, Scene, Tank, build, dam_break, hydrostatic_tank  # noqa: E402
 from .simulation import Simulation, restart, run  # noqa: E402
+from .zones import Zone  # noqa: E402

@@ -22,12 +22,14 @@ has neighbours (x16 for a 4:1 zone).  So the cells are sized on the *smallest* s
 
 A pair closer than 2 h_ij = h_i + h_j has cheb(c_i, c_j) <= ceil((h_i + h_j) / cell) <=
 d_i + ceil((h_j + h_min) / cell), so a cell within d_i of c_i has hnear >= h_j: H_i >= h_j
-and j lies within K_i cells.  hnear is rebuilt with the cell list: the largest h of each cell
-(atomic max), then for each band of h values (h_min 2^(m-1), h_min 2^m] a separable running
-max of that band's cells over the band's radius ceil((h_min 2^m + h_min) / cell), the bands
-max-ed together (3 bands for a 4:1 range).  A particle deep in a fine zone (d_i = 0) scans R
-cells as with uniform h, one within ~h_c + h_f of a coarser region a little more, a coarse
-one ~2 h_c / cell.  `reach` and `row_range_k` are what the physics kernels use; without
+and j lies within K_i cells.  hnear is rebuilt with the cell list: the largest h of each
+cell (from the sorted runs), then for each band of h values (h_min 2^(m-1), h_min 2^m] a
+separable running max of that band's cells over the band's radius
+ceil((h_min 2^m + h_min) / cell), the bands max-ed together (3 bands for a 4:1 range).
+A particle deep in a fine zone (d_i = 0) scans R cells as with uniform h, one within
+~h_c + h_f of a coarser region a little more, a coarse one ~2 h_c / cell.  Measured
+(tests/test_zones.py, a still tank with 4:2:1 zones): 2.8 candidates per neighbour in the
+finest zone, 2.1 in the far field; cells on the largest support would scan 23 and 3.0.  `reach` and `row_range_k` are what the physics kernels use; without
 variable h, reach is the static R.
 """
 import math
@@ -45,10 +47,11 @@ class NeighbourGrid:
         if self.variable:
             self.h_of = h                                  # the solver's smoothing lengths
             self.hcell = ti.field(ti.f64, cell_capacity)   # largest h in each cell
-            self.hrow = ti.field(ti.f64, cell_capacity)    # ... over +-kd cells of its row
+            self.hrow = ti.field(ti.f64, (N_BANDS, cell_capacity))  # per band, along x
             self.hnear = ti.field(ti.f64, cell_capacity)   # ... over +-kd cells in x and y
             self.hmax = ti.field(ti.f64, ())
             self.hmin = ti.field(ti.f64, ())
+            self.bands = ti.Vector.field(3, ti.f64, N_BANDS)  # low, top, radius of each band
         self.capacity = capacity
         self.cell_capacity = cell_capacity
         self.count = ti.field(ti.i32, cell_capacity)
@@ -133,21 +136,11 @@ class NeighbourGrid:
         ncell = self.gdim[0] * self.gdim[1]
         for c in range(ncell):
             self.count[c] = 0
-            if ti.static(self.variable):
-                self.hcell[c] = 0.0
-        if ti.static(self.variable):
-            self.hmax[None] = 0.0
-            self.hmin[None] = 1e30
         for i in range(n):
             cx, cy = self.cell_xy(x[i])
             c = cy * self.gdim[0] + cx
             self.cell_of[i] = c
             self.rank[i] = ti.atomic_add(self.count[c], 1)
-            if ti.static(self.variable):
-                hi = ti.cast(self.h_of[i], ti.f64)
-                ti.atomic_max(self.hcell[c], hi)
-                ti.atomic_max(self.hmax[None], hi)
-                ti.atomic_min(self.hmin[None], hi)
 
     @ti.kernel
     def _scan_scatter(self, n: ti.i32):
@@ -165,34 +158,48 @@ class NeighbourGrid:
         for i in range(n):
             self.perm[self.start[self.cell_of[i]] + self.rank[i]] = i
         if ti.static(self.variable):
+            for c in range(ncell):  # largest h per cell, from the sorted runs (no atomics)
+                m = ti.cast(0.0, ti.f64)
+                for k in range(self.start[c], self.start[c + 1]):
+                    m = ti.max(m, ti.cast(self.h_of[self.perm[k]], ti.f64))
+                self.hcell[c] = m
             self.f__dilate()
+
+    def set_h_range(self, hmin, hmax):
+        """The smallest and largest h of the run (h is fixed per particle; Solver.load)."""
+        if self.variable:
+            self.hmin[None] = float(hmin)
+            self.hmax[None] = float(hmax)
 
     @ti.func
     def f__dilate(self):
         """hnear (module docstring): per band of h, a running max over the band's radius in
         x, then in y, max-ed over the bands."""
         nx, ny = self.gdim[0], self.gdim[1]
-        for c in range(nx * ny):
-            self.hnear[c] = 0.0
-        for b in ti.static(range(N_BANDS)):  # unrolled: every pass a parallel loop
-            for c in range(nx * ny):
-                low, top, kd = self.band(b)
+        for b in ti.static(range(N_BANDS)):  # serial, once per rebuild
+            low, top, kd = self.band(b)
+            self.bands[b] = ti.Vector([low, top, ti.cast(kd, ti.f64)])
+        for c in range(nx * ny):  # along x, every band
+            cx, cy = c % nx, c // nx
+            for b in ti.static(range(N_BANDS)):
+                bd = self.bands[b]
+                low, top, kd = bd[0], bd[1], ti.cast(bd[2], ti.i32)
+                m = ti.cast(0.0, ti.f64)
                 if low < self.hmax[None]:
-                    cx, cy = c % nx, c // nx
-                    m = ti.cast(0.0, ti.f64)
                     for k in range(ti.max(cx - kd, 0), ti.min(cx + kd, nx - 1) + 1):
                         v = self.hcell[cy * nx + k]
                         if v > low and v <= top:
                             m = ti.max(m, v)
-                    self.hrow[c] = m
-            for c in range(nx * ny):
-                low, top, kd = self.band(b)
+                self.hrow[b, c] = m
+        for c in range(nx * ny):  # along y, max over the bands
+            cx, cy = c % nx, c // nx
+            m = ti.cast(0.0, ti.f64)
+            for b in ti.static(range(N_BANDS)):
+                low, kd = self.bands[b][0], ti.cast(self.bands[b][2], ti.i32)
                 if low < self.hmax[None]:
-                    cx, cy = c % nx, c // nx
-                    m = self.hnear[c]
                     for k in range(ti.max(cy - kd, 0), ti.min(cy + kd, ny - 1) + 1):
-                        m = ti.max(m, self.hrow[k * nx + cx])
-                    self.hnear[c] = m
+                        m = ti.max(m, self.hrow[b, k * nx + cx])
+            self.hnear[c] = m
 
     @ti.func
     def band(self, b: ti.template()):

@@ -369,6 +369,7 @@ def oger2005(dx: float = 0.0, resolution: str = "medium", zones: bool = True,
     scene.name = "oger2005"
     scene.info["paper_peak_time"] = 0.365
     scene.info["resolution"] = resolution if not dx else f"dx = {dx}"
+    scene.info["auto"] = {"dx": d}  # dx: the finest spacing (scene.dx: the far field's)
     if zones:
         from .zones import wedge_impact_zones
         wedge_impact_zones(scene, d)
@@ -550,8 +551,10 @@ def scene_parameters(name):
     sig = inspect.signature(builder)
     out = [(p, v.default, UNITS.get(p, "-"), "scene") for p, v in sig.parameters.items()]
     base = builder()
-    out = [(p, (f"auto ({getattr(base, p)!r})" if (d == 0 and not isinstance(d, bool)
-                and hasattr(base, p)) else d), u, w) for p, d, u, w in out]
+    auto = base.info.get("auto", {})  # a builder's own value of an auto parameter
+    out = [(p, (f"auto ({auto.get(p, getattr(base, p, None))!r})"
+                if (d == 0 and not isinstance(d, bool) and (hasattr(base, p) or p in auto))
+                else d), u, w) for p, d, u, w in out]
     own = {p for p, *_ in out}
     for f in COMMON:
         if f not in own:

@@ -6,6 +6,10 @@ m = rho dx^2.  Tank walls are n_layers = ceil(2 h / dx) layers of boundary parti
 volume dx^2.  With `hydrostatic_init`, the pressure of a fluid particle is the weight of the
 fluid columns above it, P = P_b + sum_blocks rho0 |g| (overlap above y), and its density is
 its own phase's inverse EOS of that pressure (continuous pressure across interfaces).
+
+With refinement zones (Scene.zones, zones.py) each region is seeded on its own lattice of
+spacing dx_i (m = rho dx_i^2, h = h_factor dx_i), walls and bodies at the local spacing, and
+the fluid next to zone edges is relaxed (zones.relax) before the hydrostatic state is set.
 """
 import math
 

@@ -166,6 +166,8 @@ class Solver:
             for k, vtx in enumerate(verts):
                 self.bpoly[b, k] = vtx
         self.grid.configure(grid_lo, grid_hi, cell)
+        hf = arrays["h"].astype(f)  # as the h field holds them: the grid's reach (grid.py)
+        self.grid.set_h_range(hf.min(), hf.max())
         self.set_params(**params)
         self.prm[self.DX0], self.prm[self.DY0] = domain[0]
         self.prm[self.DX1], self.prm[self.DY1] = domain[1]

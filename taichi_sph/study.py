@@ -506,8 +506,9 @@ def combinations(sweeps, combine="product"):
 
 
 def build_case(scene_name, settings, fixed=None):
-    """(scene, warnings) for one combination: the builder, the settings, variable h and the
-    metric's preparation; scene.validate() run (SceneError on bad input)."""
+    """(scene, metric, warning messages) for one combination: the builder, the settings,
+    variable h and the metric's preparation; scene.validate() run (SceneError on bad
+    input; its warnings -- Mach, formulation, cfl -- are returned and recorded per run)."""
     fixed = dict(fixed or {})
     allset = dict(fixed, **settings)
     own = inspect.signature(_scenes.SCENES[scene_name]).parameters
@@ -578,6 +579,18 @@ def run_study(scene_name, sweeps, fixed=None, out=None, combine="product", arch=
     if out is not None:
         _check_out(out)
     res = StudyResult(scene_name, sweeps)
+    try:
+        _run_cases(res, cases, arch, repeat, progress, out)
+    finally:  # what ran is kept, also when a run raises something else than SimulationError
+        res.band = next((c[2].band for c in cases if c[2].band), None)
+        res.convergence = convergence(res.rows, list(sweeps),
+                                      METRICS[scene_name].convergence_keys)
+        if out is not None and res.rows:
+            write_outputs(res, out, plot=plot and len(res.rows) == len(cases))
+    return res
+
+
+def _run_cases(res, cases, arch, repeat, progress, out):
     for i, (c, scene, metric, msgs) in enumerate(cases):
         row = {"run": i, **{k: _fmt(v) for k, v in c.items()}}
         row.update(run_case(copy.deepcopy(scene), metric, arch))
@@ -590,12 +603,9 @@ def run_study(scene_name, sweeps, fixed=None, out=None, combine="product", arch=
         row["warnings"] = " | ".join(msgs)
         res.rows.append(row)
         if progress:
-            progress(_progress_line(row, len(cases), list(sweeps)))
-    res.band = cases[-1][2].band if cases else None
-    res.convergence = convergence(res.rows, list(sweeps), METRICS[scene_name].convergence_keys)
-    if out is not None:
-        write_outputs(res, out, plot=plot)
-    return res
+            progress(_progress_line(row, len(cases), list(res.sweeps)))
+        if out is not None and i + 1 < len(cases):  # the CSV so far: a killed study keeps it
+            write_outputs(res, out, plot=False)
 
 
 def run_case(scene, metric, arch="cpu"):

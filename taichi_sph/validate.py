@@ -5,9 +5,10 @@
     run_validation(level="quick", out="report")
 
 Levels: `smoke` (seconds: the machinery only, resolutions far too coarse for the tolerances
-to mean anything), `quick` (a few minutes on 2 CPU cores: coarse, every case),
-`full` (the resolutions of the test suite and finer, the biphasic cases and the convergence
-studies; tens of minutes).  Each case writes a figure (PNG), a table of its numbers with
+to mean anything), `quick` (every case at the resolution of the test suite, where the
+tolerances come from: about two minutes on 2 CPU cores once the kernels are compiled),
+`full` (finer resolutions, the paper's case through air, convergence studies: about ten
+minutes).  Each case writes a figure (PNG), a table of its numbers with
 their tolerances and a pass/fail; the tolerances are those of PHYSICS.md section 9 and of
 the tests (tests/test_hydrostatic.py, test_dam_break.py, test_body.py, test_biphasic.py).
 A case that goes unstable fails with the solver's message.
@@ -34,18 +35,19 @@ LEVELS = ("smoke", "quick", "full")
 SETTINGS = {
     "hydrostatic_tank": {"smoke": dict(dx=0.15, t_end=0.5, gravity_ramp=0.2),
                          "quick": dict(dx=0.05, t_end=1.2),
-                         "full": dict(dx=0.02, t_end=1.5)},
-    "dam_break": {"smoke": dict(dx=0.1, T_end=1.0), "quick": dict(dx=0.05, T_end=2.5),
-                  "full": dict(dx=0.025, T_end=2.5)},
-    "wedge_entry": {"smoke": dict(dx=0.025), "quick": dict(dx=0.015), "full": dict(dx=0.01)},
-    "zhao1996": {"smoke": dict(dx=0.03, t_after=0.022), "quick": dict(dx=0.02, t_after=0.03),
-                 "full": dict(dx=0.01, t_after=0.03)},
+                         "full": dict(dx=0.025, t_end=1.5)},
+    "dam_break": {"smoke": dict(dx=0.1, T_end=1.0), "quick": dict(dx=0.025, T_end=2.5),
+                  "full": dict(dx=1 / 60, T_end=2.5)},
+    "wedge_entry": {"smoke": dict(dx=0.025), "quick": dict(dx=0.01), "full": dict(dx=0.005)},
+    "zhao1996": {"smoke": dict(dx=0.03, t_after=0.022), "quick": dict(dx=0.01, t_after=0.03),
+                 "full": dict(dx=0.0075, t_after=0.03)},
     "oger2005": {"smoke": dict(dx=0.04, air=False, t_end=0.375),
                  "quick": dict(dx=0.02, air=False, t_end=0.39),
-                 "full": dict(dx=0.02, air=True, t_end=0.39)},
+                 "full": dict(dx=0.01, air=True, t_end=0.39)},
     "air_water_tank": {"smoke": dict(dx=0.05, t_end=0.05), "quick": dict(dx=0.025, t_end=0.3),
                        "full": dict(dx=0.025, t_end=1.0)},
-    "convergence": {"full": dict(zhao=[0.02, 0.014, 0.01], dam_break=[0.05, 1 / 30, 0.025])},
+    "convergence": {"full": dict(zhao=[0.02, 0.015, 0.01, 0.0075],
+                                 dam_break=[0.05, 1 / 30, 0.025])},
 }
 
 
@@ -103,6 +105,9 @@ def case_hydrostatic(lv, out, arch):
     fig = save_figure([p1, p2], os.path.join(out, "hydrostatic_tank.png"))
     err = max(errs) if errs else math.inf
     return {"title": "Hydrostatic tank (Adami et al. 2012)", "figure": fig,
+            "note": "A growing kinetic energy late in the run is the square lattice "
+                    "rearranging under pressure (it starts earlier the finer dx is; README, "
+                    "validation section: stability at the extremes).",
             "setup": f"dx = {sc.dx} m, depth {H} m, width {W} m, c0 = {sc.phases[0].c0} m/s, "
                      f"gravity ramped over {sc.gravity_ramp} s, to t = {sc.t_end} s; "
                      f"{sim.solver.n} particles, {sim.steps} steps",
@@ -269,6 +274,10 @@ def case_oger(lv, out, arch):
             "figure": fig,
             "setup": f"0.61 m drop, 5 deg heel, dx = {sc.dx} m, air = {lv['air']}, gap "
                      f"0.04 m; {sim.solver.n} particles, {sim.steps} steps",
+            "note": "The section's breadth, deadrise, mass and inertia are not in the paper "
+                    "(../shared/reference/oger2005_wedge.json): they were chosen so that "
+                    "Wagner theory for the symmetric wedge peaks at 0.365 s; with the 5 deg "
+                    "heel the low side meets the water at 5 deg deadrise and loads earlier.",
             "checks": [Check("keel contact time - 0.3527 s", r["contact_error_ms"],
                              "|.| <= 2 ms", abs(r["contact_error_ms"]) <= 2.0, "ms"),
                        Check("peak-load time - 0.365 s (1 ms average)", r["peak_error_ms"],
@@ -332,12 +341,17 @@ def case_convergence(lv, out, arch):
         res = run_study(scene, {"dx": dxs}, out=sub, progress=None)
         wall += sum(float(r["step_s"]) for r in res.rows)
         for c in res.convergence:
-            checks.append(Check(f"{scene}: observed order of the {label} (Richardson, dx "
-                                f"{', '.join(f'{d:.4g}' for d in c['dx'])})",
-                                c["order_richardson_finest"], "reported", None))
-            checks.append(Check(f"{scene}: {label} at dx = {c['dx'][-1]:.4g} / extrapolated",
-                                f"{c['quantity'][-1]:.4g} / {c['extrapolated']:.4g}",
+            what = {"quantity": label, "velocity_drop": "speed lost in the first 20 ms",
+                    "front_T2": "front at T = 2"}.get(c["key"], c["key"])
+            checks.append(Check(f"{scene}: observed order of the {what} (Richardson on the "
+                                f"finest three of dx {', '.join(f'{d:.4g}' for d in c['dx'])}; "
+                                f"nan: oscillatory)", c["order_richardson_finest"],
                                 "reported", None))
+            checks.append(Check(f"{scene}: {what}, values / extrapolated",
+                                f"{', '.join(f'{v:.4g}' for v in c['quantity'])} / "
+                                f"{c['extrapolated']:.4g}", "reported", None))
+            checks.append(Check(f"{scene}: error against the reference, log-log slope",
+                                c["order_fit_error"], "reported", None))
         figs.append(os.path.relpath(res.files["png"], out))
     return {"title": "Convergence with resolution", "figure": figs,
             "setup": "taichi_sph.study.run_study over dx; Richardson extrapolation on the "
@@ -437,6 +451,8 @@ def _markdown(results, level, elapsed):
             lines += [r["setup"], ""]
         if r["error"]:
             lines += [f"Stopped: {r['error']}", ""]
+        if r.get("note"):
+            lines += [r["note"], ""]
         if r["checks"]:
             lines += ["| quantity | value | tolerance | result |", "|---|---|---|---|"]
             for c in r["checks"]:

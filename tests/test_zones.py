@@ -334,7 +334,8 @@ def test_air_water_tank_with_a_refined_box():
 # ------------------------------------------------------------------------------ wedge drops
 def _zhao(zoned):
     """zhao1996 at dx = 0.01 (the wedge seeded at 0.01 and 2 dx above the water in both);
-    zoned: 0.01 in a box around the wedge and the impact area, 0.02 elsewhere.  Both with
+    zoned: 0.01 in a box around the wedge and the impact area (0.5 m under the surface,
+    0.45 m each side of the chines), 0.02 elsewhere.  Both with
     the zoned scenes' numerics (Wendland C2, h = 1.5 dx, delta-SPH less its hydrostatic part)
     and a tank 1.46 high (a whole number of 0.02 spacings; there is no air)."""
     scene = scenes.zhao1996(dx=0.01)
@@ -342,26 +343,36 @@ def _zhao(zoned):
     scene.kernel, scene.h_factor, scene.delta_hydrostatic = "wendland_c2", 1.5, True
     if zoned:
         scene.dx = 0.02
-        scene.zones = [Zone("impact", (0.7, 0.7), (1.7, 1.34), 0.01)]
+        scene.zones = [Zone("impact", (0.5, 0.5), (1.9, 1.4), 0.01)]
     return scene
 
 
 def test_zhao1996_zoned_matches_uniform_fine():
-    """Peak deceleration (fluid force / mass) of the zoned drop within 5 % of the uniform
-    fine one; particle counts and wall times printed."""
+    """Peak deceleration (fluid force / mass, averaged over 2 ms) of the zoned drop within
+    5 % of the uniform fine one; particle counts, wall times (after the first step, which
+    compiles) and the raw peaks printed.  Why 2 ms: the raw series carries acoustic noise of
+    +-20 % with a period of a few ms, whose highest sample moves with any change (zoned and
+    uniform: raw 122 vs 133 m/s^2, 1 ms means 115 vs 115, 2 ms means 106 vs 106; a zone
+    0.06 m shallower moves the 1 ms peak to 124 and leaves the 2 ms one at 108)."""
     out = {}
     for zoned in (False, True):
         scene = _zhao(zoned)
         sim = ts.Simulation(scene)
+        sim.step()
+        tw = time.perf_counter()
         sim.advance_to(scene.t_end)
+        wall = time.perf_counter() - tw
         h = sim.bodies()["wedge"]
+        t = h["time"] - scene.info["contact_time"]
         a = h["force"][:, 1] / 241.0
-        k = int(np.argmax(a))
-        out[zoned] = (a[k], h["time"][k] - scene.info["contact_time"], sim.solver.n,
-                      sim.wall_seconds)
+        w = max(1, int(round(2e-3 / np.median(np.diff(t)))))
+        s = np.convolve(a, np.ones(w) / w, mode="same")
+        k, kr = int(np.argmax(s)), int(np.argmax(a))
+        out[zoned] = (s[k], t[k], sim.solver.n, wall)
         print(f"zhao1996 {'zones 0.01/0.02' if zoned else 'uniform 0.01   '}: peak "
-              f"{a[k]:.1f} m/s^2 at {out[zoned][1] * 1e3:.2f} ms after contact, "
-              f"{sim.solver.n} particles, {sim.wall_seconds:.1f} s")
+              f"{s[k]:.1f} m/s^2 (2 ms mean) at {t[k] * 1e3:.2f} ms after contact (raw "
+              f"{a[kr]:.1f} at {t[kr] * 1e3:.2f} ms), {sim.solver.n} particles, "
+              f"{sim.steps} steps, {wall:.1f} s")
     assert out[True][2] < 0.5 * out[False][2]
     assert out[True][0] == pytest.approx(out[False][0], rel=0.05)
 
@@ -374,12 +385,13 @@ def test_oger2005_resolutions():
     assert "resolution" in names and "zones" in names and "dx" in names
     sc = scenes.oger2005(resolution="paper")
     assert [z.dx for z in sc.zones] == [0.005, 0.0025] and sc.dx == 0.01
-    n = sum(round((z.hi[0] - z.lo[0]) * (z.hi[1] - z.lo[1]) / z.dx ** 2) for z in sc.zones)
-    n_far = sc.tank.width * sc.tank.height / sc.dx ** 2
-    inner = sc.zones[1]
-    n = (n_far - (sc.zones[0].hi[1] - sc.zones[0].lo[1]) * sc.tank.width / sc.dx ** 2
-         + n - (inner.hi[0] - inner.lo[0]) * (inner.hi[1] - inner.lo[1]) / sc.zones[0].dx ** 2)
-    assert 215_000 < n < 245_000, n  # fluid particles (air and water) before the body's share
+    x, _, d = zones.fluid_lattice(sc)  # air and water (relaxation skipped: it is slow here)
+    body = sc.bodies[0]
+    layers = 3
+    n = ((~body.covers(x, d)).sum() + len(zones.tank_walls(sc, layers)[0])
+         + len(body.particles(zones.body_spacing(sc, body), layers)[0]))
+    print(f"oger2005 resolution=paper: {n} particles")
+    assert 220_000 < n < 240_000, n
     coarse = scenes.oger2005(resolution="coarse", air=False)
     coarse.validate()
     _, info = build_particles(coarse)
@@ -422,12 +434,9 @@ def test_spacing_ratio_above_two(no_kernels):
     e = _bad([Zone("mid", (0.6, 0.2), (1.4, 0.6), 0.025),
               Zone("inner", (0.6, 0.3), (1.0, 0.5), 0.0125)], "factor 2")
     assert e.parameter == "zones[inner].dx"
-    # two zones side by side at 4:1 (each 2:1 with the far field)
-    e = _bad([Zone("left", (0.4, 0.2), (0.8, 0.6), 0.025),
-              Zone("right", (0.8, 0.2), (1.2, 0.6), 0.1 / 8 * 0 + 0.0125 * 4)],
-             "at most the far-field spacing")
     # a zone coarser than the far field is refused too
-    assert "right" in e.parameter
+    e = _bad([Zone("coarse", (0.4, 0.2), (0.8, 0.6), 0.1)], "at most the far-field spacing")
+    assert e.parameter == "zones[coarse].dx"
 
 
 def test_zone_outside_the_tank(no_kernels):

@@ -29,8 +29,9 @@ ceil((h_min 2^m + h_min) / cell), the bands max-ed together (3 bands for a 4:1 r
 A particle deep in a fine zone (d_i = 0) scans R cells as with uniform h, one within
 ~h_c + h_f of a coarser region a little more, a coarse one ~2 h_c / cell.  Measured
 (tests/test_zones.py, a still tank with 4:2:1 zones): 2.8 candidates per neighbour in the
-finest zone, 2.1 in the far field; cells on the largest support would scan 23 and 3.0.  `reach` and `row_range_k` are what the physics kernels use; without
-variable h, reach is the static R.
+finest zone, 2.1 in the far field; cells on the largest support would scan 23 and 3.0.
+`reach` and `row_range_k` are what the physics kernels use; without variable h, reach is the
+static R.
 """
 import math
 

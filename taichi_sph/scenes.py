@@ -333,13 +333,15 @@ def wedge_drop(breadth: float = 0.8, deadrise_deg: float = 10.0, side_height: fl
                         "drop_height": drop_height, "mass": mass, "heel_deg": heel_deg})
 
 
-# finest spacing dx [m] of each oger2005 resolution (zones: dx, 2 dx, 4 dx; the particle count
-# with air in brackets): "coarse" a CPU test (~10k), "medium" (~38k), "fine" (~150k),
-# "paper" the paper's ~230,000 particles
+# finest spacing dx [m] of each oger2005 resolution (zones: dx, 2 dx, 4 dx; particles with
+# air): "coarse" a CPU run (~11k, to t_end in under a minute), "medium" (~39k), "fine"
+# (~150k), "paper" the paper's ~230,000.  medium (with or without air) stops before t_end at
+# a jet tip or the chine (particle faster than sound / into the body) -- as the uniform run
+# at the coarse preset's finest spacing 0.0125 with air does: not a zone effect.
 OGER2005_RESOLUTIONS = {"coarse": 0.0125, "medium": 0.00625, "fine": 0.003125, "paper": 0.0025}
 
 
-def oger2005(dx: float = 0.0, resolution: str = "medium", zones: bool = True,
+def oger2005(dx: float = 0.0, resolution: str = "coarse", zones: bool = True,
              air: bool = True, gap: float = 0.04, heel_deg: float = 5.0,
              t_end: float = 0.40) -> Scene:
     """The paper's case: wedge dropped 0.61 m with a 5 deg heel, through air, onto water.

@@ -115,7 +115,7 @@ def build_particles(scene):
         xw_, dxw_ = zones.tank_walls(scene, wall_layers(scene))
         xb_ = np.concatenate([xw_] + [p[0] for p in bodies_parts])
         db_ = np.concatenate([dxw_] + [p[2] for p in bodies_parts])
-        xf = zones.relax(scene, xf, dxf, phf, xb_, db_)
+        xf = zones.relax(scene, xf, dxf, xb_, db_)
     nf = len(xf)
     rho0 = np.array([scene.phases[k].rho0 for k in phf])
     if scene.hydrostatic_init:

@@ -26,6 +26,13 @@ wall is at the far-field dx.  A body is seeded at the finest spacing of the zone
 (at the start) overlaps, with volume dx_b^2 and h = h_factor dx_b.  A body that leaves its
 fine zone meets coarse fluid with a thin fine skin: make the zone cover the body's path.
 
+What a transition needs (measured in a still tank with a 2:1 box, tests/test_zones.py):
+the Wendland C2 kernel (Scene.kernel; the cubic spline pairs particles at the edges, where a
+coarse particle sees the fine lattice at h_ij ~ 2 fine spacings), the relaxation at seeding
+(`relax`: the two lattices as seeded are not zeroth-order consistent at the edge, a spurious
+force ~ 2 P sum_j V_j grad W_ij), and delta-SPH less its hydrostatic part.  The neighbour
+grid gives each particle its own reach (grid.py); `neighbour_stats` measures it.
+
 Bad input (SceneError naming the zone): zones that overlap without nesting, a spacing ratio
 above 2 between touching regions, a zone outside the tank, a zone not on its surroundings'
 lattice.
@@ -400,15 +407,17 @@ def _pairs(x, y, reach):
     return np.concatenate(I), np.concatenate(J)
 
 
-def relax(scene, xf, dxf, phf, xb, dxb, iterations=150, step=0.2):
+def relax(scene, xf, dxf, xb, dxb, iterations=150, step=0.2):
     """Move the fluid particles next to zone edges so that sum_j V_j grad W_ij = 0 (the
     zeroth-order consistency that a (P_i + P_j) pressure term needs: on the two lattices as
     seeded it is up to 0.18 / h at a 2:1 edge, i.e. a spurious 2 P * 0.18 / (rho h) force).
 
     Gradient flow x_i -= step h_i^2 sum_j V_j grad_i W(r_ij, h_ij), V_j = dx_j^2, over the fluid
-    particles within 2 h of a zone edge whose kernel support is all one phase and complete
-    (not near a free surface or another phase); walls, bodies and everything else fixed.
-    Each move is capped at dx_i / 20.  Returns the new fluid positions (a copy)."""
+    particles within 2 h_max of a zone edge whose kernel support is all one phase and complete
+    (farther than h_i + h_max from every block edge that is not a tank wall: free surfaces,
+    other phases); walls, bodies and everything else fixed.  Each move is capped at dx_i / 20
+    (measured: no particle moves more than 2 dx_i in all).  xf, dxf: fluid positions and
+    spacings; xb, dxb: the boundary particles'.  Returns the new fluid positions (a copy)."""
     if not scene.zones:
         return xf
     hf = scene.h_factor
@@ -417,7 +426,6 @@ def relax(scene, xf, dxf, phf, xb, dxb, iterations=150, step=0.2):
     da = np.concatenate([dxf, dxb])
     ha = hf * da
     va = da * da
-    pa = np.concatenate([phf, np.full(len(xb), -1)])
     nf = len(xf)
     hmax = float(ha.max())
     # near a zone edge: within 2 h_max of one

@@ -17,7 +17,7 @@ import taichi_sph as ts
 from taichi_sph import scenes, zones
 from taichi_sph import simulation as simulation_module
 from taichi_sph.eos import Phase, water
-from taichi_sph.kernel import SIGMA, WENDLAND
+from taichi_sph.kernel import WENDLAND
 from taichi_sph.seeding import build_particles
 from taichi_sph.solver import BODY, FLUID, WALL, Solver
 from taichi_sph.zones import Zone

@@ -4,18 +4,7 @@ import dataclasses
 import pytest
 
 import taichi_sph as ts
-from taichi_sph import simulation as simulation_module
 from taichi_sph.scenes import Block
-
-
-@pytest.fixture
-def no_kernels(monkeypatch):
-    """Fail the test if a Simulation gets as far as a solver (and so as any kernel)."""
-    def refuse(*args, **kwargs):
-        raise AssertionError("a solver was requested: bad input was not caught first")
-    monkeypatch.setattr(simulation_module, "get_solver", refuse)
-    monkeypatch.setattr(simulation_module.integrator, "initialise", refuse)
-    return refuse
 
 
 def _tank(**changes):

@@ -23,7 +23,6 @@ import pytest
 
 import taichi_sph
 from taichi_sph import SceneError, SimulationError, scenes
-from taichi_sph import simulation as simulation_module
 from taichi_sph.checks import PhaseBound, all_of
 
 G = 9.81
@@ -217,15 +216,6 @@ def test_air_water_dam_break():
 
 
 # ----------------------------------------------------------------------------- bad input
-@pytest.fixture
-def no_kernels(monkeypatch):
-    """Fail the test if a Simulation gets as far as a solver (and so as any kernel)."""
-    def refuse(*args, **kwargs):
-        raise AssertionError("a solver was requested: bad input was not caught first")
-    monkeypatch.setattr(simulation_module, "get_solver", refuse)
-    monkeypatch.setattr(simulation_module.integrator, "initialise", refuse)
-
-
 def _raises(make, parameter):
     """make() (a builder call, or Simulation of a scene) raises SceneError naming parameter."""
     with pytest.raises(SceneError) as e:

@@ -15,7 +15,6 @@ import pytest
 
 import taichi_sph as ts
 from taichi_sph import scenes, zones
-from taichi_sph import simulation as simulation_module
 from taichi_sph.eos import Phase, water
 from taichi_sph.kernel import WENDLAND
 from taichi_sph.seeding import build_particles
@@ -403,14 +402,6 @@ def test_oger2005_resolutions():
 
 
 # ------------------------------------------------------------------------------ bad input
-@pytest.fixture
-def no_kernels(monkeypatch):
-    def refuse(*args, **kwargs):
-        raise AssertionError("a solver was requested: bad input was not caught first")
-    monkeypatch.setattr(simulation_module, "get_solver", refuse)
-    monkeypatch.setattr(simulation_module.integrator, "initialise", refuse)
-
-
 def _bad(zone_list, match, **changes):
     scene = _tank(zone_list=zone_list, **changes)
     with pytest.raises(ts.SceneError, match=match) as e:

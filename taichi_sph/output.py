@@ -19,6 +19,8 @@ Restart data (Simulation.run writes it into every snapshot; Simulation.from_snap
 The file is flushed after every write, so it stays readable if the run is killed.
 """
 import json
+import os
+import tempfile
 
 import h5py
 import numpy as np
@@ -28,6 +30,23 @@ from . import __version__
 BODY_SERIES = (("time", ()), ("position", (2,)), ("angle", ()), ("velocity", (2,)),
                ("angular_velocity", ()), ("acceleration", (2,)), ("angular_acceleration", ()),
                ("force", (2,)), ("torque", ()))
+
+
+def write_atomic(path, data):
+    """Write bytes or text to `path` atomically: a temporary file in the same folder, then
+    renamed over it, so a reader never sees a half-written file."""
+    folder = os.path.dirname(os.path.abspath(path))
+    suffix = os.path.splitext(path)[1]
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=suffix, dir=folder)
+    try:
+        with os.fdopen(fd, "wb" if isinstance(data, bytes) else "w") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise
+    return path
 
 
 class RunWriter:

@@ -785,18 +785,8 @@ def encode_png(img, level=1):
 
 def save_png(img, path, level=1):
     """Write a PNG atomically (a temporary file in the same folder, then renamed)."""
-    data = encode_png(img, level)
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".png", dir=folder)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
-    return path
+    from .output import write_atomic
+    return write_atomic(path, encode_png(img, level))
 
 
 MOVIES = ("gif", "mp4", "none")

@@ -13,7 +13,6 @@ Checked with VTK 9's vtkXdmfReader (ParaView's "XDMF Reader"): every snapshot, t
 array reads back equal to run.h5.
 """
 import os
-import tempfile
 from xml.sax.saxutils import quoteattr
 
 from .errors import SceneError
@@ -107,17 +106,8 @@ def write_xdmf_open(f, h5_path, xdmf_path=None):
     xdmf_path = xdmf_path or xdmf_path_for(h5_path)
     folder = os.path.dirname(os.path.abspath(xdmf_path))
     rel = os.path.relpath(os.path.abspath(h5_path), folder)
-    text = xdmf_text(f, rel.replace(os.sep, "/"))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".xdmf", dir=folder)
-    try:
-        with os.fdopen(fd, "w") as out:
-            out.write(text)
-        os.replace(tmp, xdmf_path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
-    return xdmf_path
+    from .output import write_atomic
+    return write_atomic(xdmf_path, xdmf_text(f, rel.replace(os.sep, "/")))
 
 
 def write_xdmf(h5_path, xdmf_path=None):

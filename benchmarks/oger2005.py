@@ -7,7 +7,9 @@ keel contact to t = 0.40 s (issue 4).
 The scene starts at its default gap above the water; the run goes to the keel contact time
 (scene.info['contact_time']), then is timed to --t-end.  Printed: particles (fluid, of which
 air, boundary), steps from contact to t_end, wall seconds, particle-steps/s, the peak
-vertical acceleration of the wedge and its time.  Figures, not tests.  A run that stops
+vertical acceleration of the wedge and its time, and neighbour interactions/s (pairs
+within the kernel support per step, as in bench.py, the mean of the counts at contact and
+at the end).  Figures, not tests.  A run that stops
 (SimulationError) prints where and when it stopped, and the figures up to there.
 """
 import argparse
@@ -40,14 +42,22 @@ def main(argv=None):
           f"threads={a.threads or os.cpu_count()}, {platform.machine()}, "
           f"{os.cpu_count()} CPUs; setup (seeding, first kernels) {setup:.1f} s")
     stopped = None
+    passes = 2 if sc.integrator == "symplectic" else 1
+
+    def pairs_per_step():
+        fluid, bnd, _ = sim.solver.count_pairs(sim.solver.n)
+        return passes * int(fluid) + int(bnd)
+    pairs = []
     try:
         sim.advance_to(tc)
         s0, w0 = sim.steps, sim.wall_seconds
+        pairs.append(pairs_per_step())
         sim.advance_to(a.t_end)
     except ts.SimulationError as e:
         stopped = e
         s0, w0 = locals().get("s0", 0), locals().get("w0", 0.0)
     steps, wall = sim.steps - s0, sim.wall_seconds - w0
+    pairs.append(pairs_per_step())
     n = sim.solver.n
     info = sim.info
     h = sim.bodies()["wedge"]
@@ -56,7 +66,8 @@ def main(argv=None):
     print(f"particles {n} (fluid {info['n_fluid']}, air {info['per_phase'].get('air', 0)}, "
           f"boundary {n - info['n_fluid']}); contact {tc:.4f} s -> {sim.time:.4f} s: "
           f"{steps} steps, {wall:.1f} s wall, {n * steps / max(wall, 1e-9) / 1e6:.2f} M "
-          f"particle-steps/s")
+          f"particle-steps/s, {np.mean(pairs) * steps / max(wall, 1e-9) / 1e6:.1f} M neighbour "
+          f"interactions/s")
     if len(ay):
         print(f"peak vertical acceleration {ay[k]:.1f} m/s^2 at t = {h['time'][k]:.4f} s")
     if stopped is not None:

@@ -60,9 +60,9 @@ class Scene:
     gravity_ramp: float = 0.0          # gravity ramped in smoothly over this time [s]
     background_pressure: float = 0.0   # P_b shared by all phases [Pa]
     hydrostatic_init: bool = True      # start from hydrostatic pressure/density
-    inclusion_fraction: float = 1.0    # a light-phase particle moves with a >10x denser
-                                       # phase holding more than this of its kernel sum
-                                       # (1: off; 0.6 keeps oger2005 with air running)
+    inclusion_fraction: float = 0.6    # a light-phase particle moves with a >10x denser
+                                       # phase holding more than this of its kernel sum,
+                                       # at a pressure more than kappa from its own (1: off)
     t_end: float = 1.0                 # [s]
     output_interval: float = 0.1       # snapshot interval [s]; 0: first and last only
     kernel: str = "cubic_spline"       # cubic_spline (eq. 4) | wendland_c2 (kernel.py)

@@ -183,7 +183,7 @@ class Solver:
         self.prm[self.DX1], self.prm[self.DY1] = domain[1]
         self.prm[self.BODY_TOL] = params.get("body_tolerance", 0.0)
         self.prm[self.REP] = params.get("repulsion_radius", 0.0)  # r0 / h
-        self.prm[self.INCL] = params.get("inclusion_fraction", 1.0)
+        self.prm[self.INCL] = params.get("inclusion_fraction", 0.6)
         self.prm[self.CONTACT_TAU] = params.get("contact_release_time", 0.0)
         self.n_kept_out.fill(0)
         self.n_carried[None] = 0
@@ -711,24 +711,30 @@ class Solver:
     @ti.func
     def f_carry_inclusions(self, n, vel: ti.template()):
         """A sub-resolution inclusion of a light phase moves with the heavy fluid around it.
-        Particle i is one when phases more than 10 times denser than its own hold more than
-        prm[INCL] of its kernel sum S_i = sum_j V_j W_ij (fluid neighbours, i itself
-        included): air in water, alone or in a film thinner than the kernel.  Its own
-        dynamics are then noise -- the water's pressure fluctuations over the air's density,
-        1e5-1e6 m/s^2 at a wedge's contact line -- whereas a bubble that small moves with the
+        Particle i is one when (1) phases more than 10 times denser than its own hold more
+        than prm[INCL] of its kernel sum S_i = sum_j V_j W_ij (fluid neighbours, i itself
+        included): air in water, alone or in a film thinner than the kernel; and (2) the
+        Shepard-mean pressure of those heavy neighbours differs from its own by more than
+        its phase's stiffness kappa = rho0 c0^2 / gamma (PHYSICS.md section 1; 20.7 kPa for
+        air): a pressure jump its own equation of state could only balance by doubling or
+        emptying its density.  Its own dynamics are then noise -- the water's pressure
+        fluctuations over the air's density, 1e5-1e6 m/s^2 at a wedge's contact line,
+        where the water swings by +-600 kPa -- whereas a bubble that small moves with the
         liquid.  It takes the Shepard averages over its heavy neighbours h:
             a_i = sum_h V_h W_ih a_h / sum_h V_h W_ih,    v_i likewise
         and the momentum this changes, m_i (a_i' - a_i) and m_i (v_i' - v_i), is taken from
         those neighbours in proportion to V_h W_ih: the fluid's momentum is unchanged.
         A flat interface holds about half of each phase in the support, so INCL = 0.6
-        (Scene.inclusion_fraction) leaves resolved interfaces alone; 1, the default, turns
-        it off: it also takes the air film under a keel thinner than the kernel, and so the
-        cushion's last build-up (oger2005, dx = 0.02, air under the keel 3/2/1 ms before
-        contact: 786/880/1159 Pa without it, 786/590/726 Pa with it).
+        (Scene.inclusion_fraction, the default) leaves resolved interfaces alone; 1 turns
+        the rule off.  (2) keeps the air film under a keel before contact, at about 1 kPa,
+        out of it (oger2005, dx = 0.02, air under the keel 3/2/1 ms before contact, one
+        thread: 808/644/1018 Pa without the rule, 808/644/1026 Pa with it; with (1) alone,
+        two threads, 786/590/726 Pa against 786/880/1159 Pa: the cushion's last build-up
+        was lost).
         vel: the velocity the step advances from (v_{n+1/2} in the symplectic step, v_n in
         predictor-corrector).  n_carried counts inclusion-steps."""
         fc = ti.cast(self.prm[self.INCL], self.real)
-        if fc < 1.0:  # 1: off (the default)
+        if fc < 1.0:  # 1: off
             self._carry_inclusions(n, vel, fc)
 
     @ti.func
@@ -740,14 +746,20 @@ class Solver:
         for i in range(n):
             flag[i] = 0
             phi = self.phase[i]
+            heavy = ti.cast(0.0, self.real)
+            lighter = 0  # a phase 10x denser than i's is present
             if phi >= 0:
-                hi = self.h[i]
                 heavy = self.ph_rho0[phi] * 10.0
+                for q in range(self.n_phases[None]):
+                    lighter |= ti.cast(self.ph_rho0[q] > heavy, ti.i32)
+            if lighter:
+                hi = self.h[i]
                 xi = self.x[i]
                 s_all = self.vol[i] * kernel.w_of(self, 0.0, hi)
                 s_h = ti.cast(0.0, self.real)
                 sa = ti.Vector.zero(self.real, 2)
                 sv = ti.Vector.zero(self.real, 2)
+                sp = ti.cast(0.0, self.real)
                 base = i * ti.static(self.K)
                 for k in range(self.ncount[i]):
                     j = self.nbr[base + k]
@@ -758,7 +770,9 @@ class Solver:
                     s_h += wh
                     sa += wh * self.acc[j]
                     sv += wh * vel[j]
-                if s_h > fc * s_all:
+                    sp += wh * self.p[j]
+                if (s_h > fc * s_all
+                        and ti.abs(sp - s_h * self.p[i]) > s_h * self.ph_kappa[phi]):
                     flag[i] = 1
                     abar[i] = sa / s_h
                     vbar[i] = sv / s_h

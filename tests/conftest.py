@@ -1,4 +1,8 @@
-"""One Taichi initialisation per test session (ti.cpu), shared by every test."""
+"""One Taichi initialisation per test session (ti.cpu), shared by every test.  Under
+pytest-xdist (pyproject's addopts: two worker processes) each worker runs Taichi on one
+thread: most scenes here are small enough that a step is dominated by the per-loop cost of
+waking the thread pool, so two one-thread processes finish the suite sooner than one
+two-thread process."""
 import json
 import os
 
@@ -12,7 +16,7 @@ SHARED = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "s
 
 @pytest.fixture(scope="session", autouse=True)
 def taichi_cpu():
-    taichi_sph.init("cpu")
+    taichi_sph.init("cpu", threads=1 if os.environ.get("PYTEST_XDIST_WORKER") else None)
     yield
 
 

@@ -81,9 +81,11 @@ def test_particle_deep_inside_a_body_is_a_fault():
     assert sim.corrections["kept_out"] == {"water": 0}
 
 
-def _air_in_water(inclusion_fraction):
-    """Still air over still water, no gravity (every pressure P_b = 0, no force anywhere),
-    and one water particle in mid-depth turned into air moving at 5 m/s."""
+def _air_in_water(inclusion_fraction, where=(0.25, 0.15), compression=2.0):
+    """Still air over still water (surface at 0.3 m), no gravity (every pressure P_b = 0,
+    no force anywhere), and the particle nearest `where` made air at `compression` times
+    the air's rest density and moving at 5 m/s.  At 2x its pressure is
+    kappa_air (2^1.4 - 1) = 34 kPa, more than kappa_air = 20.7 kPa above the water's."""
     scene = scenes.air_water_tank(dx=0.025, width=0.5, water_depth=0.3, tank_height=0.5,
                                   t_end=1.0)
     scene.gravity = (0.0, 0.0)
@@ -93,13 +95,11 @@ def _air_in_water(inclusion_fraction):
     s = sim.solver
     n = s.n
     x = s.x.to_numpy()[:n]
-    ph = s.phase.to_numpy()[:n]
-    water = np.nonzero(ph == 0)[0]
-    i = int(water[np.argmin(np.linalg.norm(x[water] - (0.25, 0.15), axis=1))])
+    i = int(np.argmin(np.linalg.norm(x - where, axis=1)))
     air = scene.phases[1]
     s.phase[i] = 1
-    s.rho[i] = air.rho0
     s.mass[i] = air.rho0 * s.vol[i]
+    s.rho[i] = compression * air.rho0
     s.v[i] = (5.0, 0.0)
     return sim, i
 
@@ -121,15 +121,17 @@ def test_air_particle_alone_in_water_moves_with_the_water():
     assert np.array(sim.solver.v[i])[0] > 1.0
 
 
-def test_resolved_interface_is_not_an_inclusion():
-    """Still air over still water (gravity on): no air particle of the flat interface is
-    carried by the water."""
-    scene = scenes.air_water_tank(dx=0.025, width=0.5, water_depth=0.3, tank_height=0.5,
-                                  t_end=0.05)
-    scene.inclusion_fraction = 0.6
-    sim = ts.Simulation(scene)
-    sim.advance_to(0.05)
-    assert sim.corrections == {"kept_out": {"water": 0, "air": 0}, "inclusions": 0}
+def test_inclusion_needs_a_pressure_jump_and_mostly_water():
+    """Not an inclusion: an air particle in the water at the water's pressure (rest density:
+    its own equation of state balances the water), nor a compressed one at the flat
+    interface (air holds half its support)."""
+    sim, _ = _air_in_water(0.6, compression=1.0)
+    sim.step()
+    assert sim.corrections["inclusions"] == 0
+    sim, i = _air_in_water(0.6, where=(0.25, 0.3 + 0.0125))
+    assert np.array(sim.solver.x[i])[1] > 0.3  # an air particle of the interface's first row
+    sim.step()
+    assert sim.corrections["inclusions"] == 0
 
 
 def test_inclusion_fraction_bad_input():

@@ -1,8 +1,9 @@
 """One Taichi initialisation per test session (ti.cpu), shared by every test.  Under
-pytest-xdist (pyproject's addopts: two worker processes) each worker runs Taichi on one
-thread: most scenes here are small enough that a step is dominated by the per-loop cost of
-waking the thread pool, so two one-thread processes finish the suite sooner than one
-two-thread process."""
+pytest-xdist (pyproject's addopts, one worker process per core) each worker runs Taichi on
+one thread, so the workers do not compete for the cores: on 2 cores the suite took 245 s
+this way against 558 s in one two-thread process (most scenes here are small, and a step
+of a small scene gains less than 2x from a second thread: 1.4x at 736 particles).  A run
+without xdist (-n 0) uses every core."""
 import json
 import os
 

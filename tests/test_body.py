@@ -245,3 +245,34 @@ def test_oger2005_air_cushion_delays_and_softens_the_impact():
     assert p1 > free + 3 * std
     assert p1 > p3
     assert p1 - free > 0.5 * 1.29 * 3.46**2  # above the stagnation pressure of the fall
+
+
+def test_oger2005_default_with_air_runs_to_0_40_s():
+    """The paper's case as the benchmark runs it (default: zoned coarse, with air) goes from
+    release to t = 0.40 s without a fault and no fluid inside the body; keel contact within
+    2 ms of 0.3527 s and the load peak (1 ms mean) within 7 ms of the paper's 0.365 s (the
+    validation's oger2005 tolerances); the peak of F_y / M between 0.85 x von Karman and
+    1.15 x Wagner for the symmetric wedge (44.2 and 69.5 m/s^2, theory.peak_deceleration);
+    the first angular acceleration rights the wedge.  Without the inclusion rule every run
+    stopped at 0.374-0.375 s (an air particle sliding along the hull to the sound speed)."""
+    from taichi_sph.study import oger_times
+    scene = scenes.oger2005()
+    sim = ts.Simulation(scene)
+    sim.advance_to(0.40)  # a SimulationError fails the test
+    assert fluid_inside(sim, scene) == 0
+    h = sim.bodies()["wedge"]
+    r = oger_times(h, scene.bodies[0], scene.info)
+    v0 = scene.info["entry_velocity"]
+    lo = theory.peak_deceleration(v0, scene.info["mass"], scene.info["deadrise_deg"],
+                                  theory="von_karman")
+    hi = theory.peak_deceleration(v0, scene.info["mass"], scene.info["deadrise_deg"],
+                                  theory="wagner")
+    print(f"oger2005 default: {sim.solver.n} particles, {sim.steps} steps, corrections "
+          f"{sim.corrections}; contact {r['contact_error_ms']:+.2f} ms, peak "
+          f"{r['peak_deceleration']:.1f} m/s^2 at {r['peak_error_ms']:+.2f} ms from 0.365 s")
+    assert abs(r["contact_error_ms"]) <= 2.0
+    assert abs(r["peak_error_ms"]) <= 7.0
+    assert 0.85 * lo <= r["peak_deceleration"] <= 1.15 * hi
+    al = h["angular_acceleration"]
+    first = int(np.argmax(np.abs(al) > 0.05 * np.abs(al).max()))
+    assert al[first] > 0 and h["angle"][first] < 0

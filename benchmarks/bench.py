@@ -36,6 +36,14 @@ def build(scene_name, n_target):
     raise SystemExit(f"unknown scene {scene_name}")
 
 
+def pairs_per_step(sim):
+    """Pairs within the kernel support evaluated per step (see the module docstring), and
+    the fluid-fluid pairs and candidates scanned behind it."""
+    fluid_pairs, bnd_pairs, cand = sim.solver.count_pairs(sim.solver.n)
+    passes = 2 if sim.scene.integrator == "symplectic" else 1
+    return passes * int(fluid_pairs) + int(bnd_pairs), int(fluid_pairs), int(cand)
+
+
 def run_case(scene_name, n_target, precision, integrator, steps, arch, warm=5):
     scene = build(scene_name, n_target)
     scene.precision = precision
@@ -44,9 +52,7 @@ def run_case(scene_name, n_target, precision, integrator, steps, arch, warm=5):
     sim = ts.Simulation(scene, arch=arch)
     for _ in range(warm):
         sim.step()
-    fluid_pairs, bnd_pairs, cand = sim.solver.count_pairs(sim.solver.n)
-    passes = 2 if integrator == "symplectic" else 1
-    pairs_per_step = passes * int(fluid_pairs) + int(bnd_pairs)
+    pairs, fluid_pairs, cand = pairs_per_step(sim)
     t = time.perf_counter()
     for _ in range(steps):
         sim.step()
@@ -54,9 +60,9 @@ def run_case(scene_name, n_target, precision, integrator, steps, arch, warm=5):
     n = sim.solver.n
     return {"scene": scene_name, "precision": precision, "integrator": integrator,
             "particles": n, "fluid": sim.info["n_fluid"], "steps": steps, "wall_s": el,
-            "psps": n * steps / el, "nips": pairs_per_step * steps / el,
-            "neighbours": int(fluid_pairs) / max(sim.info["n_fluid"], 1),
-            "candidates_per_neighbour": int(cand) / max(int(fluid_pairs), 1)}
+            "psps": n * steps / el, "nips": pairs * steps / el,
+            "neighbours": fluid_pairs / max(sim.info["n_fluid"], 1),
+            "candidates_per_neighbour": cand / max(fluid_pairs, 1)}
 
 
 def main(argv=None):

@@ -8,9 +8,9 @@ The scene starts at its default gap above the water; the run goes to the keel co
 (scene.info['contact_time']), then is timed to --t-end.  Printed: particles (fluid, of which
 air, boundary), steps from contact to t_end, wall seconds, particle-steps/s, the peak
 vertical acceleration of the wedge and its time, and neighbour interactions/s (pairs
-within the kernel support per step, as in bench.py, the mean of the counts at contact and
-at the end).  Figures, not tests.  A run that stops
-(SimulationError) prints where and when it stopped, and the figures up to there.
+within the kernel support per step, bench.pairs_per_step, the mean of the counts at contact
+and at the end).  Figures, not tests.  A run that stops (SimulationError) prints where and
+when it stopped, and the figures up to there.
 """
 import argparse
 import os
@@ -21,6 +21,8 @@ import numpy as np
 
 import taichi_sph as ts
 from taichi_sph import runtime, scenes
+
+from bench import pairs_per_step  # benchmarks/bench.py (this script's folder is on sys.path)
 
 
 def main(argv=None):
@@ -42,22 +44,17 @@ def main(argv=None):
           f"threads={a.threads or os.cpu_count()}, {platform.machine()}, "
           f"{os.cpu_count()} CPUs; setup (seeding, first kernels) {setup:.1f} s")
     stopped = None
-    passes = 2 if sc.integrator == "symplectic" else 1
-
-    def pairs_per_step():
-        fluid, bnd, _ = sim.solver.count_pairs(sim.solver.n)
-        return passes * int(fluid) + int(bnd)
     pairs = []
     try:
         sim.advance_to(tc)
         s0, w0 = sim.steps, sim.wall_seconds
-        pairs.append(pairs_per_step())
+        pairs.append(pairs_per_step(sim)[0])
         sim.advance_to(a.t_end)
     except ts.SimulationError as e:
         stopped = e
         s0, w0 = locals().get("s0", 0), locals().get("w0", 0.0)
     steps, wall = sim.steps - s0, sim.wall_seconds - w0
-    pairs.append(pairs_per_step())
+    pairs.append(pairs_per_step(sim)[0])
     n = sim.solver.n
     info = sim.info
     h = sim.bodies()["wedge"]

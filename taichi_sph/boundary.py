@@ -42,9 +42,7 @@ def extrapolate(s: ti.template(), w, g):
         for kk in range(begin, end):
             j = s.grid.perm[kk]  # sorted slot -> particle
             r = xw - s.x[j]
-            hij = hw
-            if ti.static(s.variable_h):
-                hij = 0.5 * (hw + s.h[j])
+            hij = s.pair_h(hw, j)
             phj = s.phase[j]
             wt = ti.select(phj >= 0, kernel.w_of(s, r.norm(), hij), 0.0)
             wr = (wt * s.rho[j]) * r

@@ -59,17 +59,16 @@ def pair(s: ti.template(), j, xi, vi, rhoi, pi, hi, phi, ci, alpha, delta, rep, 
     rho_j is kept per particle (s.vol).
     back: the terms are taken at r_ij - back v_ij, the separation `back` seconds earlier
     along the drift (the symplectic density pass: dt/2, its midpoint; see integrator.py);
-    ignored (statically) by the passes that compute accelerations.  The neighbour list is that of x_{n+1}: the shift is a few % of h, and a
-    pair it moves across the support edge has W ~ 0 there."""
+    ignored (statically) by the passes that compute accelerations.  The neighbour list is
+    that of x_{n+1}: the shift is a few % of h, and a pair it moves across the support edge
+    has W ~ 0 there."""
     bnd = ti.static(nb == BOUNDARY_NEIGHBOUR)
     vij = vi - s.v[j]
     r = xi - s.x[j]
     if ti.static(want_drho and not want_acc):  # only the symplectic density pass shifts
         r -= back * vij
     r2 = r.dot(r)
-    hij = hi
-    if ti.static(s.variable_h):
-        hij = 0.5 * (hi + s.h[j])
+    hij = s.pair_h(hi, j)
     inv_h = 1.0 / hij
     inv_r = ti.rsqrt(r2 + 1e-12 * hij * hij)
     rr = r2 * inv_r

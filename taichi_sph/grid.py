@@ -4,12 +4,13 @@ Cells are squares of side `cell` = (largest kernel support 2 h_max) / R covering
 [lo, lo + n * cell]; a particle scans the (2R+1) x (2R+1) cells around its own, as 2R+1
 contiguous runs of the sorted order (one per row).  `f__count` then `f__scan_scatter`
 compute, for the first n particles, perm: the order in which the particles of one cell are
-contiguous (perm[k] is the particle in sorted slot k).  The solver builds from these runs one neighbour list per fluid
-particle each step (Solver.f_build_neighbours: a distance test per candidate) and re-orders
-every particle field into the sorted order every few steps, so that neighbours stay close in
-memory.  R = 2 (cells of side h), measured against R = 1 and R = 3 with neighbour lists
-(230k particles, one thread): 25 h^2 of candidates instead of 36 h^2 for R = 1 makes the
-list build 25 % cheaper; R = 3 scans fewer candidates but more rows and was no faster.
+contiguous (perm[k] is the particle in sorted slot k).  The solver builds from these runs one
+neighbour list per fluid particle each step (Solver.f_build_neighbours: a distance test per
+candidate) and re-orders every particle field into the sorted order every few steps, so that
+neighbours stay close in memory.  R = 2 (cells of side h), measured against R = 1 and R = 3
+with neighbour lists (230k particles, one thread): 25 h^2 of candidates instead of 36 h^2
+for R = 1 makes the list build 25 % cheaper; R = 3 scans fewer candidates but more rows and
+was no faster.
 
 Counting sort: count per cell (atomic), exclusive prefix sum (serial, one pass over cells),
 scatter.  Within a cell the order depends on thread scheduling; it is deterministic with one

@@ -16,7 +16,7 @@ grows without bound).  This costs a density pass and a force pass per step:
     drho/dt at (x_{n+1/2}, v_{n+1/2})               density pass
     rho_{n+1} = rho_n + dt drho;  P = Tait(rho)
     wall pressure, a_{n+1}                          force pass
-    air inclusions smaller than h take the water's a, v (f_carry_inclusions; optional)
+    air inclusions smaller than h take the water's a, v (f_carry_inclusions)
     body loads
     v       += dt/2 * a_{n+1}                       kick
     dt_{n+1} from CFL / force / viscous limits; fault checks

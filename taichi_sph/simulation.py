@@ -108,14 +108,15 @@ class Simulation:
         self.solver = s
         bodies = [b.initial_state(scene) for b in scene.bodies]
         self.t0 = float(scene.info.get("t0", 0.0))
+        dx_min = self.info.get("dx_min", dx)
         s.load(self.arrays, scene.phases, bodies, lo, hi, cell, domain,
                dict(gravity=tuple(scene.gravity), gravity_ramp=scene.gravity_ramp,
                     alpha=scene.viscosity, delta=scene.delta, cfl=scene.cfl,
                     background_pressure=scene.background_pressure, t0=self.t0,
-                    body_tolerance=0.5 * self.info.get("dx_min", dx),
+                    body_tolerance=0.5 * dx_min,
                     repulsion_radius=1.0 / scene.h_factor,
                     inclusion_fraction=scene.inclusion_fraction,
-                    contact_release_time=contact_release_time(scene, self.info.get("dx_min", dx))))
+                    contact_release_time=contact_release_time(scene, dx_min)))
         self.step_fn = integrator.STEPS[scene.integrator]
         self.steps = 0
         self.time = self.t0

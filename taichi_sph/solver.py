@@ -679,13 +679,14 @@ class Solver:
         Deeper than d inside is the ERR_IN_BODY fault (the particle crossed the first layer
         of body particles).  The momentum m_i dv_i the particle gains is the body's loss:
         bimp, bimp_t, which f_body_loads applies as a force over prm[CONTACT_TAU] (the
-        acoustic time of the kernel support), so body + fluid momentum stays exact.  It is the position bound SPHinXsys applies at
-        walls, with the normal velocity added.  What it catches: air caught in a film thinner
-        than dx at the contact line, driven into the hull by the water's pressure (over the
-        air's density: 1e5-1e6 m/s^2), and water at the jet root (oger2005 with air, issue 4:
-        one thread stopped at t = 0.3577 s with an air particle in the hull without it, at
-        0.3756 s with it, the particle sliding along the hull to the sound speed: see
-        f_carry_inclusions).  n_kept_out counts them per phase."""
+        acoustic time of the kernel support), so body + fluid momentum stays exact.  It is
+        the position bound SPHinXsys applies at walls, with the normal velocity added.  What
+        it catches: air caught in a film thinner than dx at the contact line, driven into
+        the hull by the water's pressure (over the air's density: 1e5-1e6 m/s^2), and water
+        at the jet root (oger2005 with air, issue 4: one thread stopped at t = 0.3577 s with
+        an air particle in the hull without it, at 0.3756 s with it, the particle sliding
+        along the hull to the sound speed; with f_carry_inclusions as well it reaches
+        0.40 s).  n_kept_out counts them per phase."""
         d = self.prm[self.BODY_TOL]
         for i in range(n):
             if self.phase[i] >= 0:
@@ -696,7 +697,7 @@ class Solver:
                         if sd < -d:
                             self.err[ERR_IN_BODY] = 1
                             self.err_pid[ERR_IN_BODY] = self.pid[i]
-                        elif sd < 0.5 * d and sd > -d:
+                        elif sd < 0.5 * d:
                             rw = near + d * nw
                             vb = self.bvel[b] + self.bomg[b] * ti.Vector([-rw[1], rw[0]])
                             v = ti.cast(self.v[i], ti.f64)
@@ -800,7 +801,8 @@ class Solver:
 
     @ti.func
     def pair_h(self, hi, j):
-        """h_ij = (h_i + h_j) / 2 with variable h, else h_i."""
+        """h_ij = (h_i + h_j) / 2 with variable h, else h_i (the pair terms, the wall
+        extrapolation, the inclusion sums and the pair counts all use it)."""
         hij = hi
         if ti.static(self.variable_h):
             hij = 0.5 * (hi + self.h[j])
@@ -837,8 +839,7 @@ class Solver:
                 begin, end = self.grid.row_range_k(cx, cy + dy, kr)
                 for kk in range(begin, end):
                     j = self.grid.perm[kk]  # sorted slot -> particle
-                    hij = 0.5 * (hi + self.h[j])
-                    inside = (xi - self.x[j]).norm() < 2.0 * hij
+                    inside = (xi - self.x[j]).norm() < 2.0 * self.pair_h(hi, j)
                     if self.phase[i] >= 0:
                         cand += 1
                         if inside:

@@ -382,6 +382,17 @@ def oger_times(h, body, info):
             "peak_deceleration": float(a[k])}
 
 
+def rights_the_wedge(h):
+    """Does the first angular acceleration of the heeled wedge reduce the heel?  The first
+    sample where |alpha| exceeds 5 % of its maximum has alpha > 0 while the angle is < 0
+    (heeled clockwise, turned back).  h: a body's series (Simulation.bodies()[name])."""
+    al, angle = h["angular_acceleration"], h["angle"]
+    if not len(al) or np.abs(al).max() == 0:
+        return False
+    first = int(np.argmax(np.abs(al) > 0.05 * np.abs(al).max()))
+    return bool(al[first] > 0 and angle[first] < 0)
+
+
 METRICS = {m.scene: m for m in (HydrostaticMetric, DamBreakMetric, ZhaoMetric,
                                 WedgeEntryMetric, OgerMetric)}
 

@@ -24,10 +24,11 @@ import traceback
 import numpy as np
 
 from . import __version__, scenes, theory
+from .checks import PeakSpeed
 from .errors import SceneError, SimulationError
 from .study import (OGER_CONTACT, OGER_PEAK, Panel, dam_break_front_error, hydrostatic_error,
-                    load_reference, oger_times, run_study, save_figure, smooth,
-                    wedge_drop_peak)
+                    load_reference, oger_times, rights_the_wedge, run_study, save_figure,
+                    smooth, wedge_drop_peak)
 
 LEVELS = ("smoke", "quick", "full")
 
@@ -255,9 +256,7 @@ def case_oger(lv, out, arch):
     sim.advance_to(sc.t_end)
     h = sim.bodies()["wedge"]
     r = oger_times(h, sc.bodies[0], sc.info)
-    al = h["angular_acceleration"]
-    first = int(np.argmax(np.abs(al) > 0.05 * np.abs(al).max())) if np.abs(al).max() > 0 else 0
-    rights = bool(al[first] > 0 and h["angle"][first] < 0)
+    rights = rights_the_wedge(h)
     t = h["time"]
     p1 = Panel("heeled wedge: vertical deceleration", "t [s]", "F_y / M [m/s^2]")
     p1.line(t, h["force"][:, 1] / 990.0, "SPH (raw)", "-", colour="grey")
@@ -295,14 +294,8 @@ def case_air_water_tank(lv, out, arch):
     sc = scenes.air_water_tank(dx=lv["dx"], width=0.25, water_depth=0.5, tank_height=1.0,
                                t_end=lv["t_end"])
     sim = Simulation(sc, arch=arch)
-    peak = [0.0]
-
-    def watch(s):
-        if s.steps % 20 == 0:
-            so = s.solver
-            v = so.v.to_numpy()[:so.n][so.phase.to_numpy()[:so.n] >= 0]
-            peak[0] = max(peak[0], float(np.sqrt((v**2).sum(1)).max()))
-    sim.advance_to(sc.t_end, on_step=watch)
+    peak = PeakSpeed()
+    sim.advance_to(sc.t_end, on_step=peak)
     P = sim.particles()
     fl = P["kind"] == 0
     x, p, ph = P["position"][fl], P["pressure"][fl], P["phase"][fl]
@@ -328,8 +321,8 @@ def case_air_water_tank(lv, out, arch):
             "checks": [Check("water pressure error / (rho_w g H_w + rho_a g H_a)", perr,
                              "< 0.05", perr < 0.05),
                        Check("deepest phase crossing of the interface", mix, "< 2 h", mix < 2),
-                       Check("peak speed", peak[0], "< 0.8 m/s (1 % of c_water)",
-                             peak[0] < 0.8, "m/s")],
+                       Check("peak speed", peak.peak, "< 0.8 m/s (1 % of c_water)",
+                             peak.peak < 0.8, "m/s")],
             "wall": sim.wall_seconds}
 
 

@@ -9,6 +9,7 @@ import taichi_sph as ts
 from taichi_sph import body as B
 from taichi_sph import scenes, theory
 from taichi_sph.body import RigidBody
+from taichi_sph.study import oger_times, rights_the_wedge
 
 
 def box(w, h):
@@ -132,10 +133,7 @@ def test_oger2005_monophasic_contact_and_self_righting():
     low = np.array([body.lowest_point(p, a) for p, a in zip(h["position"], h["angle"])])
     k = int(np.argmax(low <= scene.info["water_level"]))
     assert abs(h["time"][k] - 0.3527) < 2e-3
-    al = h["angular_acceleration"]
-    first = int(np.argmax(np.abs(al) > 0.05 * np.abs(al).max()))
-    assert h["angle"][first] < 0  # heeled clockwise
-    assert al[first] > 0          # the load turns it back
+    assert rights_the_wedge(h)  # heeled clockwise, the load turns it back
 
 
 # ------------------------------------------------------------------------------ bad input
@@ -232,9 +230,7 @@ def test_oger2005_air_cushion_delays_and_softens_the_impact():
     t_a, h = _half_peak_time(sim_a)
     print(f"half-peak deceleration: water only {t_w:.5f} s, with air {t_a:.5f} s")
     assert t_a > t_w
-    al = h["angular_acceleration"]
-    first = int(np.argmax(np.abs(al) > 0.05 * np.abs(al).max()))
-    assert al[first] > 0 and h["angle"][first] < 0
+    assert rights_the_wedge(h)
     # the cushion: under the keel the air pressure rises above the free stream as the gap
     # closes (3 ms before contact the start transient -- air at rest around a body already
     # falling at 3.3 m/s -- has decayed; 1 ms before, the cushion builds)
@@ -255,7 +251,6 @@ def test_oger2005_default_with_air_runs_to_0_40_s():
     1.15 x Wagner for the symmetric wedge (44.2 and 69.5 m/s^2, theory.peak_deceleration);
     the first angular acceleration rights the wedge.  Without the inclusion rule every run
     stopped at 0.374-0.375 s (an air particle sliding along the hull to the sound speed)."""
-    from taichi_sph.study import oger_times
     scene = scenes.oger2005()
     sim = ts.Simulation(scene)
     sim.advance_to(0.40)  # a SimulationError fails the test
@@ -273,6 +268,4 @@ def test_oger2005_default_with_air_runs_to_0_40_s():
     assert abs(r["contact_error_ms"]) <= 2.0
     assert abs(r["peak_error_ms"]) <= 7.0
     assert 0.85 * lo <= r["peak_deceleration"] <= 1.15 * hi
-    al = h["angular_acceleration"]
-    first = int(np.argmax(np.abs(al) > 0.05 * np.abs(al).max()))
-    assert al[first] > 0 and h["angle"][first] < 0
+    assert rights_the_wedge(h)

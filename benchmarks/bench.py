@@ -17,7 +17,7 @@ import sys
 import time
 
 import taichi_sph as ts
-from taichi_sph import scenes
+from taichi_sph.scenes import library as scenes
 
 
 def build(scene_name, n_target):

@@ -20,7 +20,8 @@ import time
 import numpy as np
 
 import taichi_sph as ts
-from taichi_sph import runtime, scenes
+from taichi_sph.core import runtime
+from taichi_sph.scenes import library as scenes
 
 from bench import pairs_per_step  # benchmarks/bench.py (this script's folder is on sys.path)
 

@@ -3,15 +3,13 @@
     python demos/dam_break.py [--dx 0.04] [--out out/dam_break] [--arch cpu]
 """
 import argparse
-import json
 import os
 
 import numpy as np
 
 import taichi_sph as ts
+from taichi_sph.data import load as load_reference
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-REF = os.path.join(HERE, "..", "..", "shared", "reference", "dam_break.json")
 
 
 def main():
@@ -33,7 +31,7 @@ def main():
         rows.append((s.time / tau, x[:, 0].max() / scene.info["column_width"]))
 
     sim.run(out=a.out, on_output=front)
-    ref = json.load(open(REF)) if os.path.exists(REF) else None
+    ref = load_reference("dam_break")
     print(f"{sim.solver.n} particles, {sim.steps} steps, {sim.wall_seconds:.1f} s wall, "
           f"{sim.steps * sim.solver.n / sim.wall_seconds / 1e6:.2f} M particle-steps/s")
     print(" T      Z (this run)   Z (Koshizuka & Oka MPS)")

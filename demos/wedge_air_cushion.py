@@ -34,7 +34,8 @@ import time
 import numpy as np
 
 import taichi_sph as ts
-from taichi_sph import scenes, theory
+from taichi_sph.scenes import library as scenes
+from taichi_sph.analysis import theory
 
 GAP = 0.04            # start height of the keel above the water [m] (scene default)
 FRAME_INTERVAL = 1e-3  # [s] of simulated time between frames
@@ -253,7 +254,7 @@ def main(argv=None):
     args = parse(argv)
     t_wall = time.perf_counter()
     plt = need_matplotlib()
-    from taichi_sph.render import FrameRecorder, prepare_folder
+    from taichi_sph.render.frames import FrameRecorder, prepare_folder
     try:  # all input checked before anything is written
         made = {key: scenes.oger2005(dx=args.dx, air=air, gap=GAP, t_end=args.t_end)
                 for key, air in RUNS}

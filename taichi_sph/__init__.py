@@ -1,13 +1,20 @@
-"""taichi-sph: weakly compressible biphasic SPH for air-water impacts of rigid bodies."""
+"""taichi-sph: weakly compressible biphasic SPH for air-water impacts of rigid bodies.
+
+Layers, imports pointing down only:  cli -> lab -> simulation -> (analysis, render, io)
+-> scenes -> core.  `core` knows nothing of files, pictures or the command line; nothing
+below `lab` runs more than one simulation.
+"""
 __version__ = "0.1.0"
 
 import os as _os
 
 _os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
 
-from .errors import SceneError, SimulationError  # noqa: E402
-from .eos import Phase, air, water  # noqa: E402
-from .runtime import init  # noqa: E402
-from .scenes import SCENES, Block, Scene, Tank, build, dam_break, hydrostatic_tank  # noqa: E402
+from .core.errors import SceneError, SimulationError  # noqa: E402
+from .core.eos import Phase, air, water  # noqa: E402
+from .core.runtime import init  # noqa: E402
+from .scenes.body import RigidBody  # noqa: E402
+from .scenes.library import (SCENES, Block, Scene, Tank, build, dam_break,  # noqa: E402
+                             hydrostatic_tank)
+from .scenes.zones import Zone  # noqa: E402
 from .simulation import Simulation, restart, run  # noqa: E402
-from .zones import Zone  # noqa: E402

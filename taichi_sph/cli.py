@@ -9,42 +9,15 @@ Bad input (unknown scene or key, wrong type, value out of range) exits with code
 writes nothing.
 """
 import argparse
-import ast
-import json
 import os
 import sys
 
-from .errors import SceneError, SimulationError
-
-
-def parse_value(key, text, default):
-    """Convert `text` to the type of `default` (bool, int, float, str, tuple)."""
-    try:
-        if isinstance(default, bool):
-            low = text.lower()
-            if low in ("1", "true", "yes", "on"):
-                return True
-            if low in ("0", "false", "no", "off"):
-                return False
-            raise ValueError
-        if isinstance(default, int):
-            return int(text)
-        if isinstance(default, float):
-            return float(text)
-        if isinstance(default, (tuple, list)):
-            v = ast.literal_eval(text)
-            if not isinstance(v, (tuple, list)) or len(v) != len(default):
-                raise ValueError
-            return tuple(float(a) for a in v)
-        return text
-    except (ValueError, SyntaxError):
-        kind = type(default).__name__
-        raise SceneError(key, text, f"a value of type {kind} (default {default!r})") from None
+from .core.errors import SceneError, SimulationError
 
 
 def parse_settings(scene_name, pairs):
-    from .scenes import scene_parameters
-    from .scenes import SCENES
+    from .scenes.library import parse_value, scene_parameters
+    from .scenes.library import SCENES
     import inspect
     if scene_name not in SCENES:
         raise SceneError("scene", scene_name, f"one of {sorted(SCENES)}")
@@ -63,7 +36,7 @@ def parse_settings(scene_name, pairs):
 
 
 def cmd_scenes(args):
-    from .scenes import SCENES, scene_parameters
+    from .scenes.library import SCENES, scene_parameters
     for name in SCENES:
         doc = (SCENES[name].__doc__ or "").strip().splitlines()[0]
         print(f"{name}: {doc}")
@@ -90,6 +63,7 @@ def cmd_restart(args):
     if args.scene is not None:
         raise SceneError("scene", args.scene, "no scene with --restart (the run's scene is "
                          "read from DIR/run.h5)")
+    from .scenes.library import parse_value
     over = {}
     for pair in args.set or []:
         if "=" not in pair:
@@ -124,7 +98,7 @@ def cmd_restart(args):
 
 
 def cmd_run(args):
-    from .scenes import build
+    from .scenes.library import build
     if args.restart is not None:
         return cmd_restart(args)
     if args.scene is None:
@@ -158,7 +132,7 @@ def cmd_run(args):
 
 
 def cmd_render(args):
-    from .render import render_run
+    from .render.frames import render_run
     paths = render_run(args.dir, field=args.field, roi=args.roi, size=tuple(args.size),
                        every=args.every, vrange=args.range, movie=args.movie, fps=args.fps,
                        out=args.out)
@@ -170,7 +144,7 @@ def cmd_render(args):
 
 
 def cmd_study(args):
-    from .study import run_study
+    from .lab.study import run_study
     fixed = parse_settings(args.scene, [p for p in args.set if not p.startswith("zones=")])
     for p in args.set:
         if p.startswith("zones="):
@@ -185,7 +159,7 @@ def cmd_study(args):
 
 
 def cmd_validate(args):
-    from .validate import run_validation
+    from .lab.validate import run_validation
     report = run_validation(level=args.level, out=args.out, arch=args.arch,
                             cases=args.case or None, progress=None if args.quiet else print)
     if not args.quiet:

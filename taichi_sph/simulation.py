@@ -18,11 +18,11 @@ import time as _time
 
 import numpy as np
 
-from . import integrator, runtime
-from .errors import SceneError, SimulationError
-from .output import RunWriter, scene_config, scene_from_config
-from .seeding import build_particles, wall_layers
-from .solver import (ERR_BODY_OUT, ERR_ESCAPE, ERR_IN_BODY, ERR_NAN, ERR_NEIGHBOURS, ERR_SPEED,
+from .core import integrator, runtime
+from .core.errors import SceneError, SimulationError
+from .io.hdf5 import RunWriter, scene_config, scene_from_config
+from .scenes.seeding import build_particles, wall_layers
+from .core.solver import (ERR_BODY_OUT, ERR_ESCAPE, ERR_IN_BODY, ERR_NAN, ERR_NEIGHBOURS, ERR_SPEED,
                      HIST, Solver)
 
 _CACHE = {}
@@ -342,7 +342,7 @@ class Simulation:
         t_end = scene.t_end if t_end is None else t_end
         if frames is not None:  # checked before any file is written
             if not callable(frames):
-                from .render import FrameRecorder
+                from .render.frames import FrameRecorder
                 frames = FrameRecorder.from_option(frames, out)
             if hasattr(frames, "bind"):
                 frames.bind(self)

@@ -4,15 +4,12 @@ one thread, so the workers do not compete for the cores: on 2 cores the suite to
 this way against 558 s in one two-thread process (most scenes here are small, and a step
 of a small scene gains less than 2x from a second thread: 1.4x at 736 particles).  A run
 without xdist (-n 0) uses every core."""
-import json
 import os
 
 import pytest
 
 import taichi_sph
 from taichi_sph import simulation as simulation_module
-
-SHARED = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared")
 
 
 @pytest.fixture(scope="session", autouse=True)
@@ -23,10 +20,8 @@ def taichi_cpu():
 
 @pytest.fixture(scope="session")
 def reference():
-    """Load ../shared/reference/<name>.json."""
-    def load(name):
-        with open(os.path.join(SHARED, "reference", name + ".json")) as f:
-            return json.load(f)
+    """The package's reference data (taichi_sph.data.load)."""
+    from taichi_sph.data import load
     return load
 
 

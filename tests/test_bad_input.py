@@ -4,7 +4,7 @@ import dataclasses
 import pytest
 
 import taichi_sph as ts
-from taichi_sph.scenes import Block
+from taichi_sph.scenes.library import Block
 
 
 def _tank(**changes):

@@ -22,8 +22,9 @@ import numpy as np
 import pytest
 
 import taichi_sph
-from taichi_sph import SceneError, SimulationError, scenes
-from taichi_sph.checks import PeakSpeed, PhaseBound, all_of
+from taichi_sph import SceneError, SimulationError
+from taichi_sph.scenes import library as scenes
+from taichi_sph.analysis.checks import PeakSpeed, PhaseBound, all_of
 
 G = 9.81
 DX = 0.025

@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 
 import taichi_sph as ts
-from taichi_sph import body as B
-from taichi_sph import scenes, theory
-from taichi_sph.body import RigidBody
-from taichi_sph.study import oger_times, rights_the_wedge
+from taichi_sph.scenes import body as B
+from taichi_sph.scenes import library as scenes
+from taichi_sph.analysis import theory
+from taichi_sph.scenes.body import RigidBody
+from taichi_sph.lab.study import oger_times, rights_the_wedge
 
 
 def box(w, h):

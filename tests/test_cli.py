@@ -16,7 +16,7 @@ import h5py
 import pytest
 
 from taichi_sph import cli
-from taichi_sph.scenes import SCENES, UNITS
+from taichi_sph.scenes.library import SCENES, UNITS
 
 
 def _cli():

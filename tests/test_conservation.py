@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 import taichi_sph as ts
-from taichi_sph.eos import Phase, water
-from taichi_sph.solver import FLUID, Solver
+from taichi_sph.core.eos import Phase, water
+from taichi_sph.core.solver import FLUID, Solver
 
 BOX = 1.0
 DX = 0.04

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 import taichi_sph as ts
-from taichi_sph import scenes
-from taichi_sph.body import RigidBody
+from taichi_sph.scenes import library as scenes
+from taichi_sph.scenes.body import RigidBody
 
 
 def _box(w, h):

@@ -1,5 +1,5 @@
 """Dam break (Koshizuka & Oka 1996 geometry: column a = 1 wide, 2a high, in a 4a x 4a tank)
-against ../shared/reference/dam_break.json.
+against the package's reference data (taichi_sph/data/dam_break.json).
 
 T = t sqrt(2 g / a) = t / scene.info['time_scale'], Z = surge front (max x of fluid) / a.
   - front within 0.07 of both inviscid references (Koshizuka & Oka's MPS curve, the PySPH
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import taichi_sph as ts
-from taichi_sph.solver import FLUID
+from taichi_sph.core.solver import FLUID
 
 DT_SAMPLE = 0.05  # sampling interval in units of T
 

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 import taichi as ti
 
-from taichi_sph.eos import water
-from taichi_sph.solver import FLUID, WALL, Solver
+from taichi_sph.core.eos import water
+from taichi_sph.core.solver import FLUID, WALL, Solver
 
 LO = (-0.5, -0.25)
 CELL = 0.125          # a power of two: cell borders are exact in float32 and float64
@@ -167,7 +167,7 @@ def test_neighbour_overflow_is_a_fault():
     """A clump with more neighbours than the K list slots sets ERR_NEIGHBOURS (naming a
     particle of the clump) and keeps the stored counts within the slots; well-spread
     particles do not."""
-    from taichi_sph.solver import ERR_NEIGHBOURS
+    from taichi_sph.core.solver import ERR_NEIGHBOURS
     rng = np.random.default_rng(3)
     spread = _positions(rng, 200)
     clump = np.array([0.3, 0.3]) + rng.uniform(-0.01, 0.01, (60, 2))  # 60 within 0.03 < 2h
@@ -186,7 +186,7 @@ def test_neighbour_overflow_is_a_fault():
 
 def test_neighbour_overflow_stops_the_run_with_a_message():
     import taichi_sph as ts
-    from taichi_sph.solver import ERR_NEIGHBOURS
+    from taichi_sph.core.solver import ERR_NEIGHBOURS
     sim = ts.Simulation(ts.scenes.hydrostatic_tank(dx=0.1))
     sim.solver.err[ERR_NEIGHBOURS] = 1  # as f_build_neighbours sets it
     sim.solver.err_pid[ERR_NEIGHBOURS] = 0

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import taichi_sph as ts
-from taichi_sph import study
-from taichi_sph.solver import FLUID
+from taichi_sph.lab import study
+from taichi_sph.core.solver import FLUID
 
 DX = 0.05
 T_END = 1.2

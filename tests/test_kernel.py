@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import taichi as ti
 
-from taichi_sph import kernel
+from taichi_sph.core import kernel
 
 C2D = 10.0 / (7.0 * math.pi)  # paper eq. 4: C = 10 / (7 pi h^2)
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import taichi_sph as ts
-from taichi_sph.solver import FLUID
+from taichi_sph.core.solver import FLUID
 
 DATASETS = {"position": 2, "velocity": 2, "density": 1, "pressure": 1, "phase": 1, "kind": 1}
 

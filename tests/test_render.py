@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 import taichi_sph as ts
-from taichi_sph import render as R
+from taichi_sph.render import frames as R
 from taichi_sph.cli import main
-from taichi_sph.errors import SceneError
-from taichi_sph.output import RunWriter
-from taichi_sph.xdmf import write_xdmf
+from taichi_sph.core.errors import SceneError
+from taichi_sph.io.hdf5 import RunWriter
+from taichi_sph.io.xdmf import write_xdmf
 
 DX = 0.02
 

@@ -19,8 +19,9 @@ import numpy as np
 import pytest
 
 import taichi_sph as ts
-from taichi_sph import cli, scenes
-from taichi_sph.output import RunWriter
+from taichi_sph import cli
+from taichi_sph.scenes import library as scenes
+from taichi_sph.io.hdf5 import RunWriter
 
 HERE = os.path.abspath(__file__)
 
@@ -36,7 +37,7 @@ def _cases():
         sc.integrator = "predictor_corrector"
         return sc
     def zoned():  # variable smoothing length: a refinement zone around the impact
-        from taichi_sph.zones import Zone
+        from taichi_sph.scenes.zones import Zone
         hc = 0.25 * math.tan(math.radians(30.0))
         sc = scenes.wedge_drop(breadth=0.5, deadrise_deg=30.0, side_height=0.29 - hc,
                                mass=241.0, inertia=5.0, cog_height=0.15, entry_velocity=6.15,

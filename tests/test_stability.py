@@ -32,8 +32,9 @@ import numpy as np
 import pytest
 
 import taichi_sph as ts
-from taichi_sph import scenes, study
-from taichi_sph.checks import PeakSpeed, PhaseBound, all_of
+from taichi_sph.scenes import library as scenes
+from taichi_sph.lab import study
+from taichi_sph.analysis.checks import PeakSpeed, PhaseBound, all_of
 
 G = 9.81
 

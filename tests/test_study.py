@@ -11,13 +11,15 @@ tiny validation report (level smoke, two cases) writes its Markdown page and fig
 import csv
 import json
 import math
-import os
 
 import numpy as np
 import pytest
 
 import taichi_sph as ts
-from taichi_sph import cli, study, validate
+from taichi_sph import cli
+from taichi_sph.lab import study
+from taichi_sph.lab import validate
+from taichi_sph.data import load as load_reference
 
 TINY = {"t_end": 0.45, "gravity_ramp": 0.2}  # hydrostatic tank: error from 0.3 s on
 
@@ -134,7 +136,7 @@ def test_observed_orders_on_known_data():
 
 def test_metric_functions_on_known_data():
     # dam break: the MPS curve itself has zero error
-    ref = study.load_reference("dam_break")["koshizuka_oka_1996_mps"]
+    ref = load_reference("dam_break")["koshizuka_oka_1996_mps"]
     T = np.arange(0.0, 2.5001, 0.05)
     Z = np.interp(T, ref["T"], ref["Z"])
     assert study.dam_break_front_error(T, Z)["error"] == pytest.approx(0.0, abs=1e-12)

@@ -14,12 +14,13 @@ import numpy as np
 import pytest
 
 import taichi_sph as ts
-from taichi_sph import scenes, zones
-from taichi_sph.eos import Phase, water
-from taichi_sph.kernel import WENDLAND
-from taichi_sph.seeding import build_particles
-from taichi_sph.solver import BODY, FLUID, WALL, Solver
-from taichi_sph.zones import Zone
+from taichi_sph.scenes import library as scenes
+from taichi_sph.scenes import zones
+from taichi_sph.core.eos import Phase, water
+from taichi_sph.core.kernel import WENDLAND
+from taichi_sph.scenes.seeding import build_particles
+from taichi_sph.core.solver import BODY, FLUID, WALL, Solver
+from taichi_sph.scenes.zones import Zone
 
 
 def _tank(dx=0.05, zone_list=(), **changes):

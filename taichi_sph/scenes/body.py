@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import SceneError
+from ..core.errors import SceneError
 
 MOTIONS = {"free": (1, 1, 1), "vertical": (0, 1, 0), "fixed": (0, 0, 0), "velocity": (0, 0, 0)}
 MAX_VERTICES = 16

@@ -1,7 +1,7 @@
 """The validation report: every validation case run at a chosen level, one Markdown page.
 
     taichi-sph validate --level quick --out report      # report/validation.md + figures
-    from taichi_sph.validate import run_validation
+    from taichi_sph.lab.validate import run_validation
     run_validation(level="quick", out="report")
 
 Levels: `smoke` (seconds: the machinery only, resolutions far too coarse for the tolerances
@@ -23,11 +23,14 @@ import traceback
 
 import numpy as np
 
-from . import __version__, scenes, theory
-from .checks import PeakSpeed
-from .errors import SceneError, SimulationError
+from .. import __version__
+from ..scenes import library as scenes
+from ..analysis import theory
+from ..analysis.checks import PeakSpeed
+from ..core.errors import SceneError, SimulationError
+from ..data import load as load_reference
 from .study import (OGER_CONTACT, OGER_PEAK, Panel, dam_break_front_error, hydrostatic_error,
-                    load_reference, oger_times, rights_the_wedge, run_study, save_figure,
+                    oger_times, rights_the_wedge, run_study, save_figure,
                     smooth, wedge_drop_peak)
 
 LEVELS = ("smoke", "quick", "full")
@@ -68,7 +71,7 @@ def _fmt(v):
 
 # ------------------------------------------------------------------------------ cases
 def case_hydrostatic(lv, out, arch):
-    from .simulation import Simulation
+    from ..simulation import Simulation
     sc = scenes.hydrostatic_tank(dx=lv["dx"], t_end=lv["t_end"])
     if "gravity_ramp" in lv:
         sc.gravity_ramp = lv["gravity_ramp"]
@@ -122,7 +125,7 @@ def case_hydrostatic(lv, out, arch):
 
 
 def case_dam_break(lv, out, arch):
-    from .simulation import Simulation
+    from ..simulation import Simulation
     sc = scenes.dam_break(dx=lv["dx"])
     a, tau = sc.info["column_width"], sc.info["time_scale"]
     sc.t_end = lv["T_end"] * tau
@@ -176,7 +179,7 @@ def case_dam_break(lv, out, arch):
 
 
 def case_wedge_entry(lv, out, arch):
-    from .simulation import Simulation
+    from ..simulation import Simulation
     dx, V = lv["dx"], 5.0
     t_knuckle = 0.25 / float(theory.wetted_half_width(1.0, V, 30.0, "wagner"))
     sc = scenes.wedge_entry(dx=dx, velocity=V, t_end=t_knuckle + 0.001)
@@ -209,7 +212,7 @@ def case_wedge_entry(lv, out, arch):
 
 
 def case_zhao(lv, out, arch):
-    from .simulation import Simulation
+    from ..simulation import Simulation
     sc = scenes.zhao1996(dx=lv["dx"])
     sc.t_end = sc.info["contact_time"] + lv["t_after"]
     sim = Simulation(sc, arch=arch)
@@ -250,7 +253,7 @@ def case_zhao(lv, out, arch):
 
 
 def case_oger(lv, out, arch):
-    from .simulation import Simulation
+    from ..simulation import Simulation
     sc = scenes.oger2005(dx=lv["dx"], air=lv["air"], t_end=lv["t_end"])
     sim = Simulation(sc, arch=arch)
     sim.advance_to(sc.t_end)
@@ -290,7 +293,7 @@ def case_oger(lv, out, arch):
 
 
 def case_air_water_tank(lv, out, arch):
-    from .simulation import Simulation
+    from ..simulation import Simulation
     sc = scenes.air_water_tank(dx=lv["dx"], width=0.25, water_depth=0.5, tank_height=1.0,
                                t_end=lv["t_end"])
     sim = Simulation(sc, arch=arch)
@@ -347,7 +350,7 @@ def case_convergence(lv, out, arch):
                                 c["order_fit_error"], "reported", None))
         figs.append(os.path.relpath(res.files["png"], out))
     return {"title": "Convergence with resolution", "figure": figs,
-            "setup": "taichi_sph.study.run_study over dx; Richardson extrapolation on the "
+            "setup": "taichi_sph.lab.study.run_study over dx; Richardson extrapolation on the "
                      "three finest", "checks": checks, "wall": wall}
 
 

@@ -42,7 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import SceneError
+from ..core.errors import SceneError
 
 TOL = 1e-6        # relative tolerance of "whole multiple" checks
 MAX_RATIO = 2.0   # largest spacing ratio between touching regions
@@ -364,7 +364,7 @@ def snap_box(lo, hi, anchor, d, bounds=None):
 # ------------------------------------------------------------------------------ relaxation
 def _kernel_grad(kind):
     """(1/r) dW/dr as a NumPy function of (r, h) for Scene.kernel."""
-    from . import kernel as K
+    from ..core import kernel as K
     if kind == "wendland_c2":
         def f(r, h):
             t = np.clip(1.0 - 0.5 * r / h, 0.0, None)

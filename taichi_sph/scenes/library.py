@@ -10,13 +10,13 @@ changes any field and re-runs:
 
 `SCENES` maps each scene name to its builder; `UNITS` gives each parameter's unit.
 """
-import dataclasses
+import ast
 import inspect
 import math
 from dataclasses import dataclass, field
 
-from .eos import Phase, air, water
-from .errors import SceneError
+from ..core.eos import Phase, air, water
+from ..core.errors import SceneError
 from .zones import Zone  # noqa: F401  (refinement zones: Scene.zones)
 
 FORMULATIONS = ("standard", "multiphase")
@@ -599,3 +599,28 @@ def build(name, **settings):
             raise SceneError(k, v, f"a parameter of scene {name}: "
                              f"{sorted(own | set(COMMON))} or <phase>.rho0|c0|gamma")
     return scene
+
+
+def parse_value(key, text, default):
+    """Convert `text` to the type of `default` (bool, int, float, str, tuple)."""
+    try:
+        if isinstance(default, bool):
+            low = text.lower()
+            if low in ("1", "true", "yes", "on"):
+                return True
+            if low in ("0", "false", "no", "off"):
+                return False
+            raise ValueError
+        if isinstance(default, int):
+            return int(text)
+        if isinstance(default, float):
+            return float(text)
+        if isinstance(default, (tuple, list)):
+            v = ast.literal_eval(text)
+            if not isinstance(v, (tuple, list)) or len(v) != len(default):
+                raise ValueError
+            return tuple(float(a) for a in v)
+        return text
+    except (ValueError, SyntaxError):
+        kind = type(default).__name__
+        raise SceneError(key, text, f"a value of type {kind} (default {default!r})") from None

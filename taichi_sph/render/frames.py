@@ -32,9 +32,9 @@ import zlib
 import numpy as np
 import taichi as ti
 
-from . import kernel, runtime
-from .errors import SceneError
-from .solver import BODY, FLUID, WALL
+from ..core import kernel, runtime
+from ..core.errors import SceneError
+from ..core.solver import BODY, FLUID, WALL
 
 # ----------------------------------------------------------------------------- colours
 # viridis (van der Walt & Smith, CC0), 33 samples; interpolated to 256 entries below
@@ -785,7 +785,7 @@ def encode_png(img, level=1):
 
 def save_png(img, path, level=1):
     """Write a PNG atomically (a temporary file in the same folder, then renamed)."""
-    from .output import write_atomic
+    from ..io.files import write_atomic
     return write_atomic(path, encode_png(img, level))
 
 
@@ -813,7 +813,7 @@ def assemble_movie(paths, out_path, fps=10, max_width=640):
     import imageio.v3 as iio
     if not paths:
         return None
-    from .output import atomic_path
+    from ..io.files import atomic_path
     ext = os.path.splitext(out_path)[1].lower()
     with atomic_path(out_path) as tmp:
         if ext == ".gif":

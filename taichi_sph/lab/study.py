@@ -1,7 +1,7 @@
 """Speed against accuracy, measured: sweeps of one scene's settings, every run timed and
 scored against that scene's reference (issue 7).
 
-    from taichi_sph.study import run_study
+    from taichi_sph.lab.study import run_study
     res = run_study("zhao1996", {"dx": [0.03, 0.02, 0.015, 0.01], "precision": ["f32", "f64"]},
                     out="study/zhao")
     res.rows          # one dict per run: settings, wall time, particles, steps, error, ...
@@ -62,38 +62,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import scenes as _scenes
-from . import theory
-from .errors import SceneError, SimulationError
-from .zones import finest
+from ..scenes import library as _scenes
+from ..analysis import theory
+from ..data import load as load_reference
+from ..core.errors import SceneError, SimulationError
+from ..scenes.zones import finest
 
-REFERENCE_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared",
-                             "reference")
 SAMPLE_T = 0.05      # dam break sampling interval in units of T
 SMOOTH_S = 1e-3      # moving average of body loads [s] (acoustic noise)
 OGER_CONTACT, OGER_PEAK = 0.3527, 0.365
 STUDY_KEYS = ("zones",)
-
-
-# ------------------------------------------------------------------------------ reference
-def load_reference(name):
-    """../shared/reference/<name>.json (the repository's sibling folder), or the copy in
-    the package's parent folder chain; SceneError if absent."""
-    for base in (REFERENCE_DIR, os.environ.get("TAICHI_SPH_REFERENCE", "")):
-        path = os.path.join(base, name + ".json")
-        if base and os.path.isfile(path):
-            with open(path) as f:
-                return json.load(f)
-    return _BUILTIN_REFERENCE[name]
-
-
-# Koshizuka & Oka (1996) MPS surge front, as in ../shared/reference/dam_break.json (a copy,
-# so that the study works where the shared folder is not beside the package).
-_BUILTIN_REFERENCE = {"dam_break": {"koshizuka_oka_1996_mps": {
-    "T": [0.0, 0.227, 0.416, 0.591, 0.778, 0.958, 1.095, 1.226, 1.381, 1.536, 1.684, 1.858,
-          2.043, 2.278, 2.451, 2.604, 2.752, 2.943],
-    "Z": [1.002, 1.019, 1.091, 1.205, 1.351, 1.512, 1.637, 1.771, 1.931, 2.1, 2.268, 2.48,
-          2.707, 3.004, 3.251, 3.481, 3.7, 3.997]}}}
 
 
 # ------------------------------------------------------------------------------ helpers
@@ -403,7 +381,7 @@ def refine(scene, ratio=2):
     scene's dx, the far field at ratio * dx (a Zone; PHYSICS.md section 7).  The tank is
     made taller to a whole number of far-field spacings (more air, or a higher lid); the
     tank width and the water depth must already be whole multiples of ratio * dx."""
-    from .zones import Zone, snap_box
+    from ..scenes.zones import Zone, snap_box
     if not scene.bodies:
         raise SceneError("zones", True, f"a scene with a body (variable h refines the impact "
                          f"area; scene {scene.name} has none)")
@@ -447,7 +425,7 @@ def _known_parameters(scene_name):
 
 
 def _parse(key, value, default, scene_name):
-    from .cli import parse_value
+    from ..scenes.library import parse_value
     if key == "zones":
         if isinstance(value, bool):
             return value
@@ -627,7 +605,7 @@ def _run_cases(res, cases, arch, repeat, progress, out):
 
 def run_case(scene, metric, arch="cpu"):
     """One run of a prepared scene, timed and scored: a dict of the row's results."""
-    from .simulation import Simulation
+    from ..simulation import Simulation
     row, got, sim = {}, {}, None
     t_all = time.perf_counter()
     try:
@@ -956,7 +934,7 @@ _NAMED = {"k": (0, 0, 0), "tab:green": (44, 160, 44), "tab:red": (214, 39, 40),
 
 
 def _raster(panels, path, size=(640, 460)):
-    from .render import draw_text, format_value, save_png
+    from ..render.frames import draw_text, format_value, save_png
     W, H = size
     img = np.full((H, W * len(panels), 3), 255, np.uint8)
     for n, p in enumerate(panels):

@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from . import zones
-from .solver import BODY, FLUID, WALL
+from ..core.solver import BODY, FLUID, WALL
 
 
 def wall_layers(scene):
@@ -121,7 +121,7 @@ def build_particles(scene):
     if scene.hydrostatic_init:
         init = scene.info.get("initial_pressure", "hydrostatic")
         if init not in INITIAL_PRESSURES:
-            from .errors import SceneError
+            from ..core.errors import SceneError
             raise SceneError("info['initial_pressure']", init,
                              f"one of {sorted(INITIAL_PRESSURES)}")
         p = INITIAL_PRESSURES[init](scene, xf)

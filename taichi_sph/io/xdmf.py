@@ -15,7 +15,7 @@ array reads back equal to run.h5.
 import os
 from xml.sax.saxutils import quoteattr
 
-from .errors import SceneError
+from ..core.errors import SceneError
 
 _TYPES = {"f": "Float", "i": "Int", "u": "UInt"}
 
@@ -106,7 +106,7 @@ def write_xdmf_open(f, h5_path, xdmf_path=None):
     xdmf_path = xdmf_path or xdmf_path_for(h5_path)
     folder = os.path.dirname(os.path.abspath(xdmf_path))
     rel = os.path.relpath(os.path.abspath(h5_path), folder)
-    from .output import write_atomic
+    from .files import write_atomic
     return write_atomic(xdmf_path, xdmf_text(f, rel.replace(os.sep, "/")))
 
 

@@ -11,7 +11,7 @@ A bound reads the particle positions back every `every` steps (a download of x a
 """
 import numpy as np
 
-from .errors import SceneError, SimulationError
+from ..core.errors import SceneError, SimulationError
 
 
 class PhaseBound:

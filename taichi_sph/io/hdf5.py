@@ -18,44 +18,16 @@ Restart data (Simulation.run writes it into every snapshot; Simulation.from_snap
 
 The file is flushed after every write, so it stays readable if the run is killed.
 """
-import contextlib
 import json
-import os
-import tempfile
 
 import h5py
 import numpy as np
 
-from . import __version__
+from .. import __version__
 
 BODY_SERIES = (("time", ()), ("position", (2,)), ("angle", ()), ("velocity", (2,)),
                ("angular_velocity", ()), ("acceleration", (2,)), ("angular_acceleration", ()),
                ("force", (2,)), ("torque", ()))
-
-
-@contextlib.contextmanager
-def atomic_path(path):
-    """Yield a temporary path in `path`'s folder (same extension) to write to; on success it
-    is renamed over `path`, on any error removed, so a reader never sees a half-written
-    file.  For writers that stream (the movie writer); `write_atomic` for bytes or text."""
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.splitext(path)[1], dir=folder)
-    os.close(fd)
-    try:
-        yield tmp
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
-
-
-def write_atomic(path, data):
-    """Write bytes or text to `path` atomically (`atomic_path`)."""
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb" if isinstance(data, bytes) else "w") as f:
-            f.write(data)
-    return path
 
 
 class RunWriter:
@@ -155,10 +127,10 @@ def scene_config(scene):
 def scene_from_config(cfg):
     """The Scene that `scene_config` wrote (run.h5's config attribute, parsed): the inverse
     used to continue a run.  SceneError if the config does not describe a scene."""
-    from .body import RigidBody
-    from .eos import Phase
-    from .errors import SceneError
-    from .scenes import Block, Scene, Tank
+    from ..scenes.body import RigidBody
+    from ..core.eos import Phase
+    from ..core.errors import SceneError
+    from ..scenes.library import Block, Scene, Tank
     import dataclasses
 
     def make(cls, d):
@@ -177,7 +149,7 @@ def scene_from_config(cfg):
                        for b in d.get("bodies") or []]
         d["gravity"] = tuple(d.get("gravity", (0.0, -9.81)))
         if d.get("zones"):
-            from .zones import Zone
+            from ..scenes.zones import Zone
             d["zones"] = [make(Zone, {**z, "lo": tuple(z["lo"]), "hi": tuple(z["hi"])})
                           for z in d["zones"]]
         return make(Scene, d)

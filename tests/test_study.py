@@ -17,6 +17,7 @@ import pytest
 
 import taichi_sph as ts
 from taichi_sph import cli
+from taichi_sph.analysis import theory
 from taichi_sph.lab import study
 from taichi_sph.lab import validate
 from taichi_sph.data import load as load_reference
@@ -143,10 +144,10 @@ def test_metric_functions_on_known_data():
     assert study.dam_break_front_error(T, Z + 0.1)["error"] == pytest.approx(0.1)
     # wedge entry: a force midway between von Karman and Wagner is inside the band
     t = np.linspace(0, 0.02, 400)
-    F = 0.5 * (ts.theory.von_karman_force(t, 5.0, 30.0) + ts.theory.wagner_force(t, 5.0, 30.0))
+    F = 0.5 * (theory.von_karman_force(t, 5.0, 30.0) + theory.wagner_force(t, 5.0, 30.0))
     r = study.wedge_entry_band(t, F, 5.0, 30.0, 0.005, 0.015)
     assert r["error"] == 0.0 and 4 / math.pi**2 < r["quantity"] < 1.0
-    r = study.wedge_entry_band(t, 1.5 * ts.theory.wagner_force(t, 5.0, 30.0), 5.0, 30.0,
+    r = study.wedge_entry_band(t, 1.5 * theory.wagner_force(t, 5.0, 30.0), 5.0, 30.0,
                                0.005, 0.015)
     assert r["error"] == pytest.approx(0.5, rel=0.02)
     assert study.band_distance(100.0, 86.6, 136.0) == 0.0

@@ -1,4 +1,4 @@
-"""Theory overlays for wedge water entry (PHYSICS.md section 9).  SI units, 2D (per metre).
+"""Theory overlays for wedge water entry (docs/theory.md section 14).  SI units, 2D (per metre).
 
 Constant-velocity entry of a wedge of deadrise beta at speed V, time t after keel contact:
     wetted half-width  c = gamma_w V t cot(beta)      gamma_w = 1 (von Karman), pi/2 (Wagner)

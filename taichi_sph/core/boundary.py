@@ -1,5 +1,5 @@
 """Wall and body boundary particles: pressure extrapolated from the fluid (Adami, Hu & Adams
-2012; PHYSICS.md section 4).
+2012; docs/theory.md section 8).
 
     P_w = [ sum_f P_f W_wf + (g - a_w) . sum_f rho_f r_wf W_wf ] / sum_f W_wf,  r_wf = x_w - x_f
 

@@ -1,4 +1,4 @@
-"""Phases and the Tait equation of state (paper eq. 3, PHYSICS.md section 1).
+"""Phases and the Tait equation of state (paper eq. 3, docs/theory.md section 3).
 
     P = kappa [ (rho / rho0)^gamma - 1 ] + P_b,     kappa = rho0 c0^2 / gamma
 

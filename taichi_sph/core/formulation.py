@@ -35,7 +35,7 @@ It is a pair force, counted in the body's load, so body + fluid momentum stays e
 Every particle carries its volume V_j = m_j / rho_j (boundary particles: dx^2).
 A boundary particle j (wall or body, phase < 0) has volume V_j and the pressure P_j that the
 Adami extrapolation gave it; i sees it with the density rho_j that i's own phase takes at P_j
-(PHYSICS.md section 4), hence m_j = rho_j V_j.  In the symplectic scheme's density pass the
+(docs/theory.md section 8), hence m_j = rho_j V_j.  In the symplectic scheme's density pass the
 walls are not yet extrapolated and rho_j = rho_i is used: eq. 17 then reads rho_i V_j v_ij.gradW,
 exactly as with any rho_j; for eq. 12 it is the usual m_w = rho_f V_w.  With h_ij = (h_i + h_j)/2 (variable h) every
 pair term is antisymmetric, so momentum is conserved to round-off.

@@ -433,7 +433,7 @@ class Solver:
     @ti.func
     def f_body_loads(self, n):
         """Force and torque on each body: minus the sum of the pair forces its particles
-        exert on the fluid (PHYSICS.md section 5), so body + fluid momentum is conserved."""
+        exert on the fluid (docs/theory.md section 10), so body + fluid momentum is conserved."""
         alpha = ti.cast(self.prm[self.ALPHA], self.real)
         delta = ti.cast(self.prm[self.DELTA], self.real)
         rep = ti.cast(self.prm[self.REP], self.real)
@@ -593,7 +593,7 @@ class Solver:
 
     @ti.func
     def f_time_step_and_checks(self, n):
-        """New dt (PHYSICS.md section 6) and the fault checks, over all fluid particles:
+        """New dt (docs/theory.md section 11) and the fault checks, over all fluid particles:
             dt = min_i( CFL h_i / (c_i + |v_i|),  0.25 sqrt(h_i / |a_i|),  h_i / (alpha c_i) )
         Faults: NaN, a particle outside the domain, a flow speed above the sound speed, a
         body outside the domain (a particle inside a body: f_keep_out_of_bodies)."""
@@ -716,7 +716,7 @@ class Solver:
         than prm[INCL] of its kernel sum S_i = sum_j V_j W_ij (fluid neighbours, i itself
         included): air in water, alone or in a film thinner than the kernel; and (2) the
         Shepard-mean pressure of those heavy neighbours differs from its own by more than
-        its phase's stiffness kappa = rho0 c0^2 / gamma (PHYSICS.md section 1; 20.7 kPa for
+        its phase's stiffness kappa = rho0 c0^2 / gamma (docs/theory.md section 3; 20.7 kPa for
         air): a pressure jump its own equation of state could only balance by doubling or
         emptying its density.  Its own dynamics are then noise -- the water's pressure
         fluctuations over the air's density, 1e5-1e6 m/s^2 at a wedge's contact line,

@@ -9,7 +9,7 @@ to mean anything), `quick` (every case at the resolution of the test suite, wher
 tolerances come from: about two minutes on 2 CPU cores once the kernels are compiled),
 `full` (finer resolutions, the paper's case through air, convergence studies: about ten
 minutes).  Each case writes a figure (PNG), a table of its numbers with
-their tolerances and a pass/fail; the tolerances are those of PHYSICS.md section 9 and of
+their tolerances and a pass/fail; the tolerances are those of docs/theory.md section 14 and of
 the tests (tests/test_hydrostatic.py, test_dam_break.py, test_body.py, test_biphasic.py).
 A case that goes unstable fails with the solver's message.
 """
@@ -220,7 +220,7 @@ def case_zhao(lv, out, arch):
     h = sim.bodies()["wedge"]
     r = wedge_drop_peak(h["time"], h["force"][:, 1], sc.info, 30.0)
     (alo, ahi), (tlo, thi) = r["band"], r["time_band_ms"]
-    try:  # the published band (PHYSICS.md section 9), as the test uses it
+    try:  # the published band (docs/theory.md section 14), as the test uses it
         zr = load_reference("wedge_drops")["zhao_faltinsen_aarsnes_1996"]
         alo, ahi = (zr["theory_peak_deceleration_m_s2"][k] for k in ("von_karman", "wagner"))
         tlo, thi = (zr["theory_peak_time_after_contact_ms"][k] for k in ("wagner",
@@ -277,7 +277,7 @@ def case_oger(lv, out, arch):
             "setup": f"0.61 m drop, 5 deg heel, dx = {sc.dx} m, air = {lv['air']}, gap "
                      f"0.04 m; {sim.solver.n} particles, {sim.steps} steps",
             "note": "The section's breadth, deadrise, mass and inertia are not in the paper "
-                    "(../shared/reference/oger2005_wedge.json): they were chosen so that "
+                    "(taichi_sph/data/oger2005_wedge.json): they were chosen so that "
                     "Wagner theory for the symmetric wedge peaks at 0.365 s; with the 5 deg "
                     "heel the low side meets the water at 5 deg deadrise and loads earlier.",
             "checks": [Check("keel contact time - 0.3527 s", r["contact_error_ms"],

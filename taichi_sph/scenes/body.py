@@ -1,5 +1,5 @@
 """Rigid bodies: a closed polygon filled with boundary particles, 3 degrees of freedom
-(PHYSICS.md section 5).
+(docs/theory.md section 10).
 
     M dV/dt = F + M g,      I dOmega/dt = tau      (I about the centre of gravity)
 

@@ -1,4 +1,4 @@
-"""Refinement zones: a particle spacing that varies by region (PHYSICS.md section 7).
+"""Refinement zones: a particle spacing that varies by region (docs/theory.md section 12).
 
 A scene's `zones` is a list of boxes, each with its own particle spacing:
 

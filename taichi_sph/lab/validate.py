@@ -277,7 +277,7 @@ def case_oger(lv, out, arch):
             "setup": f"0.61 m drop, 5 deg heel, dx = {sc.dx} m, air = {lv['air']}, gap "
                      f"0.04 m; {sim.solver.n} particles, {sim.steps} steps",
             "note": "The section's breadth, deadrise, mass and inertia are not in the paper "
-                    "(taichi_sph/data/oger2005_wedge.json): they were chosen so that "
+                    "(../shared/reference/oger2005_wedge.json): they were chosen so that "
                     "Wagner theory for the symmetric wedge peaks at 0.365 s; with the 5 deg "
                     "heel the low side meets the water at 5 deg deadrise and loads earlier.",
             "checks": [Check("keel contact time - 0.3527 s", r["contact_error_ms"],

@@ -124,10 +124,9 @@ def cmd_run(args):
               f"{sim.steps * sim.solver.n / max(sim.wall_seconds, 1e-9) / 1e6:.2f} M "
               f"particle-steps/s")
         c = sim.corrections
-        if any(c["kept_out"].values()) or c["inclusions"]:
+        if any(c["kept_out"].values()):
             kept = ", ".join(f"{k} {v}" for k, v in c["kept_out"].items())
-            print(f"corrections: kept out of bodies: {kept}; inclusion-steps moved with the "
-                  f"denser phase: {c['inclusions']}")
+            print(f"corrections: particles put back out of bodies: {kept}")
     return 0
 
 

@@ -23,7 +23,7 @@ from .core.errors import SceneError, SimulationError
 from .io.hdf5 import RunWriter, scene_config, scene_from_config
 from .scenes.seeding import build_particles, wall_layers
 from .core.solver import (ERR_BODY_OUT, ERR_ESCAPE, ERR_IN_BODY, ERR_NAN, ERR_NEIGHBOURS, ERR_SPEED,
-                     HIST, Solver)
+                     HIST, HIST_COLS, MAX_SENSORS, Solver)
 
 _CACHE = {}
 GRID_REACH = 2  # cells scanned on each side (grid.py)
@@ -115,7 +115,6 @@ class Simulation:
                     background_pressure=scene.background_pressure, t0=self.t0,
                     body_tolerance=0.5 * dx_min,
                     repulsion_radius=1.0 / scene.h_factor,
-                    inclusion_fraction=scene.inclusion_fraction,
                     contact_release_time=contact_release_time(scene, dx_min)))
         self.step_fn = integrator.STEPS[scene.integrator]
         self.steps = 0
@@ -170,7 +169,6 @@ class Simulation:
             attrs["body_" + key] = fld(s).to_numpy()[:nb].astype(np.float64)
         c = self.corrections
         attrs["kept_out"] = json.dumps(c["kept_out"])
-        attrs["inclusions"] = c["inclusions"]
         return data, attrs
 
     def _restore(self, st):
@@ -209,12 +207,10 @@ class Simulation:
     def corrections(self):
         """What the run corrected, counted since it started (or was continued): "kept_out",
         per phase, the particles put back out of a body by the contact
-        (Solver.f_keep_out_of_bodies), and "inclusions", the particle-steps a light-phase
-        particle moved with the denser fluid around it (Solver.f_carry_inclusions)."""
+        (Solver.f_keep_out_of_bodies)."""
         s = self.solver
         k = s.n_kept_out.to_numpy()
-        return {"kept_out": {ph.name: int(k[i]) for i, ph in enumerate(self.scene.phases)},
-                "inclusions": int(s.n_carried[None])}
+        return {"kept_out": {ph.name: int(k[i]) for i, ph in enumerate(self.scene.phases)}}
 
     # -------------------------------------------------------------------- stepping
     def _check(self):
@@ -310,10 +306,11 @@ class Simulation:
             self._hist_rows = 0
 
     def body_history(self):
-        """(T, n_bodies, 13) array: t, x, y, angle, vx, vy, omega, ax, ay, alpha, fx, fy, tau."""
+        """(T, n_bodies, 13 + MAX_SENSORS) array: t, x, y, angle, vx, vy, omega, ax, ay,
+        alpha, fx, fy, tau, then the hull sensors' pressures."""
         self._download_history()
         if not self._hist_chunks:
-            return np.zeros((0, len(self.scene.bodies), 13))
+            return np.zeros((0, len(self.scene.bodies), HIST_COLS + MAX_SENSORS))
         if len(self._hist_chunks) > 1:
             self._hist_chunks = [np.concatenate(self._hist_chunks)]
         return self._hist_chunks[0]
@@ -321,7 +318,9 @@ class Simulation:
     def bodies(self, start=0):
         """{name: {series: ndarray}} of the body time series (rows from `start` on):
         time, position, angle, velocity, angular_velocity, acceleration (Newton-Euler,
-        gravity included), angular_acceleration, force and torque from the fluid."""
+        gravity included), angular_acceleration, force and torque from the fluid, and
+        "sensor_pressure" (T x S, Pa) at the body's sensors (RigidBody.sensors), when it has
+        any."""
         h = self.body_history()[start:]
         out = {}
         for b, body in enumerate(self.scene.bodies):
@@ -331,6 +330,8 @@ class Simulation:
                 "velocity": r[:, 4:6], "angular_velocity": r[:, 6],
                 "acceleration": r[:, 7:9], "angular_acceleration": r[:, 9],
                 "force": r[:, 10:12], "torque": r[:, 12]}
+            if body.sensors:
+                out[body.name]["sensor_pressure"] = r[:, HIST_COLS:HIST_COLS + len(body.sensors)]
         return out
 
     # -------------------------------------------------------------------- full run
@@ -375,7 +376,8 @@ class Simulation:
                              "step": restart["step"]})
                 writer.set_attr("restarts", json.dumps(runs))
             else:
-                writer = RunWriter(path, cfg, [b.name for b in scene.bodies])
+                writer = RunWriter(path, cfg, [b.name for b in scene.bodies],
+                                   body_sensors={b.name: b.sensors for b in scene.bodies})
         if progress is None:
             progress = sys.stderr.isatty()
         flushed = [len(self.body_history())]

@@ -13,10 +13,13 @@ neighbours of w only, p_w[w, k] (clamped at phase k's own P_b; P_w where w has n
 neighbour), with rho_w[w, k] the density phase k has at that pressure (inverse Tait EOS).
 Per phase, because at a contact line the all-phase sum extrapolates water's rho g into the
 air (an error ~rho_w g h on a ~6 Pa air column) and drives an air vortex in the corner; with
-one phase p_w[w, 0] is P_w exactly.  Body particles present the all-phase P_w to every
-phase: an air particle squeezed between the water and a hull must feel the water's pressure
+one phase p_w[w, 0] is P_w exactly.  Hulls (body particles) do the same under the default
+`acoustic_interface` formulation: the air reads the air's pressure on the hull, not the
+water's (SPHinXsys extrapolates each fluid's wall state from that fluid alone).  Under
+`multiphase` (eqs. 15-17 for every pair) a hull presents the all-phase P_w to every phase:
+there an air particle squeezed between the water and a hull must feel the water's pressure
 through the hull, or the water drives it into the body at keel contact (oger2005 with air
-stopped at t = 0.3556 s with per-phase hull pressure, and runs through with this).
+stopped at t = 0.3556 s with per-phase hull pressure under eqs. 15-17).
 """
 import taichi as ti
 
@@ -72,7 +75,7 @@ def extrapolate(s: ti.template(), w, g):
     for k in ti.static(range(mp)):
         if k < s.n_phases[None]:
             pk = pw  # a phase with no particle near w sees the all-phase value
-            if sw[k] > 0.0 and s.kind[w] != BODY:
+            if sw[k] > 0.0 and (ti.static(s.acoustic) or s.kind[w] != BODY):
                 pk = ti.max((sp[k] + (ga[0] * srx[k] + ga[1] * sry[k])) / sw[k], s.ph_pb[k])
             s.p_w[w, k] = pk
             s.rho_w[w, k] = eos.density(pk, s.ph_rho0[k], s.ph_kappa[k], s.ph_gamma[k],

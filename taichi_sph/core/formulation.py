@@ -1,14 +1,31 @@
-"""Pair interactions: the two discrete formulations, artificial viscosity, delta-SPH.
+"""Pair interactions: the discrete formulations, artificial viscosity, delta-SPH.
 
 For a fluid particle i and a neighbour j (fluid of any phase, wall or body particle) the pair
-contributes to dv_i/dt and drho_i/dt:
+contributes to dv_i/dt and drho_i/dt (docs/theory.md, section "Formulations"):
 
 `standard` (paper eqs. 11-12):
     dv_i   += -m_j (P_i/rho_i^2 + P_j/rho_j^2) grad_i W_ij
     drho_i +=  m_j (v_i - v_j) . grad_i W_ij
-`multiphase` (paper eqs. 16-17, Colagrossi & Landrini 2003):
+`multiphase` (paper eqs. 16-17, Colagrossi & Landrini 2003), every pair:
     dv_i   += -m_j (P_i + P_j) / (rho_i rho_j) grad_i W_ij
     drho_i +=  rho_i (m_j / rho_j) (v_i - v_j) . grad_i W_ij
+`acoustic_interface` (the default): eqs. 16-17 for pairs of one phase; a pair of two
+phases (i of phase a, j of phase b) meets at the acoustic (linearised Riemann) interface
+state of Rezavand, Zhang & Hu 2020 (JCP 402:109092, as in SPHinXsys), with the phases'
+impedances Z = rho0 c0:
+    P*  = (Z_b P_i + Z_a P_j) / (Z_a + Z_b),    v* = (Z_a v_i + Z_b v_j) / (Z_a + Z_b)
+    dv_i   += -2 P* V_j / rho_i grad_i W_ij            (P_i + P_j -> 2 P*)
+    drho_i +=  2 rho_i V_j (v_i - v*) . grad_i W_ij    (v_i - v_j -> 2 Z_b v_ij / (Z_a + Z_b))
+P* is symmetric in (i, j), so the pair forces stay equal and opposite (momentum exact);
+with Z_a = Z_b both reduce to eqs. 16-17, which one-phase pairs use unchanged (bit for
+bit).  Why: with eq. 16 an air particle squeezed between the water and a hull takes the
+water's pressure noise (+-100s of kPa) over its own density, 1e5-1e6 m/s^2, and outruns
+sound (issue 13: oger2005 with air stopped at t = 0.3617 s at `medium`).  At air/water
+Z_air / Z_water = 2.4e-3: the water sees the air as a free surface at the air's pressure,
+the air sees the water as a wall moving at v_water, and the water's noise reaches the air
+~400 times weaker.  Walls and hulls present to each phase its own extrapolated pressure
+(boundary.py), so the air never reads the water's pressure through the hull.
+
 Artificial viscosity (Monaghan 1992), approaching pairs only:
     dv_i   += -m_j Pi_ij grad_i W_ij,   Pi_ij = -alpha c_ij h_ij mu_ij / rho_ij,
     mu_ij = (v_ij . r_ij) / (|r_ij|^2 + 0.01 h_ij^2)
@@ -80,6 +97,12 @@ def pair(s: ti.template(), j, xi, vi, rhoi, pi, hi, phi, ci, alpha, delta, rep, 
     inv_re = 1.0 / (r2 + eta2)
     rhoj = s.rho[j]
     inv_rhoi = 1.0 / rhoi  # loop-invariant in the caller's j loop: hoisted
+    cross_phase = ti.static(s.acoustic and not bnd and s.max_phases > 1)
+    same, zi, zj = True, ti.cast(1.0, s.real), ti.cast(1.0, s.real)
+    if ti.static(cross_phase):
+        phj = s.phase[j]
+        same = phj == phi
+        zi, zj = s.ph_z[phi], s.ph_z[phj]
     da = ti.Vector.zero(s.real, 2)
     dr = ti.cast(0.0, s.real)
     if ti.static(want_acc):
@@ -91,7 +114,10 @@ def pair(s: ti.template(), j, xi, vi, rhoi, pi, hi, phi, ci, alpha, delta, rep, 
             if ti.static(not s.multiphase):
                 rho_b = s.rho_w[j, phi]
         if ti.static(s.multiphase):
-            da = -(vj * (pi + pj) * inv_rhoi) * gw
+            psum = pi + pj
+            if ti.static(cross_phase):  # the acoustic interface state: P_i + P_j -> 2 P*
+                psum = ti.select(same, psum, 2.0 * (zj * pi + zi * pj) / (zi + zj))
+            da = -(vj * psum * inv_rhoi) * gw
         else:
             mj = rho_b * vj
             da = -mj * (pi / (rhoi * rhoi) + pj / (rho_b * rho_b)) * gw
@@ -113,6 +139,8 @@ def pair(s: ti.template(), j, xi, vi, rhoi, pi, hi, phi, ci, alpha, delta, rep, 
             da += ti.select(rep > 0.0, push, 0.0) * r
     if ti.static(want_drho):
         vg = vij.dot(gw)
+        if ti.static(cross_phase):  # v_i - v_j -> 2 (v_i - v*) = 2 Z_b v_ij / (Z_a + Z_b)
+            vg = ti.select(same, vg, 2.0 * zj / (zi + zj) * vg)
         if ti.static(s.multiphase or bnd):
             dr = rhoi * vj * vg
         else:

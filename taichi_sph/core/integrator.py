@@ -16,7 +16,6 @@ grows without bound).  This costs a density pass and a force pass per step:
     drho/dt at (x_{n+1/2}, v_{n+1/2})               density pass
     rho_{n+1} = rho_n + dt drho;  P = Tait(rho)
     wall pressure, a_{n+1}                          force pass
-    air inclusions smaller than h take the water's a, v (f_carry_inclusions)
     body loads
     v       += dt/2 * a_{n+1}                       kick
     dt_{n+1} from CFL / force / viscous limits; fault checks
@@ -60,8 +59,6 @@ def _step_symplectic(s: ti.template(), n: ti.i32, reorder: ti.i32):
     s.f_advance_density(n)              # rho_{n+1}; P = Tait(rho), eq. 3
     s.f_wall_pressure(n)                # Adami extrapolation onto wall and body particles
     s.f_fluid_rates(n, True, False, 0.0)  # dv/dt, eq. 11 or 16 (+ viscosity, guard)
-    if ti.static(s.max_phases > 1):
-        s.f_carry_inclusions(n, s.v)    # air pockets smaller than h move with the water
     if ti.static(s.max_bodies > 0):
         s.f_body_loads(n)               # F, tau = -sum of pair forces; Newton-Euler
     s.f_kick(n, 0.5)                    # v_{n+1}
@@ -75,8 +72,6 @@ def _step_predictor_corrector(s: ti.template(), n: ti.i32, reorder: ti.i32):
     s.f_equation_of_state(n)            # P* = Tait(rho*)
     s.f_wall_pressure(n)
     s.f_fluid_rates(n, True, True, 0.0)  # a*, drho* in one neighbour pass
-    if ti.static(s.max_phases > 1):
-        s.f_carry_inclusions(n, s.vn)
     if ti.static(s.max_bodies > 0):
         s.f_body_loads(n)
     s.f_correct(n)                      # (x, v, rho)_{n+1}

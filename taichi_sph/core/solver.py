@@ -24,14 +24,15 @@ N_ERR = 7
 MAX_VERTICES = 16
 HIST = 512  # body time-series rows buffered on the device between downloads
 HIST_COLS = 13  # t, x, y, angle, vx, vy, omega, ax, ay, alpha, fx, fy, torque
+MAX_SENSORS = 24  # hull pressure sensors per body (scenes.body.RigidBody.sensors)
 
 
 @ti.data_oriented
 class Solver:
     # indices into the runtime parameter field `prm`
-    (GX, GY, GRAMP, ALPHA, DELTA, CFL, PB, DX0, DY0, DX1, DY1, BODY_TOL, REP, INCL,
-     CONTACT_TAU) = range(15)
-    N_PRM = 15
+    (GX, GY, GRAMP, ALPHA, DELTA, CFL, PB, DX0, DY0, DX1, DY1, BODY_TOL, REP,
+     CONTACT_TAU) = range(14)
+    N_PRM = 14
 
     def __init__(self, capacity, cell_capacity, precision="f32", formulation="multiphase",
                  variable_h=False, delta_on=False, predictor_corrector=False,
@@ -41,7 +42,8 @@ class Solver:
         self.wendland = kernel == "wendland_c2"  # smoothing kernel (kernel.py), static
         self.real = ti.f32 if precision == "f32" else ti.f64
         self.precision = precision
-        self.multiphase = formulation == "multiphase"
+        self.multiphase = formulation in ("multiphase", "acoustic_interface")  # eqs. 16-17
+        self.acoustic = formulation == "acoustic_interface"  # cross-phase pairs: P*, v*
         self.variable_h = bool(variable_h)
         self.delta_on = bool(delta_on)
         self.delta_hydro = delta_on == 2  # delta-SPH less its hydrostatic part
@@ -86,6 +88,7 @@ class Solver:
         self.ph_c0 = ti.field(real, max_phases)
         self.ph_gamma = ti.field(real, max_phases)
         self.ph_kappa = ti.field(real, max_phases)
+        self.ph_z = ti.field(real, max_phases)    # acoustic impedance rho0 c0
         self.ph_pb = ti.field(real, max_phases)   # each phase's background pressure
         self._own_pb = []                         # Phase.background_pressure (None: shared)
         # runtime parameters, clock, errors
@@ -119,8 +122,11 @@ class Solver:
         self.bimp = ti.Vector.field(2, ti.f64, nb)  # contact impulse not yet applied
         self.bimp_t = ti.field(ti.f64, nb)         # its moment about the CoG
         self.n_kept_out = ti.field(ti.i64, max_phases)  # contacts (f_keep_out_of_bodies)
-        self.n_carried = ti.field(ti.i64, ())           # inclusion-steps (f_carry_inclusions)
-        self.bhist = ti.field(ti.f64, (HIST, nb, HIST_COLS))
+        self.sens_local = ti.Vector.field(2, ti.f64, (nb, MAX_SENSORS))  # body frame points
+        self.sens_n = ti.field(ti.i32, nb)
+        self.sens_h = ti.field(ti.f64, nb)  # smoothing length of the body's particles
+        # body rows, then the sensors' pressures (columns HIST_COLS ...)
+        self.bhist = ti.field(ti.f64, (HIST, nb, HIST_COLS + MAX_SENSORS))
         self.grid = NeighbourGrid(capacity, cell_capacity,
                                   h=self.h if self.variable_h else None)
 
@@ -175,6 +181,12 @@ class Solver:
             self.brad[b] = float(np.linalg.norm(verts, axis=1).max())
             for k, vtx in enumerate(verts):
                 self.bpoly[b, k] = vtx
+            sens = np.asarray(body.get("sensors", ()), dtype=np.float64).reshape(-1, 2)
+            self.sens_n[b] = len(sens)
+            for k, q in enumerate(sens):
+                self.sens_local[b, k] = q
+            own = arrays["body_id"] == b
+            self.sens_h[b] = float(arrays["h"][own].max()) if own.any() else 0.0
         self.grid.configure(grid_lo, grid_hi, cell)
         hf = arrays["h"].astype(f)  # as the h field holds them: the grid's reach (grid.py)
         self.grid.set_h_range(hf.min(), hf.max())
@@ -183,10 +195,8 @@ class Solver:
         self.prm[self.DX1], self.prm[self.DY1] = domain[1]
         self.prm[self.BODY_TOL] = params.get("body_tolerance", 0.0)
         self.prm[self.REP] = params.get("repulsion_radius", 0.0)  # r0 / h
-        self.prm[self.INCL] = params.get("inclusion_fraction", 0.6)
         self.prm[self.CONTACT_TAU] = params.get("contact_release_time", 0.0)
         self.n_kept_out.fill(0)
-        self.n_carried[None] = 0
         self.bimp.fill(0.0)
         self.bimp_t.fill(0.0)
         self.t[None] = params.get("t0", 0.0)
@@ -200,6 +210,7 @@ class Solver:
             self.ph_c0[k] = ph.c0
             self.ph_gamma[k] = ph.gamma
             self.ph_kappa[k] = ph.kappa
+            self.ph_z[k] = ph.rho0 * ph.c0
         self._own_pb = [getattr(ph, "background_pressure", None) for ph in phases]
 
     def set_params(self, gravity=(0.0, -9.81), gravity_ramp=0.0, alpha=0.02, delta=0.0,
@@ -683,10 +694,9 @@ class Solver:
         the position bound SPHinXsys applies at walls, with the normal velocity added.  What
         it catches: air caught in a film thinner than dx at the contact line, driven into
         the hull by the water's pressure (over the air's density: 1e5-1e6 m/s^2), and water
-        at the jet root (oger2005 with air, issue 4: one thread stopped at t = 0.3577 s with
-        an air particle in the hull without it, at 0.3756 s with it, the particle sliding
-        along the hull to the sound speed; with f_carry_inclusions as well it reaches
-        0.40 s).  n_kept_out counts them per phase."""
+        at the jet root (oger2005 with air under eqs. 15-17: one thread stopped at
+        t = 0.3577 s with an air particle in the hull without it).  n_kept_out counts them
+        per phase (docs/design.md gives the counts per run)."""
         d = self.prm[self.BODY_TOL]
         for i in range(n):
             if self.phase[i] >= 0:
@@ -710,99 +720,9 @@ class Solver:
                             self.n_kept_out[self.phase[i]] += 1
 
     @ti.func
-    def f_carry_inclusions(self, n, vel: ti.template()):
-        """A sub-resolution inclusion of a light phase moves with the heavy fluid around it.
-        Particle i is one when (1) phases more than 10 times denser than its own hold more
-        than prm[INCL] of its kernel sum S_i = sum_j V_j W_ij (fluid neighbours, i itself
-        included): air in water, alone or in a film thinner than the kernel; and (2) the
-        Shepard-mean pressure of those heavy neighbours differs from its own by more than
-        its phase's stiffness kappa = rho0 c0^2 / gamma (PHYSICS.md section 1; 20.7 kPa for
-        air): a pressure jump its own equation of state could only balance by doubling or
-        emptying its density.  Its own dynamics are then noise -- the water's pressure
-        fluctuations over the air's density, 1e5-1e6 m/s^2 at a wedge's contact line,
-        where the water swings by +-600 kPa -- whereas a bubble that small moves with the
-        liquid.  It takes the Shepard averages over its heavy neighbours h:
-            a_i = sum_h V_h W_ih a_h / sum_h V_h W_ih,    v_i likewise
-        and the momentum this changes, m_i (a_i' - a_i) and m_i (v_i' - v_i), is taken from
-        those neighbours in proportion to V_h W_ih: the fluid's momentum is unchanged.
-        A flat interface holds about half of each phase in the support, so INCL = 0.6
-        (Scene.inclusion_fraction, the default) leaves resolved interfaces alone; 1 turns
-        the rule off.  (2) keeps the air film under a keel before contact, at about 1 kPa,
-        out of it (oger2005, dx = 0.02, air under the keel 3/2/1 ms before contact, one
-        thread: 808/644/1018 Pa without the rule, 808/644/1026 Pa with it; with (1) alone,
-        two threads, 786/590/726 Pa against 786/880/1159 Pa: the cushion's last build-up
-        was lost).
-        vel: the velocity the step advances from (v_{n+1/2} in the symplectic step, v_n in
-        predictor-corrector).  n_carried counts inclusion-steps."""
-        fc = ti.cast(self.prm[self.INCL], self.real)
-        if fc < 1.0:  # 1: off
-            self._carry_inclusions(n, vel, fc)
-
-    @ti.func
-    def _carry_inclusions(self, n, vel: ti.template(), fc):
-        abar = ti.static(self._tv[0])  # scratch (re-ordering only uses it in the grid pass)
-        vbar = ti.static(self._tv[1])
-        s_heavy = ti.static(self._ts[0])
-        flag = ti.static(self._ti[0])
-        for i in range(n):
-            flag[i] = 0
-            phi = self.phase[i]
-            heavy = ti.cast(0.0, self.real)
-            lighter = 0  # a phase 10x denser than i's is present
-            if phi >= 0:
-                heavy = self.ph_rho0[phi] * 10.0
-                for q in range(self.n_phases[None]):
-                    lighter |= ti.cast(self.ph_rho0[q] > heavy, ti.i32)
-            if lighter:
-                hi = self.h[i]
-                xi = self.x[i]
-                s_all = self.vol[i] * kernel.w_of(self, 0.0, hi)
-                s_h = ti.cast(0.0, self.real)
-                sa = ti.Vector.zero(self.real, 2)
-                sv = ti.Vector.zero(self.real, 2)
-                sp = ti.cast(0.0, self.real)
-                base = i * ti.static(self.K)
-                for k in range(self.ncount[i]):
-                    j = self.nbr[base + k]
-                    wj = self.vol[j] * kernel.w_of(self, (xi - self.x[j]).norm(),
-                                                   self.pair_h(hi, j))
-                    s_all += wj
-                    wh = ti.select(self.ph_rho0[self.phase[j]] > heavy, wj, 0.0)
-                    s_h += wh
-                    sa += wh * self.acc[j]
-                    sv += wh * vel[j]
-                    sp += wh * self.p[j]
-                if (s_h > fc * s_all
-                        and ti.abs(sp - s_h * self.p[i]) > s_h * self.ph_kappa[phi]):
-                    flag[i] = 1
-                    abar[i] = sa / s_h
-                    vbar[i] = sv / s_h
-                    s_heavy[i] = s_h
-        for i in range(n):
-            if flag[i] == 1:
-                mi = self.mass[i]
-                da = abar[i] - self.acc[i]
-                dv = vbar[i] - vel[i]
-                self.acc[i] = abar[i]
-                vel[i] = vbar[i]
-                self.n_carried[None] += 1
-                hi = self.h[i]
-                heavy = self.ph_rho0[self.phase[i]] * 10.0
-                xi = self.x[i]
-                base = i * ti.static(self.K)
-                for k in range(self.ncount[i]):
-                    j = self.nbr[base + k]
-                    if self.ph_rho0[self.phase[j]] > heavy:
-                        wj = self.vol[j] * kernel.w_of(self, (xi - self.x[j]).norm(),
-                                                       self.pair_h(hi, j))
-                        share = mi * wj / (s_heavy[i] * self.mass[j])
-                        self.acc[j] -= share * da
-                        vel[j] -= share * dv
-
-    @ti.func
     def pair_h(self, hi, j):
         """h_ij = (h_i + h_j) / 2 with variable h, else h_i (the pair terms, the wall
-        extrapolation, the inclusion sums and the pair counts all use it)."""
+        extrapolation and the pair counts all use it)."""
         hij = hi
         if ti.static(self.variable_h):
             hij = 0.5 * (hi + self.h[j])
@@ -822,6 +742,35 @@ class Solver:
                               self.bforce[b][0], self.bforce[b][1], self.btorque[b]], dt=ti.f64)
             for c in ti.static(range(HIST_COLS)):
                 self.bhist[row, b, c] = vals[c]
+            for k in range(self.sens_n[b]):
+                self.bhist[row, b, HIST_COLS + k] = self.sensor_pressure(b, k)
+
+    @ti.func
+    def sensor_pressure(self, b, k):
+        """Pressure at hull sensor k of body b, interpolated from the fluid (every phase) by
+        a Shepard sum, P_s = sum_j P_j V_j W(|x_s - x_j|, h_j) / sum_j V_j W(...): half the
+        support lies inside the hull, where there is no fluid, and the normalisation by the
+        weights present makes the sum a mean of the fluid next to the point (no wall
+        particle enters it).  The sensor point is on the outline, given in the body frame
+        and carried with the body; no fluid within reach: 0 (the background is gauge)."""
+        q = self.sens_local[b, k]
+        c, sn = ti.cos(self.bang[b]), ti.sin(self.bang[b])
+        xs = self.bpos[b] + ti.Vector([c * q[0] - sn * q[1], sn * q[0] + c * q[1]])
+        xr = ti.cast(xs, self.real)
+        cx, cy = self.grid.cell_xy(xr)
+        kr = self.grid.reach(cx, cy, self.sens_h[b])
+        sw = ti.cast(0.0, ti.f64)
+        sp = ti.cast(0.0, ti.f64)
+        for dy in range(-kr, kr + 1):
+            begin, end = self.grid.row_range_k(cx, cy + dy, kr)
+            for kk in range(begin, end):
+                j = self.grid.perm[kk]  # sorted slot -> particle
+                if self.phase[j] >= 0:
+                    wt = ti.cast(self.vol[j] * kernel.w_of(self, (xr - self.x[j]).norm(),
+                                                           self.h[j]), ti.f64)
+                    sw += wt
+                    sp += wt * ti.cast(self.p[j], ti.f64)
+        return ti.select(sw > 0.0, sp / ti.max(sw, 1e-300), 0.0)
 
     @ti.kernel
     def count_pairs(self, n: ti.i32) -> ti.types.vector(3, ti.i64):

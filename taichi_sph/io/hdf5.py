@@ -6,6 +6,8 @@
     /bodies/<name>/         datasets time, position (T x 2), angle, velocity (T x 2),
                             angular_velocity, acceleration (T x 2), angular_acceleration,
                             force (T x 2), torque
+    /bodies/<name>/sensors/ datasets position (S x 2, body frame, m), pressure (T x S, Pa):
+                            the hull sensors (RigidBody.sensors), a row per body row
 
 Restart data (Simulation.run writes it into every snapshot; Simulation.from_snapshot reads it):
     /particles/<k>/         datasets acceleration (N x 2), density_rate, volume,
@@ -31,7 +33,7 @@ BODY_SERIES = (("time", ()), ("position", (2,)), ("angle", ()), ("velocity", (2,
 
 
 class RunWriter:
-    def __init__(self, path, config: dict, body_names=(), mode="w"):
+    def __init__(self, path, config: dict, body_names=(), mode="w", body_sensors=None):
         self.path = path
         self.f = h5py.File(path, mode)
         if mode == "w":
@@ -44,6 +46,14 @@ class RunWriter:
                 for key, tail in BODY_SERIES:
                     g.create_dataset(key, shape=(0,) + tail, maxshape=(None,) + tail,
                                      dtype="f8", chunks=(1024,) + tail)
+                pts = (body_sensors or {}).get(name)
+                if pts is not None and len(pts):  # hull pressure sensors (RigidBody.sensors)
+                    sg = g.create_group("sensors")
+                    sg.create_dataset("position", data=np.asarray(pts, dtype="f8"))
+                    sg["position"].attrs["frame"] = "body"
+                    sg.create_dataset("pressure", shape=(0, len(pts)),
+                                      maxshape=(None, len(pts)), dtype="f8",
+                                      chunks=(1024, len(pts)))
         self.n_snap = len(self.f["particles"])
         self.f.flush()
 
@@ -69,8 +79,10 @@ class RunWriter:
         n_new = len(series["time"])
         if n_new == 0:
             return
-        for key, _ in BODY_SERIES:
-            d = g[key]
+        keys = [(key, g[key]) for key, _ in BODY_SERIES]
+        if "sensors" in g:
+            keys.append(("sensor_pressure", g["sensors/pressure"]))
+        for key, d in keys:
             n0 = d.shape[0]
             d.resize(n0 + n_new, axis=0)
             d[n0:] = np.asarray(series[key])
@@ -87,7 +99,7 @@ class RunWriter:
         tol = 1e-12 * max(1.0, abs(t_max))
         for g in self.f["bodies"].values():
             keep = int(np.searchsorted(g["time"][()], t_max + tol, side="right"))
-            for key, _ in BODY_SERIES:
+            for key in [k for k, _ in BODY_SERIES] + ["sensors/pressure"]:
                 if key in g and g[key].shape[0] > keep:
                     g[key].resize(keep, axis=0)
         self.f.flush()

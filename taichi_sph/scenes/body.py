@@ -11,7 +11,7 @@ Motion: "free" (x, y and angle), "vertical" (y only), "fixed", or "velocity" (pr
 constant `velocity` and `angular_velocity`).
 """
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -19,6 +19,7 @@ from ..core.errors import SceneError
 
 MOTIONS = {"free": (1, 1, 1), "vertical": (0, 1, 0), "fixed": (0, 0, 0), "velocity": (0, 0, 0)}
 MAX_VERTICES = 16
+MAX_SENSORS = 24  # core.solver.MAX_SENSORS
 
 
 @dataclass
@@ -32,6 +33,7 @@ class RigidBody:
     velocity: tuple = (0.0, 0.0)   # [m/s]
     angular_velocity: float = 0.0  # [rad/s]
     motion: str = "free"
+    sensors: list = field(default_factory=list)  # hull pressure points [(x, y)], body frame
 
     # ------------------------------------------------------------------ geometry
     def vertices(self):
@@ -68,6 +70,19 @@ class RigidBody:
             raise SceneError(f"{nm}.polygon", self.polygon, "a simple polygon (it self-intersects)")
         if abs(_signed_area(v)) < 1e-12:
             raise SceneError(f"{nm}.polygon", self.polygon, "a polygon with non-zero area")
+        sens = np.asarray(self.sensors, dtype=float).reshape(-1, 2) if len(self.sensors) else \
+            np.zeros((0, 2))
+        if len(self.sensors) and (sens.ndim != 2 or len(sens) != len(self.sensors)):
+            raise SceneError(f"{nm}.sensors", self.sensors, "a list of (x, y) points")
+        if len(sens) > MAX_SENSORS:
+            raise SceneError(f"{nm}.sensors", len(sens), f"at most {MAX_SENSORS} sensors")
+        if len(sens) and not np.all(np.isfinite(sens)):
+            raise SceneError(f"{nm}.sensors", self.sensors, "finite (x, y) points")
+        if len(sens):
+            far = _distance_to_ring(sens, v).max()
+            if far > 1e-6:
+                raise SceneError(f"{nm}.sensors", self.sensors, "points on the body's outline "
+                                 f"(body frame; one is {far:.3g} m off it)")
         w = self.world_vertices()
         L = scene.h * 2.0
         W, H = scene.tank.width, scene.tank.height
@@ -120,10 +135,25 @@ class RigidBody:
             vel, om = (0.0, vel[1]), 0.0
         return {"pos": tuple(self.position), "angle": float(self.angle), "vel": vel,
                 "omega": float(om), "mass": float(self.mass), "inertia": float(self.inertia),
-                "free": free, "vertices": self.vertices()}
+                "free": free, "vertices": self.vertices(),
+                "sensors": [tuple(map(float, q)) for q in self.sensors]}
 
     def lowest_point(self, position=None, angle=None):
         return float(self.world_vertices(position, angle)[:, 1].min())
+
+
+def wedge_bottom_sensors(breadth, deadrise_deg, cog_height, spacing=0.1):
+    """Sensor points on a wedge's bottom (body frame, as `wedge`): the keel first, then the
+    right bottom every `spacing` from the keel to the right chine (included), then the left
+    bottom likewise: where the cushion's overpressure (before keel contact) and the
+    slamming pressure are read."""
+    b2 = 0.5 * breadth
+    tb = math.tan(math.radians(deadrise_deg))
+    xs = list(np.arange(spacing, b2 - 1e-9, spacing)) + [b2]
+    pts = [(0.0, -cog_height)]
+    for sgn in (1.0, -1.0):
+        pts += [(sgn * x, x * tb - cog_height) for x in xs]
+    return [(float(x), float(y)) for x, y in pts]
 
 
 def wedge(breadth, deadrise_deg, side_height, cog_height):

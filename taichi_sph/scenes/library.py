@@ -19,7 +19,7 @@ from ..core.eos import Phase, air, water
 from ..core.errors import SceneError
 from .zones import Zone  # noqa: F401  (refinement zones: Scene.zones)
 
-FORMULATIONS = ("standard", "multiphase")
+FORMULATIONS = ("standard", "multiphase", "acoustic_interface")
 INTEGRATORS = ("symplectic", "predictor_corrector")
 PRECISIONS = ("f32", "f64")
 PC_CFL_STABLE = 0.25  # predictor_corrector: largest cfl measured stable (tests/test_stability.py)
@@ -49,7 +49,7 @@ class Scene:
     phases: list
     dx: float = 0.02                   # particle spacing [m]
     h_factor: float = 1.33             # h = h_factor * dx
-    formulation: str = "multiphase"    # standard (eqs. 10-12) | multiphase (eqs. 15-17)
+    formulation: str = "acoustic_interface"  # | multiphase (eqs. 15-17) | standard (10-12)
     integrator: str = "symplectic"     # symplectic | predictor_corrector
     precision: str = "f32"             # f32 | f64
     cfl: float = 0.25                  # Courant number
@@ -60,9 +60,6 @@ class Scene:
     gravity_ramp: float = 0.0          # gravity ramped in smoothly over this time [s]
     background_pressure: float = 0.0   # P_b shared by all phases [Pa]
     hydrostatic_init: bool = True      # start from hydrostatic pressure/density
-    inclusion_fraction: float = 0.6    # a light-phase particle moves with a >10x denser
-                                       # phase holding more than this of its kernel sum,
-                                       # at a pressure more than kappa from its own (1: off)
     t_end: float = 1.0                 # [s]
     output_interval: float = 0.1       # snapshot interval [s]; 0: first and last only
     kernel: str = "cubic_spline"       # cubic_spline (eq. 4) | wendland_c2 (kernel.py)
@@ -127,10 +124,6 @@ class Scene:
             raise SceneError("viscosity", self.viscosity, "0 <= viscosity (alpha) <= 1")
         if self.delta < 0 or self.delta > 1:
             raise SceneError("delta", self.delta, "0 <= delta <= 1")
-        if not (0.5 <= self.inclusion_fraction <= 1.0):
-            raise SceneError("inclusion_fraction", self.inclusion_fraction,
-                             "0.5 <= inclusion_fraction <= 1 (1: off; below 0.5 a resolved "
-                             "interface would count as an inclusion)")
         _positive("t_end", self.t_end)
         if self.output_interval < 0:
             raise SceneError("output_interval", self.output_interval, ">= 0")
@@ -378,6 +371,9 @@ def oger2005(dx: float = 0.0, resolution: str = "coarse", zones: bool = True,
                        gap=gap, air=air, water_depth=depth, tank_half_width=half_width,
                        air_height=air_height, dx=d, t_end=t_end)
     scene.name = "oger2005"
+    from .body import wedge_bottom_sensors
+    # hull pressure: keel, both bottoms every 0.1 m, both chines (keel first)
+    scene.bodies[0].sensors = wedge_bottom_sensors(0.8, 10.0, 0.12, spacing=0.1)
     scene.info["paper_peak_time"] = 0.365
     scene.info["resolution"] = resolution if not dx else f"dx = {dx}"
     scene.info["auto"] = {"dx": d}  # dx: the finest spacing (scene.dx: the far field's)

@@ -1,6 +1,5 @@
-"""Body contact and sub-resolution air (issue 4): a particle driven into a body is put back
-on its surface and the body takes its momentum; an air particle alone in water moves with
-the water, the fluid's momentum unchanged; a resolved interface is left alone."""
+"""Body contact (the geometric bound at a hull, as SPHinXsys's BoundingFromWall): a particle
+driven into a body is put back on its surface and the body takes its momentum."""
 import numpy as np
 import pytest
 
@@ -79,64 +78,3 @@ def test_particle_deep_inside_a_body_is_a_fault():
     with pytest.raises(ts.SimulationError, match=f"fluid particle {int(s.pid[i])} entered a body"):
         sim.step()
     assert sim.corrections["kept_out"] == {"water": 0}
-
-
-def _air_in_water(inclusion_fraction, where=(0.25, 0.15), compression=2.0):
-    """Still air over still water (surface at 0.3 m), no gravity (every pressure P_b = 0,
-    no force anywhere), and the particle nearest `where` made air at `compression` times
-    the air's rest density and moving at 5 m/s.  At 2x its pressure is
-    kappa_air (2^1.4 - 1) = 34 kPa, more than kappa_air = 20.7 kPa above the water's."""
-    scene = scenes.air_water_tank(dx=0.025, width=0.5, water_depth=0.3, tank_height=0.5,
-                                  t_end=1.0)
-    scene.gravity = (0.0, 0.0)
-    scene.precision = "f64"
-    scene.inclusion_fraction = inclusion_fraction
-    sim = ts.Simulation(scene)
-    s = sim.solver
-    n = s.n
-    x = s.x.to_numpy()[:n]
-    i = int(np.argmin(np.linalg.norm(x - where, axis=1)))
-    air = scene.phases[1]
-    s.phase[i] = 1
-    s.mass[i] = air.rho0 * s.vol[i]
-    s.rho[i] = compression * air.rho0
-    s.v[i] = (5.0, 0.0)
-    return sim, i
-
-
-def test_air_particle_alone_in_water_moves_with_the_water():
-    sim, i = _air_in_water(0.6)
-    s = sim.solver
-    before = _momentum(sim)[0]
-    sim.step()
-    assert sim.corrections["inclusions"] == 1
-    assert np.linalg.norm(np.array(s.v[i])) < 0.01  # the water around it is at rest
-    after = _momentum(sim)[0]
-    assert np.allclose(after, before, atol=1e-12 + 1e-9 * np.abs(before).max())
-    # ... without the rule (inclusion_fraction = 1) it keeps moving through the water (the
-    # water's viscosity and pressure take half of its 5 m/s in that step)
-    sim, i = _air_in_water(1.0)
-    sim.step()
-    assert sim.corrections["inclusions"] == 0
-    assert np.array(sim.solver.v[i])[0] > 1.0
-
-
-def test_inclusion_needs_a_pressure_jump_and_mostly_water():
-    """Not an inclusion: an air particle in the water at the water's pressure (rest density:
-    its own equation of state balances the water), nor a compressed one at the flat
-    interface (air holds half its support)."""
-    sim, _ = _air_in_water(0.6, compression=1.0)
-    sim.step()
-    assert sim.corrections["inclusions"] == 0
-    sim, i = _air_in_water(0.6, where=(0.25, 0.3 + 0.0125))
-    assert np.array(sim.solver.x[i])[1] > 0.3  # an air particle of the interface's first row
-    sim.step()
-    assert sim.corrections["inclusions"] == 0
-
-
-def test_inclusion_fraction_bad_input():
-    scene = scenes.air_water_tank(dx=0.05, width=0.5, water_depth=0.3, tank_height=0.5)
-    for bad in (0.3, 1.5):
-        scene.inclusion_fraction = bad
-        with pytest.raises(ts.SceneError, match="inclusion_fraction"):
-            ts.Simulation(scene)

@@ -29,9 +29,9 @@ def test_changing_runtime_parameters_compiles_nothing():
     assert s.n == n
     assert s.compiled_kernel_count() == count
     # the new values did reach the solver
-    assert s.prm[Solver.ALPHA] == 0.05
-    assert s.prm[Solver.CFL] == 0.15
-    assert (s.prm[Solver.GX], s.prm[Solver.GY]) == (0.5, -5.0)
+    assert s.prm.alpha[None] == 0.05
+    assert s.prm.cfl[None] == 0.15
+    assert tuple(s.prm.gravity[None]) == (0.5, -5.0)
     assert abs(s.ph_c0[0] - scene.phase("water").c0) < 1e-4 * scene.phase("water").c0
 
     # a third run, back to the first parameters: still nothing compiled

@@ -63,7 +63,7 @@ def extrapolate(s: ti.template(), w, g):
             om = s.bomg[b]
             al = s.balp[b]
             aw = ti.cast(s.bacc[b] + al * ti.Vector([-rw[1], rw[0]]) - om * om * rw, s.real)
-    pb = ti.cast(s.prm[s.PB], s.real)
+    pb = ti.cast(s.prm.background_pressure[None], s.real)
     if ti.static(mp == 1):  # one phase: P_w is what it sees (its own P_b)
         pb = s.ph_pb[0]
     ga = g - aw

@@ -27,12 +27,25 @@ HIST_COLS = 13  # t, x, y, angle, vx, vy, omega, ax, ay, alpha, fx, fy, torque
 MAX_SENSORS = 24  # hull pressure sensors per body (scenes.body.RigidBody.sensors)
 
 
+# The runtime parameters, one Taichi struct field `Solver.prm` (float64, 0-d): each is read
+# by the kernels as self.prm.<name>[None], so changing one costs no recompilation.
+RUNTIME_PARAMETERS = {
+    "gravity": (2, "gravity vector g [m/s^2]"),
+    "gravity_ramp": (1, "g ramped in smoothly over this time [s] (0: at once)"),
+    "alpha": (1, "Monaghan artificial viscosity alpha (Scene.viscosity)"),
+    "delta": (1, "delta-SPH coefficient"),
+    "cfl": (1, "Courant number of the acoustic time-step limit"),
+    "background_pressure": (1, "P_b shared by the phases [Pa]"),
+    "domain_lo": (2, "lower corner of the domain; a particle outside is a fault [m]"),
+    "domain_hi": (2, "upper corner of the domain [m]"),
+    "body_tolerance": (1, "d = dx/2: contact with a body's outline, and the fault depth [m]"),
+    "repulsion_radius": (1, "penetration guard radius r0 over h (0: off)"),
+    "contact_release_time": (1, "a contact impulse reaches the body over this time [s]"),
+}
+
+
 @ti.data_oriented
 class Solver:
-    # indices into the runtime parameter field `prm`
-    (GX, GY, GRAMP, ALPHA, DELTA, CFL, PB, DX0, DY0, DX1, DY1, BODY_TOL, REP,
-     CONTACT_TAU) = range(14)
-    N_PRM = 14
 
     def __init__(self, capacity, cell_capacity, precision="f32", formulation="multiphase",
                  variable_h=False, delta_on=False, predictor_corrector=False,
@@ -92,7 +105,8 @@ class Solver:
         self.ph_pb = ti.field(real, max_phases)   # each phase's background pressure
         self._own_pb = []                         # Phase.background_pressure (None: shared)
         # runtime parameters, clock, errors
-        self.prm = ti.field(ti.f64, self.N_PRM)
+        self.prm = ti.Struct.field({k: (ti.types.vector(2, ti.f64) if dim == 2 else ti.f64)
+                                    for k, (dim, _) in RUNTIME_PARAMETERS.items()}, shape=())
         self.t = ti.field(ti.f64, ())
         self.dt = ti.field(ti.f64, ())
         self.dtmin = ti.field(ti.f64, ())
@@ -191,11 +205,11 @@ class Solver:
         hf = arrays["h"].astype(f)  # as the h field holds them: the grid's reach (grid.py)
         self.grid.set_h_range(hf.min(), hf.max())
         self.set_params(**params)
-        self.prm[self.DX0], self.prm[self.DY0] = domain[0]
-        self.prm[self.DX1], self.prm[self.DY1] = domain[1]
-        self.prm[self.BODY_TOL] = params.get("body_tolerance", 0.0)
-        self.prm[self.REP] = params.get("repulsion_radius", 0.0)  # r0 / h
-        self.prm[self.CONTACT_TAU] = params.get("contact_release_time", 0.0)
+        self.prm.domain_lo[None] = domain[0]
+        self.prm.domain_hi[None] = domain[1]
+        self.prm.body_tolerance[None] = params.get("body_tolerance", 0.0)
+        self.prm.repulsion_radius[None] = params.get("repulsion_radius", 0.0)  # r0 / h
+        self.prm.contact_release_time[None] = params.get("contact_release_time", 0.0)
         self.n_kept_out.fill(0)
         self.bimp.fill(0.0)
         self.bimp_t.fill(0.0)
@@ -215,12 +229,12 @@ class Solver:
 
     def set_params(self, gravity=(0.0, -9.81), gravity_ramp=0.0, alpha=0.02, delta=0.0,
                    cfl=0.25, background_pressure=0.0, **_ignored):
-        self.prm[self.GX], self.prm[self.GY] = gravity
-        self.prm[self.GRAMP] = gravity_ramp
-        self.prm[self.ALPHA] = alpha
-        self.prm[self.DELTA] = delta
-        self.prm[self.CFL] = cfl
-        self.prm[self.PB] = background_pressure
+        self.prm.gravity[None] = gravity
+        self.prm.gravity_ramp[None] = gravity_ramp
+        self.prm.alpha[None] = alpha
+        self.prm.delta[None] = delta
+        self.prm.cfl[None] = cfl
+        self.prm.background_pressure[None] = background_pressure
         for k, own in enumerate(self._own_pb):
             self.ph_pb[k] = background_pressure if own is None else own
 
@@ -235,10 +249,11 @@ class Solver:
         a residual acoustic oscillation ~ (pi / omega t_ramp)^2 instead of ~ 2 / (omega t_ramp)
         for a linear one."""
         ramp = ti.cast(1.0, ti.f64)
-        tr = self.prm[self.GRAMP]
+        tr = self.prm.gravity_ramp[None]
         if tr > 0.0 and self.t[None] < tr:
             ramp = 0.5 * (1.0 - ti.cos(3.141592653589793 * self.t[None] / tr))
-        return ti.Vector([self.prm[self.GX] * ramp, self.prm[self.GY] * ramp])
+        g = self.prm.gravity[None]
+        return ti.Vector([g[0] * ramp, g[1] * ramp])
 
     @ti.func
     def gravity(self):
@@ -388,9 +403,9 @@ class Solver:
         over its neighbour list, at the pair separations `back` seconds earlier along v
         (formulation.pair)."""
         g = self.gravity()
-        alpha = ti.cast(self.prm[self.ALPHA], self.real)
-        delta = ti.cast(self.prm[self.DELTA], self.real)
-        rep = ti.cast(self.prm[self.REP], self.real)
+        alpha = ti.cast(self.prm.alpha[None], self.real)
+        delta = ti.cast(self.prm.delta[None], self.real)
+        rep = ti.cast(self.prm.repulsion_radius[None], self.real)
         back_r = ti.cast(back, self.real)
         for i in range(n):
             phi = self.phase[i]
@@ -445,9 +460,9 @@ class Solver:
     def f_body_loads(self, n):
         """Force and torque on each body: minus the sum of the pair forces its particles
         exert on the fluid (PHYSICS.md section 5), so body + fluid momentum is conserved."""
-        alpha = ti.cast(self.prm[self.ALPHA], self.real)
-        delta = ti.cast(self.prm[self.DELTA], self.real)
-        rep = ti.cast(self.prm[self.REP], self.real)
+        alpha = ti.cast(self.prm.alpha[None], self.real)
+        delta = ti.cast(self.prm.delta[None], self.real)
+        rep = ti.cast(self.prm.repulsion_radius[None], self.real)
         gr = self.gravity()
         for b in range(self.n_bodies[None]):
             self.bforce[b] = ti.Vector([0.0, 0.0], dt=ti.f64)
@@ -475,7 +490,7 @@ class Solver:
                 self.btorque[b] += r[0] * f[1] - r[1] * f[0]
         # contact impulses (f_keep_out_of_bodies) as a force, released over CONTACT_TAU
         dt = self.dt[None]
-        rel = ti.min(dt / ti.max(self.prm[self.CONTACT_TAU], 1e-30), 1.0)
+        rel = ti.min(dt / ti.max(self.prm.contact_release_time[None], 1e-30), 1.0)
         g = self.gravity64()
         for b in range(self.n_bodies[None]):
             if dt > 0.0:
@@ -608,8 +623,9 @@ class Solver:
             dt = min_i( CFL h_i / (c_i + |v_i|),  0.25 sqrt(h_i / |a_i|),  h_i / (alpha c_i) )
         Faults: NaN, a particle outside the domain, a flow speed above the sound speed, a
         body outside the domain (a particle inside a body: f_keep_out_of_bodies)."""
-        cfl = self.prm[self.CFL]
-        alpha = self.prm[self.ALPHA]
+        cfl = self.prm.cfl[None]
+        alpha = self.prm.alpha[None]
+        lo_d, hi_d = self.prm.domain_lo[None], self.prm.domain_hi[None]
         self.dtmin[None] = 1e30
         for i in range(n):
             k = self.phase[i]
@@ -628,8 +644,7 @@ class Solver:
                 if bad:
                     self.err[ERR_NAN] = 1
                     self.err_pid[ERR_NAN] = self.pid[i]
-                elif (x[0] < self.prm[self.DX0] or x[0] > self.prm[self.DX1]
-                      or x[1] < self.prm[self.DY0] or x[1] > self.prm[self.DY1]):
+                elif (x[0] < lo_d[0] or x[0] > hi_d[0] or x[1] < lo_d[1] or x[1] > hi_d[1]):
                     self.err[ERR_ESCAPE] = 1
                     self.err_pid[ERR_ESCAPE] = self.pid[i]
                 elif vn > ci:
@@ -637,8 +652,7 @@ class Solver:
                     self.err_pid[ERR_SPEED] = self.pid[i]
         for b in range(self.n_bodies[None]):
             p = self.bpos[b]
-            if (p[0] < self.prm[self.DX0] or p[0] > self.prm[self.DX1]
-                    or p[1] < self.prm[self.DY0] or p[1] > self.prm[self.DY1]):
+            if (p[0] < lo_d[0] or p[0] > hi_d[0] or p[1] < lo_d[1] or p[1] > hi_d[1]):
                 self.err[ERR_BODY_OUT] = 1
                 self.err_pid[ERR_BODY_OUT] = b
         self.dt[None] = self.dtmin[None]
@@ -682,14 +696,14 @@ class Solver:
     @ti.func
     def f_keep_out_of_bodies(self, n):
         """Contact with a body's surface, after each position update.  A fluid particle
-        closer to body b's outline than d/2, d = prm[BODY_TOL] = dx/2 (inside it by up to d),
+        closer to body b's outline than d/2, d = prm.body_tolerance = dx/2 (inside it by up to d),
         is put back at d -- where the first fluid layer rests -- along the outward normal n
         at the nearest point p of the outline, and may no longer approach the surface there
         (an inelastic contact):
             x_i = p + d n,    v_i -= min((v_i - V_b - omega_b x r) . n, 0) n
         Deeper than d inside is the ERR_IN_BODY fault (the particle crossed the first layer
         of body particles).  The momentum m_i dv_i the particle gains is the body's loss:
-        bimp, bimp_t, which f_body_loads applies as a force over prm[CONTACT_TAU] (the
+        bimp, bimp_t, which f_body_loads applies as a force over prm.contact_release_time (the
         acoustic time of the kernel support), so body + fluid momentum stays exact.  It is
         the position bound SPHinXsys applies at walls, with the normal velocity added.  What
         it catches: air caught in a film thinner than dx at the contact line, driven into
@@ -697,7 +711,7 @@ class Solver:
         at the jet root (oger2005 with air under eqs. 15-17: one thread stopped at
         t = 0.3577 s with an air particle in the hull without it).  n_kept_out counts them
         per phase (docs/design.md gives the counts per run)."""
-        d = self.prm[self.BODY_TOL]
+        d = self.prm.body_tolerance[None]
         for i in range(n):
             if self.phase[i] >= 0:
                 for b in range(self.n_bodies[None]):

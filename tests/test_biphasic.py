@@ -1,6 +1,8 @@
-"""Biphasic air-water SPH (issue 3): the paper's multiphase formulation (eqs. 16-17) holds a
-still air-water tank at 775:1 where the standard one (eqs. 11-12) does not; density-ratio
-sweep; air-water dam break against the same geometry without air; bad input; run-time stops.
+"""Biphasic air-water SPH: the default formulation (acoustic_interface: eqs. 16-17 within a
+phase, the acoustic interface state across phases) and the paper's multiphase one (eqs. 16-17
+for every pair) hold a still air-water tank at 775:1 where the standard one (eqs. 11-12) does
+not; density-ratio sweep; air-water dam break against the same geometry without air; bad
+input; run-time stops.
 
 Still tank (coarse): 0.25 m wide, water 0.5 m under 0.5 m of air, dx = 0.025 (20 rows of water),
 0.5 s of physical time.  Bounds (issue 3), checked at the end of the run and, for the velocity
@@ -13,7 +15,10 @@ and the phase bounds, during it:
     tank's hydrostatic pressure scale rho_w g H_w + rho_a g H_a (the same absolute bound in
     both phases; the air's own column rho_a g H_a is ~6 Pa, below the acoustic noise floor of
     air at c0 = 150 m/s, and is reported, not asserted);
-  - peak speed over the run < 1 % of the water sound speed (0.8 m/s).
+  - peak speed over the run < 1 % of the water sound speed (0.8 m/s), and with the default
+    formulation below 0.1 m/s (issue 13; measured 0.010 m/s at 775:1 and 1000:1, where eqs.
+    16-17 for every pair give 0.58 and 0.68 m/s: the water's acoustic noise, felt by the
+    air over its own density).
 """
 import contextlib
 import math
@@ -33,7 +38,10 @@ T_STILL = 0.5
 RATIOS = (1, 10, 100, 775, 1000)
 
 
-def still_tank(ratio=775, formulation="multiphase", t_end=T_STILL):
+SPURIOUS_SPEED = 0.1  # m/s, the default formulation's bound in a still tank (issue 13)
+
+
+def still_tank(ratio=775, formulation="acoustic_interface", t_end=T_STILL):
     air_density = 1.29 if ratio == 775 else 1000.0 / ratio
     sc = scenes.air_water_tank(dx=DX, width=WIDTH, water_depth=0.5, tank_height=1.0,
                                air_density=air_density, t_end=t_end)
@@ -73,7 +81,7 @@ def still_metrics(sim):
 _RUNS = {}
 
 
-def run_still(ratio=775, formulation="multiphase"):
+def run_still(ratio=775, formulation="acoustic_interface"):
     """(metrics, peak speed, error or None, wall seconds); cached (one run per case)."""
     key = (ratio, formulation)
     if key not in _RUNS:
@@ -121,7 +129,8 @@ def _report(tag, metrics, peak, err, wall, t):
 
 
 def test_still_air_water_tank_multiphase():
-    metrics, peak, err, wall, t, sc = run_still(775)
+    """The paper's formulation (eqs. 15-17 for every pair) holds the 775:1 tank."""
+    metrics, peak, err, wall, t, sc = run_still(775, "multiphase")
     _report("multiphase 775:1", metrics, peak, err, wall, t)
     assert err is None, f"still tank stopped: {err}"
     assert t >= 0.5 - 1e-9
@@ -138,17 +147,20 @@ def test_still_air_water_tank_standard_fails():
     if err is None:
         broken = {k: (v, b) for k, (v, b) in holds(metrics, peak, sc).items() if v > 2 * b}
         assert broken, f"standard formulation held the 775:1 tank: {holds(metrics, peak, sc)}"
-    mp_metrics, mp_peak, mp_err, *_ , mp_sc = run_still(775)
+    mp_metrics, mp_peak, mp_err, *_ , mp_sc = run_still(775, "multiphase")
     assert mp_err is None and all(v < b for v, b in holds(mp_metrics, mp_peak, mp_sc).values())
 
 
 @pytest.mark.parametrize("ratio", RATIOS)
 def test_density_ratio_sweep(ratio):
+    """The default formulation at every density ratio: the issue-3 bounds, and a spurious
+    peak speed below SPURIOUS_SPEED (the tank of `validate`'s air_water_tank case at 775:1)."""
     metrics, peak, err, wall, t, sc = run_still(ratio)
-    _report(f"multiphase {ratio}:1", metrics, peak, err, wall, t)
+    _report(f"acoustic_interface {ratio}:1", metrics, peak, err, wall, t)
     assert err is None, f"ratio {ratio}: {err}"
     for name, (value, bound) in holds(metrics, peak, sc).items():
         assert value < bound, f"ratio {ratio}: {name} = {value:.4g} >= {bound}"
+    assert peak < SPURIOUS_SPEED, f"ratio {ratio}: peak speed {peak:.4g} m/s"
 
 
 # ----------------------------------------------------------------------------- dam break

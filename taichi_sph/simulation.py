@@ -22,8 +22,9 @@ from .core import integrator, runtime
 from .core.errors import SceneError, SimulationError
 from .io.hdf5 import RunWriter, scene_config, scene_from_config
 from .scenes.seeding import build_particles, wall_layers
-from .core.solver import (ERR_BODY_OUT, ERR_ESCAPE, ERR_IN_BODY, ERR_NAN, ERR_NEIGHBOURS, ERR_SPEED,
-                     HIST, HIST_COLS, MAX_SENSORS, Solver)
+from .core.kinds import (ERR_BODY_OUT, ERR_ESCAPE, ERR_IN_BODY, ERR_NAN, ERR_NEIGHBOURS,
+                         ERR_SPEED, HIST, HIST_COLS, MAX_SENSORS)
+from .core.solver import Solver
 
 _CACHE = {}
 GRID_REACH = 2  # cells scanned on each side (grid.py)

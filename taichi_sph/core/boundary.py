@@ -25,7 +25,7 @@ import taichi as ti
 
 from . import eos, kernel
 
-BODY = 2  # solver.BODY (not imported: solver imports this module)
+from .kinds import BODY
 
 
 @ti.func

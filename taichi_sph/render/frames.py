@@ -34,7 +34,7 @@ import taichi as ti
 
 from ..core import kernel, runtime
 from ..core.errors import SceneError
-from ..core.solver import BODY, FLUID, WALL
+from ..core.kinds import BODY, FLUID, WALL
 
 # ----------------------------------------------------------------------------- colours
 # viridis (van der Walt & Smith, CC0), 33 samples; interpolated to 256 entries below

@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from . import zones
-from ..core.solver import BODY, FLUID, WALL
+from ..core.kinds import BODY, FLUID, WALL
 
 
 def wall_layers(scene):

@@ -17,7 +17,8 @@ def test_changing_runtime_parameters_compiles_nothing():
     first = _run_steps(scene)
     s = first.solver
     count = s.compiled_kernel_count()
-    assert count > 5  # the counter sees the solver's kernels at all
+    assert count >= 5  # the counter sees the solver's kernels at all (the five that
+    # initialise compiles; more when earlier tests in the same process compiled others)
     n = s.n
 
     scene.viscosity = 0.05

@@ -1,0 +1,84 @@
+"""The paper's case with air under the default formulation (issue 13): hull pressure sensors
+show the cushion before keel contact, and `medium` (39,270 particles) runs from release to
+t = 0.40 s with no fault, no fluid in the body and the load peak in the theory band of the
+section simulated (analysis.impact.section_theory: momentum theory per side, deadrise -/+
+heel; peak within [0.85 von Karman, 1.15 Wagner], its time after contact within [0.7
+t_Wagner, 1.3 t_von_Karman]).  Under eqs. 15-17 for every pair (formulation "multiphase")
+medium stopped at t = 0.3596-0.3617 s (an air particle against the hull faster than sound)."""
+import math
+
+import h5py
+import numpy as np
+import pytest
+
+import taichi_sph as ts
+from taichi_sph.analysis import impact
+from taichi_sph.scenes import library as scenes
+from taichi_sph.scenes.body import _inside
+
+KEEL = 0  # sensor index of the keel (oger2005 places it first)
+
+
+def _fluid_in_body(sim, body):
+    """Fluid particles inside the body's outline at its current pose."""
+    P = sim.particles()
+    fl = P["kind"] == 0
+    st = sim.solver.bodies_state()[0]
+    ring = body.world_vertices(st["position"], st["angle"])
+    return int(_inside(P["position"][fl].astype(np.float64), ring).sum())
+
+
+def _keel_series(out):
+    with h5py.File(out, "r") as f:
+        g = f["bodies/wedge"]
+        return g["time"][()], g["sensors/pressure"][()], g["sensors/position"][()]
+
+
+@pytest.mark.slow
+def test_hull_sensors_show_the_air_cushion_before_contact(tmp_path):
+    """oger2005 coarse, with and without air, to 1 ms after keel contact.  The sensors are
+    written as /bodies/wedge/sensors/pressure (T x 9, one row per body row) with their body
+    frame positions (keel first, on the outline).  With air the keel's pressure builds as
+    the gap closes -- 3, 2 and 1 ms before contact, each reading above the one before and
+    the last above 1 kPa -- while without air nothing pushes the water before contact: the
+    keel reads less than a tenth of the cushion's value 1 ms before."""
+    reads = {}
+    for air in (True, False):
+        sc = scenes.oger2005(resolution="coarse", air=air)
+        tc = sc.info["contact_time"]
+        sc.t_end = tc + 1e-3
+        out = tmp_path / ("air" if air else "water")
+        ts.Simulation(sc).run(out=str(out), progress=False)
+        t, p, pos = _keel_series(str(out / "run.h5"))
+        assert p.shape == (len(t), len(sc.bodies[0].sensors)) == (len(t), 9)
+        np.testing.assert_allclose(pos, sc.bodies[0].sensors)
+        np.testing.assert_allclose(pos[KEEL], (0.0, -0.12))
+        ov = impact.sensor_overpressure(t, p[:, KEEL], tc)
+        reads[air] = [ov[tau] for tau in sorted(ov, reverse=True)]  # 3, 2, 1 ms before
+    a3, a2, a1 = reads[True]
+    print(f"keel overpressure 3/2/1 ms before contact: with air {a3:.0f}/{a2:.0f}/{a1:.0f} Pa,"
+          f" without {reads[False][0]:.0f}/{reads[False][1]:.0f}/{reads[False][2]:.0f} Pa")
+    assert a3 < a2 < a1
+    assert a1 > 1e3
+    assert abs(reads[False][2]) < 0.1 * a1
+
+
+@pytest.mark.slow
+def test_oger2005_medium_with_air_runs_to_0_40_s():
+    scene = scenes.oger2005(resolution="medium")
+    sim = ts.Simulation(scene)
+    sim.advance_to(0.40)  # a SimulationError (fault) fails the test
+    assert _fluid_in_body(sim, scene.bodies[0]) == 0
+    h = sim.bodies()["wedge"]
+    m = impact.impact_metrics(h, scene.bodies[0], scene.info)
+    th = impact.section_theory(scene.info, 0.4)
+    (a_lo, a_hi), (t_lo, t_hi) = impact.peak_bounds(th)
+    print(f"oger2005 medium with air: {sim.solver.n} particles, {sim.steps} steps, "
+          f"{sim.wall_seconds:.0f} s; put back {sim.corrections['kept_out']}; peak "
+          f"{m['peak']:.1f} m/s^2 ({a_lo:.1f} .. {a_hi:.1f}) "
+          f"{m['peak_after_contact'] * 1e3:.2f} ms after contact "
+          f"({t_lo * 1e3:.2f} .. {t_hi * 1e3:.2f})")
+    assert a_lo <= m["peak"] <= a_hi
+    assert t_lo <= m["peak_after_contact"] <= t_hi
+    assert m["rights"]
+    assert math.isfinite(m["load_at_contact"])

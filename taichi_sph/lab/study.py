@@ -934,7 +934,7 @@ _NAMED = {"k": (0, 0, 0), "tab:green": (44, 160, 44), "tab:red": (214, 39, 40),
 
 
 def _raster(panels, path, size=(640, 460)):
-    from ..render.frames import draw_text, format_value, save_png
+    from ..render import draw_text, format_value, save_png
     W, H = size
     img = np.full((H, W * len(panels), 3), 255, np.uint8)
     for n, p in enumerate(panels):

@@ -1,0 +1,168 @@
+"""The offscreen drawing kernels (Taichi, CPU or GPU, no display): kernel splats of the
+particles into per-channel pixel sums, their resolution into a category and an interpolated
+value per pixel, polygons, and dots.
+
+The smooth field (issue 14): the value at pixel centre x is the Shepard interpolate over the
+fluid particles j of the pixel's phase,
+
+    f(x) = sum_j f_j V_j W(|x - x_j|, h_j) / sum_j V_j W(|x - x_j|, h_j)
+
+(Wendland C2 kernel, support 2 h_j, each particle with its own volume V_j and smoothing
+length h_j: the scatter form, so a zone's particles spread over their own support).  The
+denominator, the Shepard sum, is ~1 inside the fluid and falls to 1/2 at its edge: a pixel
+belongs to the fluid (or a wall) where the sum over all particles reaches `coverage` (1/2).
+Each pixel row is summed by one thread over the particles whose support crosses it, in a
+fixed order (a row list built in NumPy): no atomics, and the bytes of a frame do not depend
+on the order the threads run in.
+"""
+import taichi as ti
+
+from ..core import kernel
+
+EMPTY, COVERED = -1, -2     # no particle / only a body's particles (their polygon is drawn)
+WALL_CAT, BODY_CAT = 1000, 1001
+
+
+@ti.kernel
+def splat_rows(px: ti.types.ndarray(dtype=ti.f64, ndim=1),
+               py: ti.types.ndarray(dtype=ti.f64, ndim=1),
+               hpx: ti.types.ndarray(dtype=ti.f64, ndim=1),
+               vpx: ti.types.ndarray(dtype=ti.f64, ndim=1),
+               chan: ti.types.ndarray(dtype=ti.i32, ndim=1),
+               val: ti.types.ndarray(dtype=ti.f64, ndim=1),
+               row_start: ti.types.ndarray(dtype=ti.i32, ndim=1),
+               row_items: ti.types.ndarray(dtype=ti.i32, ndim=1),
+               wsum: ti.types.ndarray(dtype=ti.f64, ndim=3),
+               fsum: ti.types.ndarray(dtype=ti.f64, ndim=3),
+               n_values: ti.i32, bw: ti.i32):
+    """Pixel row j (box-relative) gathers every particle k of row_items[row_start[j] ..
+    row_start[j + 1]] (those whose support 2 h crosses the row, in index order): V W(r, h)
+    into wsum[chan] and V W f into fsum[chan] (chan < n_values), along the row's pixels
+    within 2h.  px, py: centre, hpx, vpx: smoothing length and volume, in pixel units; val:
+    the field.  One thread per row, particles in a fixed order: the same bytes whatever the
+    thread schedule, no atomics."""
+    for j in range(row_start.shape[0] - 1):
+        yc = ti.cast(j, ti.f64) + 0.5
+        for m in range(row_start[j], row_start[j + 1]):
+            k = row_items[m]
+            c = chan[k]
+            h = hpx[k]
+            R = 2.0 * h
+            ey = yc - py[k]
+            half2 = R * R - ey * ey
+            if half2 > 0:
+                half = ti.sqrt(half2)
+                cx = px[k]
+                i0 = ti.max(ti.cast(ti.floor(cx - half), ti.i32), 0)
+                i1 = ti.min(ti.cast(ti.floor(cx + half), ti.i32), bw - 1)
+                # W(r, h) V = a (1 - q/2)^4 (2 q + 1), q = r / h (Wendland C2, kernel.py)
+                a = vpx[k] * kernel.WENDLAND / (h * h)
+                inv_h = 1.0 / h
+                fv = val[k]
+                for i in range(i0, i1 + 1):
+                    ex = ti.cast(i, ti.f64) + 0.5 - cx
+                    q = ti.sqrt(ex * ex + ey * ey) * inv_h
+                    if q < 2.0:
+                        t = 1.0 - 0.5 * q
+                        t2 = t * t
+                        w = a * t2 * t2 * (2.0 * q + 1.0)
+                        wsum[c, j, i] += w
+                        if c < n_values:
+                            fsum[c, j, i] += w * fv
+
+
+@ti.kernel
+def classify(wsum: ti.types.ndarray(dtype=ti.f64, ndim=3),
+             fsum: ti.types.ndarray(dtype=ti.f64, ndim=3),
+             n_values: ti.i32, coverage: ti.f64, draw_bodies: ti.i32,
+             cat: ti.types.ndarray(dtype=ti.i32, ndim=2),
+             value: ti.types.ndarray(dtype=ti.f64, ndim=2)):
+    """Per pixel: EMPTY where the Shepard sum of all channels is below `coverage`; else the
+    channel of largest sum among the fluid phases (0 .. n_values - 1) and the wall (next
+    channel), or the body (last channel, when draw_bodies; else its pixels are COVERED unless
+    a fluid or wall sum is there); value = fsum / wsum of the phase (the Shepard
+    interpolate, normalised units)."""
+    for j, i in ti.ndrange(cat.shape[0], cat.shape[1]):
+        total = ti.cast(0.0, ti.f64)
+        for c in range(wsum.shape[0]):
+            total += wsum[c, j, i]
+        best = -1
+        bestw = ti.cast(0.0, ti.f64)
+        for c in range(n_values + 1):
+            if wsum[c, j, i] > bestw:
+                bestw = wsum[c, j, i]
+                best = c
+        body = wsum[n_values + 1, j, i]
+        out = EMPTY
+        v = ti.cast(0.0, ti.f64)
+        if total >= coverage:
+            if draw_bodies == 1 and body >= bestw:
+                out = BODY_CAT
+            elif best < 0:
+                out = COVERED
+            elif best == n_values:
+                out = WALL_CAT
+            else:
+                out = best
+                v = fsum[best, j, i] / bestw
+        cat[j, i] = out
+        value[j, i] = v
+
+
+@ti.kernel
+def dots(img: ti.types.ndarray(dtype=ti.u8, ndim=3),
+         px: ti.types.ndarray(dtype=ti.f64, ndim=1), py: ti.types.ndarray(dtype=ti.f64, ndim=1),
+         rad: ti.types.ndarray(dtype=ti.f64, ndim=1),
+         x0: ti.i32, y0: ti.i32, x1: ti.i32, y1: ti.i32):
+    """Black discs of radius rad (pixels; at least the pixel of the centre) at px, py."""
+    for k in range(px.shape[0]):
+        cx, cy, r = px[k], py[k], rad[k]
+        ic = ti.cast(ti.floor(cx), ti.i32)
+        jc = ti.cast(ti.floor(cy), ti.i32)
+        for j in range(ti.max(ti.cast(ti.floor(cy - r), ti.i32), y0),
+                       ti.min(ti.cast(ti.floor(cy + r), ti.i32), y1 - 1) + 1):
+            for i in range(ti.max(ti.cast(ti.floor(cx - r), ti.i32), x0),
+                           ti.min(ti.cast(ti.floor(cx + r), ti.i32), x1 - 1) + 1):
+                ex = ti.cast(i, ti.f64) + 0.5 - cx
+                ey = ti.cast(j, ti.f64) + 0.5 - cy
+                if ex * ex + ey * ey <= r * r or (i == ic and j == jc):
+                    for c in ti.static(range(3)):
+                        img[j, i, c] = ti.cast(0, ti.u8)
+
+
+@ti.kernel
+def polygon(img: ti.types.ndarray(dtype=ti.u8, ndim=3),
+             seg: ti.types.ndarray(dtype=ti.f32, ndim=2), half: ti.f32, fill: ti.i32,
+             fr: ti.i32, fg: ti.i32, fb: ti.i32,
+             x0: ti.i32, y0: ti.i32, x1: ti.i32, y1: ti.i32):
+    """One closed polygon given by its edges (ax, ay, bx, by) in pixels: pixels whose centre
+    lies within `half` of an edge turn black; with fill, those inside (even-odd rule) take
+    the fill colour."""
+    h2 = half * half
+    for j, i in ti.ndrange((y0, y1), (x0, x1)):
+        qx = ti.cast(i, ti.f32) + 0.5
+        qy = ti.cast(j, ti.f32) + 0.5
+        edge = 0
+        inside = 0
+        for s in range(seg.shape[0]):
+            ax, ay, bx, by = seg[s, 0], seg[s, 1], seg[s, 2], seg[s, 3]
+            ux, uy = bx - ax, by - ay
+            l2 = ux * ux + uy * uy
+            t = 0.0
+            if l2 > 0:
+                t = ti.min(ti.max(((qx - ax) * ux + (qy - ay) * uy) / l2, 0.0), 1.0)
+            ex, ey = qx - ax - t * ux, qy - ay - t * uy
+            if ex * ex + ey * ey <= h2:
+                edge = 1
+            if (ay > qy) != (by > qy):
+                if qx < ax + (qy - ay) / (by - ay) * ux:
+                    inside = 1 - inside
+        if edge == 1:
+            for c in ti.static(range(3)):
+                img[j, i, c] = ti.cast(0, ti.u8)
+        elif fill == 1 and inside == 1:
+            img[j, i, 0] = ti.cast(fr, ti.u8)
+            img[j, i, 1] = ti.cast(fg, ti.u8)
+            img[j, i, 2] = ti.cast(fb, ti.u8)
+
+

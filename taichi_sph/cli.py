@@ -132,15 +132,32 @@ def cmd_run(args):
 
 
 def cmd_render(args):
-    from .render.frames import render_run
+    from .render import check_movie, render_run
+    movie = check_movie(args.movie)
     paths = render_run(args.dir, field=args.field, roi=args.roi, size=tuple(args.size),
-                       every=args.every, vrange=args.range, movie=args.movie, fps=args.fps,
-                       out=args.out)
+                       every=args.every, vrange=args.range, movie=movie, fps=args.fps,
+                       out=args.out, **render_view_options(args))
     if not args.quiet:
         folder = os.path.dirname(paths[0]) if paths else args.out
-        movie = "" if args.movie == "none" else f" and movie.{args.movie}"
+        movie = "" if movie == "none" else f" and movie.{movie}"
         print(f"wrote {len(paths)} frames{movie} to {folder}")
     return 0
+
+
+def add_render_view_options(d):
+    """The render command's colour-scale and interface options (render.Canvas)."""
+    d.add_argument("--scale", choices=["linear", "symmetric", "log"],
+                   help="colour scale (default: symmetric about the background pressure for "
+                        "pressure, else linear)")
+    d.add_argument("--phases", default="auto", choices=["auto", "separate", "together"],
+                   help="a colour bar per fluid phase (separate; auto: for pressure with "
+                        "several phases) or one for all")
+    d.add_argument("--interface", default="line", choices=["line", "particles", "none"],
+                   help="free surface / interface: a thin line, the particles, or nothing")
+
+
+def render_view_options(args):
+    return {"scale": args.scale, "phases": args.phases, "interface": args.interface}
 
 
 def cmd_study(args):
@@ -183,7 +200,7 @@ def main(argv=None):
                    "snapshot of DIR/run.h5")
     r.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "vulkan"])
     r.add_argument("--quiet", action="store_true")
-    d = sub.add_parser("render", help="draw PNG frames (and a GIF) of a saved run's snapshots")
+    d = sub.add_parser("render", help="draw PNG frames (and an MP4) of a saved run's snapshots")
     d.add_argument("dir", metavar="DIR", help="run folder holding run.h5")
     d.add_argument("--field", default="pressure",
                    help="colour by: pressure, density, speed, velocity_x, phase, ...")
@@ -192,9 +209,10 @@ def main(argv=None):
     d.add_argument("--size", type=int, nargs=2, metavar=("W", "H"), default=[1280, 720])
     d.add_argument("--every", type=int, default=1, metavar="K", help="every K-th snapshot")
     d.add_argument("--range", type=float, nargs=2, metavar=("VMIN", "VMAX"),
-                   help="colour range (default: min..max over the frames)")
-    d.add_argument("--movie", default="gif", choices=["gif", "mp4", "none"],
-                   help="movie of the frames (mp4 needs imageio-ffmpeg)")
+                   help="colour range (default: min..max over the frames, per phase)")
+    d.add_argument("--movie", default="auto", choices=["auto", "gif", "mp4", "none"],
+                   help="movie of the frames (auto: mp4 with imageio-ffmpeg, else gif)")
+    add_render_view_options(d)
     d.add_argument("--fps", type=float, default=10.0)
     d.add_argument("--out", metavar="FOLDER", help="frames folder (default DIR/frames)")
     d.add_argument("--quiet", action="store_true")

@@ -265,11 +265,16 @@ class Canvas:
                          n_ph, bw)
             K.classify(wsum, fsum, n_ph, self.coverage, draw_bodies, cat, val)
         view = img[j0:j1, i0:i1]
+        real = np.full(cat.shape, np.nan)
         for k, ((_, g), scale) in enumerate(zip(groups, scales)):
             for p in g:
                 m = cat == p
-                real = val[m] * spans[p] + centres[p]
-                view[m] = colormap(scale.t(real), map_for(scale.kind, k))
+                real[m] = val[m] * spans[p] + centres[p]
+                view[m] = colormap(scale.t(real[m]), map_for(scale.kind, k))
+        # what the frame shows, for tests and analysis: per pixel of the view box (rows from
+        # the top) its class (a phase id, kernels.EMPTY / COVERED / WALL_CAT / BODY_CAT) and
+        # the interpolated field (NaN off the fluid)
+        self.last_box, self.last_values = box, real
         view[cat == K.WALL_CAT] = WALL_GREY
         view[cat == K.BODY_CAT] = BODY_COLOUR
         self.last_categories = cat

@@ -9,10 +9,18 @@ once through air (biphasic, the paper's run) and once without air (monophasic). 
 --out:
 
     air/run.h5, no_air/run.h5     the two runs (and run.xdmf for ParaView)
-    frames/frame_00000.png ...    the air run every 1 ms, zoomed on the keel: pressure in the
-    frames/movie.gif              air squeezed under the hull and in the water (colour range
-                                  fixed for all frames), free surface / interface in black,
-                                  the body outlined (the paper's Fig. 3)
+    frames/frame_00000.png ...    the air run every 1 ms, zoomed on the keel (the paper's
+    frames/movie.mp4              Fig. 3): pressure of the air and of the water, each with its
+                                  own colour bar, symmetric about the atmosphere's (red /
+                                  purple above it, blue / green below) and ranged on the
+                                  frame (1 % of the particles in view may saturate); the
+                                  interface as a thin black line, the body filled inside its
+                                  outline; movie.gif where imageio-ffmpeg is missing
+    compare_0.3500.png            the same instant (t = 0.35 s, before contact, or the last
+                                  one reached) with air (left) and without (right), the
+                                  water on one scale
+    sensors.png                   the hull sensors' pressure histories, both runs (when the
+                                  runs record /bodies/<name>/sensors)
     accelerations.png             vertical acceleration (fluid force / mass) and angular
                                   acceleration against time, both runs, keel contact marked,
                                   von Karman / Wagner momentum theory for the symmetric
@@ -40,6 +48,8 @@ from taichi_sph.analysis import theory
 GAP = 0.04            # start height of the keel above the water [m] (scene default)
 FRAME_INTERVAL = 1e-3  # [s] of simulated time between frames
 FRAME_SIZE = (1280, 540)
+COMPARE_TIME = 0.35    # [s] the side-by-side frame, with and without air (before contact)
+COMPARE_SIZE = (960, 540)
 SMOOTH = 1e-3          # [s] width of the moving average of the accelerations
 RUNS = (("air", True), ("no_air", False))
 
@@ -53,7 +63,8 @@ def parse(argv):
     ap.add_argument("--out", default=os.path.join("out", "wedge_air_cushion"),
                     help="output folder (default out/wedge_air_cushion)")
     ap.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "vulkan"])
-    ap.add_argument("--no-frames", action="store_true", help="skip the PNG frames and the GIF")
+    ap.add_argument("--no-frames", action="store_true",
+                    help="skip the PNG frames, the movie and the side-by-side frame")
     return ap.parse_args(argv)
 
 
@@ -197,7 +208,7 @@ def plot(path, results, th, info, t_end, plt):
     os.replace(tmp, path)
 
 
-def summary_text(results, th, info, args, wall):
+def summary_text(results, th, info, args, wall, sensors=False):
     L = []
     tc = info["contact_time"]
     L.append(f"wedge_air_cushion: scene oger2005, dx = {args.dx:g} m, t = "
@@ -245,16 +256,138 @@ def summary_text(results, th, info, args, wall):
             L.append(f"!! run {key} stopped: {r['error']}")
     L.append("")
     L.append(f"wrote {args.out}: air/run.h5, no_air/run.h5, accelerations.png, summary.txt"
-             + ("" if args.no_frames else ", frames/ (PNG + movie.gif)")
+             + ("" if args.no_frames else ", frames/ (PNG + movie), compare_*.png")
+             + (", sensors.png" if sensors else "")
              + f"; total {wall:.0f} s wall")
     return "\n".join(L) + "\n"
+
+
+def frame_view(scene):
+    """The frames' view (render.Canvas keywords): 1 m x 0.4 m around the keel, pressure per
+    phase (the defaults: symmetric about the background pressure, ranged on each frame)."""
+    x0, lvl = scene.tank.width / 2, scene.info["water_level"]
+    return dict(field="pressure", roi=(x0 - 0.5, lvl - 0.16, x0 + 0.5, lvl + 0.24))
+
+
+class Grab:
+    """Keeps the particles (each with its volume and smoothing length), the time and the
+    body outlines of the first step at or after time t (a Simulation.run frames= callable)."""
+
+    def __init__(self, t):
+        self.t, self.state = t, None
+
+    def __call__(self, sim):
+        if self.state is None and sim.time >= self.t - 1e-12:
+            from taichi_sph.render import body_polygons, sim_particles
+            self.state = (sim_particles(sim), float(sim.time), body_polygons(sim))
+        self.last = sim
+
+    def finish(self):
+        """The run ended before t: keep its last state."""
+        if self.state is None and getattr(self, "last", None) is not None:
+            from taichi_sph.render import body_polygons, sim_particles
+            sim = self.last
+            self.state = (sim_particles(sim), float(sim.time), body_polygons(sim))
+
+
+class Both:
+    """Two frames= callables in one (bind, call, finish forwarded)."""
+
+    def __init__(self, *parts):
+        self.parts = parts
+
+    def bind(self, sim):
+        for p in self.parts:
+            if hasattr(p, "bind"):
+                p.bind(sim)
+
+    def __call__(self, sim):
+        for p in self.parts:
+            p(sim)
+
+    def finish(self):
+        for p in self.parts:
+            if hasattr(p, "finish"):
+                p.finish()
+
+
+def compare_frame(out, grabs, made):
+    """compare_<t>.png: the grabbed instant with air (left) and without (right), side by
+    side, the water on one colour scale (the wider of the two automatic ranges)."""
+    from taichi_sph.render import Canvas, save_png
+    panels, states = [], {k: g.state for k, g in grabs.items() if g.state is not None}
+    if not states:
+        return None
+    names = {k: [p.name for p in made[k].phases] for k in states}
+    water = None
+    for key, (parts, t, polys) in states.items():   # first pass: each run's water range
+        cv = Canvas(COMPARE_SIZE, phase_names=names[key], **frame_view(made[key]))
+        cv.render(parts, time=t, polygons=polys)
+        a = dict(cv.last_scales)[names[key][0] if len(names[key]) > 1 else ""]
+        water = max(water or 0.0, a.hi - a.centre)
+    for key in ("air", "no_air"):
+        if key not in states:
+            continue
+        parts, t, polys = states[key]
+        label = names[key][0] if len(names[key]) > 1 else ""
+        cv = Canvas(COMPARE_SIZE, phase_names=names[key], vrange={label: (-water, water)},
+                    title="pressure, with air" if key == "air" else "pressure, without air",
+                    **frame_view(made[key]))
+        panels.append(cv.render(parts, time=t, polygons=polys))
+    path = os.path.join(out, f"compare_{COMPARE_TIME:.4f}.png")
+    save_png(np.concatenate(panels, axis=1), path)
+    return path
+
+
+def read_sensors(h5_path):
+    """{body: (time (T,), pressure (T, S) Pa, position (S, 2) m, body frame)} of the hull
+    sensors a run recorded (/bodies/<name>/sensors/pressure and position); {} if none."""
+    from taichi_sph.render.frames import open_run
+    out = {}
+    if not os.path.isfile(h5_path):
+        return out
+    with open_run(h5_path) as f:
+        for name, g in (f["bodies"].items() if "bodies" in f else []):
+            if "sensors" in g and "pressure" in g["sensors"] and "time" in g:
+                p = g["sensors"]["pressure"][()]
+                pos = g["sensors"]["position"][()] if "position" in g["sensors"] else None
+                t = g["time"][()][:len(p)]
+                out[name] = (t, p[:len(t)], pos)
+    return out
+
+
+def plot_sensors(path, sensors, info, plt):
+    """sensors.png: each hull sensor's pressure against time, with air (solid) and without
+    (dashed), keel contact marked."""
+    fig, ax = plt.subplots(figsize=(11, 5))
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for key, style in (("air", "-"), ("no_air", "--")):
+        for name, (t, p, pos) in sensors.get(key, {}).items():
+            for k in range(p.shape[1]):
+                where = f" at ({pos[k, 0]:+.2f}, {pos[k, 1]:+.2f}) m" if pos is not None else ""
+                ax.plot(t, p[:, k] / 1e3, style, color=colours[k % len(colours)], lw=1.2,
+                        label=f"{name} sensor {k}{where}" if key == "air" or
+                        not sensors.get("air") else None)
+    ax.plot([], [], "-", color="0.3", label="with air")
+    ax.plot([], [], "--", color="0.3", label="without air")
+    ax.axvline(info["contact_time"], color="k", lw=1, ls=":")
+    ax.set_xlabel("time from release  t  [s]")
+    ax.set_ylabel("hull pressure  [kPa]")
+    ax.set_title("hull pressure sensors (body frame positions)", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig.tight_layout()
+    tmp = path + ".tmp.png"
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    os.replace(tmp, path)
 
 
 def main(argv=None):
     args = parse(argv)
     t_wall = time.perf_counter()
     plt = need_matplotlib()
-    from taichi_sph.render.frames import FrameRecorder, prepare_folder
+    from taichi_sph.render import FrameRecorder, prepare_folder
     try:  # all input checked before anything is written
         made = {key: scenes.oger2005(dx=args.dx, air=air, gap=GAP, t_end=args.t_end)
                 for key, air in RUNS}
@@ -268,20 +401,18 @@ def main(argv=None):
         print(f"wedge_air_cushion: error: {e}", file=sys.stderr)
         return 2
     ts.init(args.arch)
-    results = {}
+    results, grabs = {}, {}
     progress = sys.stderr.isatty()
     for key, air in RUNS:
         scene = made[key]
         sim = ts.Simulation(scene, arch=args.arch)
         frames = None
-        if air and not args.no_frames:
-            x0 = scene.tank.width / 2
-            lvl = scene.info["water_level"]
-            pb = scene.background_pressure
-            frames = FrameRecorder(os.path.join(args.out, "frames"), FRAME_INTERVAL,
-                                   field="pressure", size=FRAME_SIZE,
-                                   roi=(x0 - 0.5, lvl - 0.16, x0 + 0.5, lvl + 0.24),
-                                   vrange=(pb - 2000.0, pb + 10000.0))
+        if not args.no_frames:
+            grab = Grab(COMPARE_TIME)
+            frames = grab if not air else Both(grab, FrameRecorder(
+                os.path.join(args.out, "frames"), FRAME_INTERVAL, size=FRAME_SIZE,
+                **frame_view(scene)))
+            grabs[key] = grab
         print(f"{key}: {sim.solver.n} particles "
               f"({', '.join(f'{v} {k}' for k, v in sim.info['per_phase'].items())}), "
               f"t = {sim.time:.4f} .. {args.t_end:.4f} s", flush=True)
@@ -291,13 +422,24 @@ def main(argv=None):
         except ts.SimulationError as e:
             err = str(e)
             print(f"{key}: run stopped: {e}", file=sys.stderr)
+        if key in grabs:
+            grabs[key].finish()  # (again: a no-op unless the run stopped early)
         results[key] = {"an": analyse(sim, scene), "n": sim.solver.n, "steps": sim.steps,
                         "wall": sim.wall_seconds, "error": err}
     info = dict(made["air"].info, dx=args.dx, mass=made["air"].bodies[0].mass,
                 start_velocity=-made["air"].bodies[0].velocity[1])
     th = theory_curves(info, info["mass"])
+    if grabs:
+        compare_frame(args.out, grabs, made)
+    sensors = {key: read_sensors(os.path.join(args.out, key, "run.h5")) for key, _ in RUNS}
+    if any(sensors.values()):
+        plot_sensors(os.path.join(args.out, "sensors.png"), sensors, info, plt)
+        results_sensors = True
+    else:
+        results_sensors = False
     plot(os.path.join(args.out, "accelerations.png"), results, th, info, args.t_end, plt)
-    text = summary_text(results, th, info, args, time.perf_counter() - t_wall)
+    text = summary_text(results, th, info, args, time.perf_counter() - t_wall,
+                        sensors=results_sensors)
     with open(os.path.join(args.out, "summary.txt"), "w") as f:
         f.write(text)
     with open(os.path.join(args.out, "summary.json"), "w") as f:

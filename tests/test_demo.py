@@ -1,7 +1,9 @@
 """The README's main demo, demos/wedge_air_cushion.py, end to end at a tiny resolution
-(dx = 0.04 m, to 1.5 ms after keel contact): both runs, the frames and GIF, the acceleration
-plot, the summary; bad input stops before anything is written; a missing matplotlib says how
-to install it.  The demo's main(argv) runs in this process (the session's Taichi)."""
+(dx = 0.04 m, to 1.5 ms after keel contact): both runs, the frames and the movie, the
+side-by-side frame at 0.35 s, the air cushion visible before contact, the acceleration plot,
+the summary; the sensor plot from a small synthetic run.h5; bad input stops before anything
+is written; a missing matplotlib says how to install it.  The demo's main(argv) runs in this
+process (the session's Taichi)."""
 import builtins
 import importlib.util
 import json
@@ -39,10 +41,15 @@ def test_demo_end_to_end_tiny(tmp_path, capsys):
     n_frames = len([f for f in frames if f.startswith("frame_")])
     t0 = 0.3409
     assert n_frames >= int((t_end - t0) / demo.FRAME_INTERVAL), frames
-    assert "movie.gif" in frames
+    from taichi_sph.render import have_ffmpeg
+    assert ("movie.mp4" if have_ffmpeg() else "movie.gif") in frames
     img = iio.imread(os.path.join(out, "frames", "frame_00005.png"))
     assert img.shape == (demo.FRAME_SIZE[1], demo.FRAME_SIZE[0], 3)
-    assert (img == 0).all(axis=2).sum() > 100          # the free surface, in black
+    black = (img == 0).all(axis=2).sum()
+    assert 100 < black < 0.03 * img.shape[0] * img.shape[1]   # a thin interface line
+    both = iio.imread(os.path.join(out, f"compare_{demo.COMPARE_TIME:.4f}.png"))
+    assert both.shape == (demo.COMPARE_SIZE[1], 2 * demo.COMPARE_SIZE[0], 3)
+    check_cushion_visible(demo, os.path.join(out, "air", "run.h5"))
     plot = iio.imread(os.path.join(out, "accelerations.png"))
     assert plot.ndim == 3 and plot.shape[0] > 500 and plot.shape[1] > 700
     text = open(os.path.join(out, "summary.txt")).read()
@@ -87,3 +94,72 @@ def test_demo_without_matplotlib_says_how_to_install(monkeypatch):
         demo.main(["--out", "never-written"])
     assert "pip install -e '.[plot]'" in str(e.value)
     assert not os.path.exists("never-written")
+
+
+def check_cushion_visible(demo, h5_path):
+    """The snapshot nearest 3.8 ms before keel contact (t = 0.349 s; at dx = 0.04 m the air
+    film is one particle thick and leaves within the last 2 ms, while the demo's default
+    dx = 0.02 m shows it at 0.35 s), drawn as the demo's frames are: the median of the air
+    under the hull (within 0.3 m of the keel across, up to 5 cm above it) is over the far air
+    (0.45 m or more across, 10 cm or more above the water) by more than 200 Pa and by more
+    than a tenth of the air's colour bar."""
+    from taichi_sph.render import Canvas, h5_body_polygons, open_run
+    from taichi_sph.scenes import library
+    scene = library.oger2005(dx=0.04)
+    view = demo.frame_view(scene)
+    with open_run(h5_path) as f:
+        keys = sorted(f["particles"].keys(), key=int)
+        times = [float(f["particles"][k].attrs["time"]) for k in keys]
+        near = np.abs(np.array(times) - (scene.info["contact_time"] - 3.8e-3))
+        k = keys[int(np.argmin(near))]
+        g = f["particles"][k]
+        t = float(g.attrs["time"])
+        parts = {n: g[n][()] for n in g.keys()}
+        polys = h5_body_polygons(f, t)
+    cv = Canvas(demo.FRAME_SIZE, phase_names=["water", "air"], **view)
+    cv.render(parts, time=t, polygons=polys)
+    sc, ox, oy, (i0, j0, i1, j1) = cv.viewport(view["roi"])
+    rows, cols = np.mgrid[j0:j1, i0:i1]
+    x = view["roi"][0] + (cols + 0.5 - ox) / sc
+    y = view["roi"][3] - (rows + 0.5 - oy) / sc
+    keel_x, keel_y = polys[0][np.argmin(polys[0][:, 1])]
+    air = cv.last_categories == 1
+    under = air & (np.abs(x - keel_x) < 0.3) & (y < keel_y + 0.05)
+    sides = air & (np.abs(x - keel_x) > 0.45) & (y > scene.info["water_level"] + 0.1)
+    assert under.sum() > 1000 and sides.sum() > 1000
+    dp = np.median(cv.last_values[under]) - np.median(cv.last_values[sides])
+    scale = dict(cv.last_scales)["air"]
+    dt = scale.t(np.median(cv.last_values[under])) - scale.t(np.median(cv.last_values[sides]))
+    assert dp > 200.0 and dt > 0.1, (t, dp, dt)
+
+
+def test_sensor_plot_from_a_synthetic_run(tmp_path):
+    """/bodies/<name>/sensors/pressure (T x S, Pa) and position (S x 2, m) are read and
+    plotted; a run without them gives no sensors."""
+    pytest.importorskip("matplotlib")
+    import h5py
+    import imageio.v3 as iio
+    demo = load_demo()
+    t = np.linspace(0.34, 0.36, 41)
+    for key, scale in (("air", 1.0), ("no_air", 2.0)):
+        os.makedirs(tmp_path / key)
+        with h5py.File(tmp_path / key / "run.h5", "w") as f:
+            g = f.create_group("bodies/wedge")
+            g["time"] = t
+            s = g.create_group("sensors")
+            s["pressure"] = scale * np.stack([1e4 * np.exp(-((t - 0.353 - 0.002 * k) / 0.002) ** 2)
+                                              for k in range(3)], 1)
+            s["position"] = np.array([[0.0, -0.1], [0.1, -0.08], [0.2, -0.06]])
+    got = demo.read_sensors(str(tmp_path / "air" / "run.h5"))
+    tt, p, pos = got["wedge"]
+    assert p.shape == (41, 3) and pos.shape == (3, 2) and np.allclose(tt, t)
+    assert np.argmax(p[:, 2]) > np.argmax(p[:, 0])             # rows are times, columns sensors
+    sensors = {k: demo.read_sensors(str(tmp_path / k / "run.h5")) for k in ("air", "no_air")}
+    plt = demo.need_matplotlib()
+    path = str(tmp_path / "sensors.png")
+    demo.plot_sensors(path, sensors, {"contact_time": 0.3527}, plt)
+    img = iio.imread(path)
+    assert img.ndim == 3 and img.shape[0] > 400 and img.shape[1] > 800
+    with h5py.File(tmp_path / "bare.h5", "w") as f:
+        f.create_group("bodies/wedge")["time"] = t
+    assert demo.read_sensors(str(tmp_path / "bare.h5")) == {}

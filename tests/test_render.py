@@ -16,7 +16,6 @@ from taichi_sph.cli import main
 from taichi_sph.core.errors import SceneError
 from taichi_sph.io.hdf5 import RunWriter
 from taichi_sph.io.xdmf import write_xdmf
-from taichi_sph.render import kernels as K
 
 DX = 0.02
 
@@ -68,7 +67,8 @@ def pixel_world(canvas, roi, rows, cols):
     return roi[0] + (np.asarray(cols) + 0.5 - ox) / sc, roi[3] - (np.asarray(rows) + 0.5 - oy) / sc
 
 
-def lut_index(rgb, lut=R.LUT):
+def lut_index(rgb, lut=None):
+    lut = R.LUT if lut is None else lut
     d = ((lut[None, :, :].astype(int) - np.asarray(rgb, int).reshape(-1, 1, 3)) ** 2).sum(-1)
     return d.argmin(axis=1)
 
@@ -284,7 +284,10 @@ def test_separate_phase_scales_show_each_phase():
     img = cv.render(p)
     (la, sa), (lb, sb) = cv.last_scales
     assert (la, lb) == ("water", "air") and sa.kind == sb.kind == "symmetric"
-    assert sa.hi == pytest.approx(1e5) and sb.hi == pytest.approx(300.0)
+    for ph, scale, top in ((0, sa, 1e5), (1, sb, 300.0)):      # ranged on the drawn pixels
+        drawn = cv.last_values[cv.last_categories == ph]
+        assert scale.hi == pytest.approx(np.abs(drawn).max())
+        assert scale.hi == pytest.approx(top, rel=0.05)         # the phase's own maximum
     r, c = pixel(cv, roi, (19.5 * DX, 12 * DX))                  # the air's right end
     assert lut_index(img[r, c], R.MAPS["green_purple"])[0] >= 250
     r, c = pixel(cv, roi, (19.5 * DX, 4 * DX))
@@ -404,9 +407,9 @@ def test_cli_render_writes_frames(tmp_path, capsys):
     assert "wrote 2 frames and movie.mp4" in capsys.readouterr().out
     import imageio.v3 as iio
     assert iio.imread(os.path.join(d, "frames", "frame_00000.png")).shape == (180, 320, 3)
-    frames = iio.imread(os.path.join(d, "frames", "movie.mp4"), plugin="pyav") \
-        if False else None  # decoding needs no more than the file's existence here
-    assert frames is None and os.path.getsize(os.path.join(d, "frames", "movie.mp4")) > 1000
+    import imageio.v2 as iio2
+    movie = iio2.mimread(os.path.join(d, "frames", "movie.mp4"), format="FFMPEG")
+    assert len(movie) == 2 and movie[0].shape == (180, 320, 3)
     assert main(["render", d, "--size", "320", "180", "--scale", "log", "--phases",
                  "together", "--interface", "particles", "--movie", "gif"]) == 0
     assert "movie.gif" in os.listdir(os.path.join(d, "frames"))

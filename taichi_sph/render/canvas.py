@@ -72,8 +72,8 @@ class Canvas:
     interface line (None: 1 per 360 image rows); dx, h: spacing and smoothing length of
     particles whose snapshot holds no volume / smoothing_length; coverage: Shepard sum at
     which a pixel is fluid (1/2: the edge half a spacing beyond the last particle); clip:
-    the fraction of a scale's particles in view that an automatic range leaves outside
-    (default 1 %: the range follows the bulk of a slamming pressure, not its one spike).
+    the fraction of a phase's drawn area that an automatic range leaves outside (default
+    1 %: the range follows the bulk of a slamming pressure or a cushion, not a spike).
     """
 
     def __init__(self, size=(1280, 720), field="pressure", roi=None, vrange=None, dx=None,
@@ -196,11 +196,26 @@ class Canvas:
             for key in [label] + ids:
                 if key in vrange:
                     vr = vrange[key]
-        if vr is None:
+        auto = vr is None
+        if auto:
             r = fluid_range(values, pos, fluid & np.isin(phase, ids), roi, self.clip,
                             None if kind == "linear" else centre)
             vr = r if r is not None else (centre - 1.0, centre + 1.0)
-        return Scale(kind, vr[0], vr[1], centre, self.linthresh)
+        return Scale(kind, vr[0], vr[1], centre, self.linthresh), auto
+
+    def _pixel_scale(self, scale, v):
+        """An automatic range from the drawn pixels' values v: the fraction `clip` of the
+        phase's area may lie outside it (not of its particles: a spike at a keel covers few
+        pixels, and must not wash out the cushion around it)."""
+        v = v[np.isfinite(v)]
+        if not v.size:
+            return scale
+        if scale.kind == "linear":
+            lo, hi = np.quantile(v, [0.5 * self.clip, 1.0 - 0.5 * self.clip])
+        else:
+            a = float(np.quantile(np.abs(v - scale.centre), 1.0 - self.clip))
+            lo, hi = scale.centre - a, scale.centre + a
+        return Scale(scale.kind, lo, hi, scale.centre, self.linthresh)
 
     # -------------------------------------------------------------- drawing
     def render(self, particles, time=None, polygons=None, roi=None, vrange=None):
@@ -222,10 +237,9 @@ class Canvas:
         ids = sorted(int(p) for p in np.unique(phase[fluid]))
         n_ph = (max(ids) + 1) if ids else 0
         groups = self._groups(ids)
-        scales = [self._scale_for(lab, g, values, pos, fluid, phase, roi, vrange)
-                  for lab, g in groups]
-        self.last_scales = list(zip([lab for lab, _ in groups], scales))
-        self.last_range = (scales[0].lo, scales[0].hi)
+        made = [self._scale_for(lab, g, values, pos, fluid, phase, roi, vrange)
+                for lab, g in groups]
+        scales = [m[0] for m in made]
 
         W, H = self.width, self.height
         img = np.empty((H, W, 3), np.uint8)
@@ -266,11 +280,16 @@ class Canvas:
             K.classify(wsum, fsum, n_ph, self.coverage, draw_bodies, cat, val)
         view = img[j0:j1, i0:i1]
         real = np.full(cat.shape, np.nan)
-        for k, ((_, g), scale) in enumerate(zip(groups, scales)):
-            for p in g:
-                m = cat == p
-                real[m] = val[m] * spans[p] + centres[p]
-                view[m] = colormap(scale.t(real[m]), map_for(scale.kind, k))
+        for p in ids:
+            m = cat == p
+            real[m] = val[m] * spans[p] + centres[p]
+        for k, (_, g) in enumerate(groups):
+            mine = np.isin(cat, g)
+            if made[k][1]:  # automatic: ranged on the pixels drawn
+                scales[k] = self._pixel_scale(scales[k], real[mine])
+            view[mine] = colormap(scales[k].t(real[mine]), map_for(scales[k].kind, k))
+        self.last_scales = list(zip([lab for lab, _ in groups], scales))
+        self.last_range = (scales[0].lo, scales[0].hi)
         # what the frame shows, for tests and analysis: per pixel of the view box (rows from
         # the top) its class (a phase id, kernels.EMPTY / COVERED / WALL_CAT / BODY_CAT) and
         # the interpolated field (NaN off the fluid)

@@ -337,7 +337,8 @@ class Simulation:
     def run(self, out=None, t_end=None, progress=None, on_output=None, frames=None):
         """Run to t_end, writing snapshots every scene.output_interval to out/run.h5.
         frames: PNG frames during the run, a render.FrameRecorder, or an interval [s] (or a
-        dict of FrameRecorder arguments) for out/frames/frame_00000.png ... and movie.gif."""
+        dict of FrameRecorder arguments) for out/frames/frame_00000.png ... and movie.mp4 (.gif
+        without imageio-ffmpeg)."""
         scene = self.scene
         t_end = scene.t_end if t_end is None else t_end
         if frames is not None:  # checked before any file is written

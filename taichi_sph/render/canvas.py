@@ -62,10 +62,11 @@ class Canvas:
     size: (width, height) px; field: what colours the fluid (see FIELDS; any 1-D dataset of
     the snapshot too); roi: (x0, y0, x1, y1) m, None for the particles' bounding box;
     vrange: (vmin, vmax) for every scale, a dict {phase name or index: (vmin, vmax)}, or None
-    for min..max of each scale's fluid particles in the roi at each frame; scale: 'linear',
+    for a range set on each frame from its pixels (see clip); scale: 'linear',
     'symmetric', 'log' (None: symmetric for pressure, else linear); centre: the reference of
     symmetric / log scales (None: the background pressure for pressure, else 0); linthresh: the
-    log scale's linear part (None: 1/100 of its range); phases: 'separate' (a colour bar per
+    log scale's linear part (None: 1/100 of its range); title: replaces the field's name at
+    the top right (its unit is still added); phases: 'separate' (a colour bar per
     fluid phase), 'together', 'auto' (separate for pressure with two or more phases);
     phase_names: labels of the phases' colour bars; interface: 'line' (True), 'particles',
     'none' (False), or a boolean mask per particle (drawn as points); line_width: px of the
@@ -421,7 +422,8 @@ class Canvas:
         if time is not None:
             draw_text(img, f"t = {time:.4f} s", self.pad, self.pad, scale=s)
         u = units[0] if len(units) == 1 else ""
-        title = self.title or (f"{self.field} [{u}]" if u else self.field)
+        title = self.title or self.field
+        title = f"{title} [{u}]" if u else title
         draw_text(img, title, self.width - self.pad, self.pad, scale=s, anchor="right")
 
 

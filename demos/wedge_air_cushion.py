@@ -27,14 +27,14 @@ once through air (biphasic, the paper's run) and once without air (monophasic). 
                                   section (the paper's Fig. 2)
     summary.txt                   the summary printed at the end
 
-The default (dx = 0.02 m, to t = 0.40 s) takes one to two minutes on 2 CPU cores
-(16.5k particles and 1770 steps with air, 9.8k and 790 without; air's sound speed sets the
-step).  Plotting needs matplotlib: pip install -e '.[plot]'.  Exit code 0; 2 for bad input; 3 if a run went
+The default (dx = 0.02 m zoned, to t = 0.40 s: 4771 particles and 2294 steps with air, 2765
+and 701 without; air's sound speed sets the step) took 386 s on one CPU thread of a loaded
+machine, the 60 frames about 1 s each of it.  Plotting needs matplotlib: pip install -e
+'.[plot]'.  Exit code 0; 2 for bad input; 3 if a run went
 unstable (what it produced up to then is still plotted and summarised).
 """
 import argparse
 import json
-import math
 import os
 import sys
 import time

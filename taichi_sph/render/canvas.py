@@ -186,11 +186,17 @@ class Canvas:
             return [(self._name(p), [p]) for p in phase_ids]
         return [("", list(phase_ids))]
 
-    def _scale_for(self, label, ids, values, pos, fluid, phase, roi, vrange):
+    def kind_and_centre(self):
+        """The scale's kind and centre (defaults: symmetric about the background pressure for
+        pressure, linear about 0 otherwise)."""
         kind = self.scale or ("symmetric" if self.field == "pressure" else "linear")
         centre = self.centre
         if centre is None:
             centre = self.background_pressure if self.field == "pressure" else 0.0
+        return kind, centre
+
+    def _scale_for(self, label, ids, values, pos, fluid, phase, roi, vrange):
+        kind, centre = self.kind_and_centre()
         vr = vrange
         if isinstance(vrange, dict):
             vr = None

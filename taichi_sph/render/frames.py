@@ -229,8 +229,8 @@ def _snapshot(group):
 
 def run_ranges(f, keys, canvas, field):
     """{colour-bar label: (min, max)} over the snapshots `keys` of an open run.h5 (fluid in
-    the roi), one per colour scale the canvas will draw, so colours mean the same in every
-    frame."""
+    the roi; in each snapshot the fraction canvas.clip of the particles may lie outside),
+    one per colour scale the canvas will draw, so colours mean the same in every frame."""
     src = {"position", "kind", "phase"} | sources(field)
     out = {}
     for k in keys:
@@ -241,8 +241,10 @@ def run_ranges(f, keys, canvas, field):
         fluid = (kind == FLUID) & (phase >= 0)
         ids = sorted(int(p) for p in np.unique(phase[fluid]))
         vals = field_values(part, field)
+        kind, centre = canvas.kind_and_centre()
         for label, g_ids in canvas._groups(ids):
-            r = fluid_range(vals, part["position"], fluid & np.isin(phase, g_ids), canvas.roi)
+            r = fluid_range(vals, part["position"], fluid & np.isin(phase, g_ids), canvas.roi,
+                            canvas.clip, None if kind == "linear" else centre)
             if r is not None:
                 lo, hi = out.get(label, (math.inf, -math.inf))
                 out[label] = (min(lo, r[0]), max(hi, r[1]))

@@ -55,17 +55,21 @@ def splat_rows(px: ti.types.ndarray(dtype=ti.f64, ndim=1),
                 cx = px[k]
                 i0 = ti.max(ti.cast(ti.floor(cx - half), ti.i32), 0)
                 i1 = ti.min(ti.cast(ti.floor(cx + half), ti.i32), bw - 1)
-                # W(r, h) V = a (1 - q/2)^4 (2 q + 1), q = r / h (Wendland C2, kernel.py)
-                a = vpx[k] * kernel.WENDLAND / (h * h)
-                inv_h = 1.0 / h
+                # W(r, h) V = a (1 - q/2)^4 (2 q + 1), q = r / h (Wendland C2, kernel.py),
+                # in f32 along the row (pixel distances), summed in f64
+                a = ti.cast(vpx[k] * kernel.WENDLAND / (h * h), ti.f32)
+                inv_h = ti.cast(1.0 / h, ti.f32)
+                ey2 = ti.cast(ey * ey, ti.f32)
+                cx32 = ti.cast(cx - ti.floor(cx), ti.f32)
+                base = ti.cast(ti.floor(cx), ti.i32)
                 fv = val[k]
                 for i in range(i0, i1 + 1):
-                    ex = ti.cast(i, ti.f64) + 0.5 - cx
-                    q = ti.sqrt(ex * ex + ey * ey) * inv_h
+                    ex = ti.cast(i - base, ti.f32) + 0.5 - cx32
+                    q = ti.sqrt(ex * ex + ey2) * inv_h
                     if q < 2.0:
                         t = 1.0 - 0.5 * q
                         t2 = t * t
-                        w = a * t2 * t2 * (2.0 * q + 1.0)
+                        w = ti.cast(a * t2 * t2 * (2.0 * q + 1.0), ti.f64)
                         wsum[c, j, i] += w
                         if c < n_values:
                             fsum[c, j, i] += w * fv

@@ -173,10 +173,16 @@ class Scale:
     def ticks(self):
         """Values to label on the colour bar (both ends included)."""
         if self.kind == "linear":
-            return [self.lo, 0.5 * (self.lo + self.hi), self.hi]
+            step = nice_step(self.hi - self.lo, 4)
+            inner = np.arange(math.ceil(self.lo / step), math.floor(self.hi / step) + 1) * step
+            return sorted({self.lo, self.hi} | {float(v) for v in inner
+                                                if self.lo < v < self.hi})
         c, a = self.centre, self.half
-        if self.kind == "symmetric":
-            return [c - a, c - 0.5 * a, c, c + 0.5 * a, c + a]
+        if self.kind == "symmetric":                  # the ends, the centre, round steps
+            step = nice_step(a, 3)
+            k = np.arange(1, math.floor(a / step) + 1) * step
+            return sorted({c - a, c, c + a} | {float(c + d) for d in k if d < a}
+                          | {float(c - d) for d in k if d < a})
         out = [c - a, c, c + a]
         top = math.floor(math.log10(a)) if a > 0 else 0
         for k in range(top, top - 3, -1):            # up to three decades inside the range

@@ -417,12 +417,13 @@ class Canvas:
             if text:
                 draw_text(img, text, bx0 - 1, by0 - 1 - self.pad - self.char_h, scale=s)
             tx = bx1 + 2 * s + 3 * s
-            last = -10 ** 9
-            for v in sorted(scale.ticks(), key=lambda v: -v):
+            ticks = sorted(scale.ticks())
+            placed = []
+            for v in [ticks[-1], ticks[0]] + ticks[1:-1]:   # the ends first
                 y = int(round(by0 + (1.0 - float(scale.t(v))) * (by1 - 1 - by0)))
-                if y - last < self.char_h + s:  # labels must not overlap
+                if any(abs(y - q) < self.char_h + s for q in placed):  # labels must not overlap
                     continue
-                last = y
+                placed.append(y)
                 img[max(y - s // 2, 0):y + s - s // 2, bx1:bx1 + 2 * s + 1] = BLACK
                 draw_text(img, format_value(v * f), tx, y - self.char_h // 2 + s // 2, scale=s)
         if time is not None:

@@ -8,7 +8,7 @@ import re
 import numpy as np
 
 from ..core.errors import SceneError
-from ..core.solver import FLUID
+from ..core.kinds import FLUID
 
 UNITS = {"pressure": "Pa", "density": "kg/m^3", "velocity": "m/s", "speed": "m/s",
          "velocity_x": "m/s", "velocity_y": "m/s", "position": "m", "position_x": "m",

@@ -20,7 +20,7 @@ import time as _time
 import numpy as np
 
 from ..core.errors import SceneError
-from ..core.solver import FLUID
+from ..core.kinds import FLUID
 from .canvas import Canvas
 from .fields import check_field, check_roi, field_values, fluid_range, sources
 from .images import MOVIES, assemble_movie, check_movie, save_png

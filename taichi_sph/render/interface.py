@@ -8,7 +8,7 @@ import taichi as ti
 
 from ..core import kernel, runtime
 from ..core.errors import SceneError
-from ..core.solver import BODY, FLUID
+from ..core.kinds import BODY, FLUID
 
 
 def ensure_taichi():

@@ -1,4 +1,5 @@
-"""Conservation: the fluid-fluid pair forces sum to zero (momentum), mass is constant.
+"""Conservation: the fluid-fluid pair forces sum to zero (momentum); each particle keeps its
+mass and the water its volume over a run.
 
 A fluid-only particle set (no walls) in a closed box without gravity, with a randomly
 perturbed lattice, random velocities and random densities (so pressures and the artificial
@@ -75,23 +76,34 @@ def test_pair_forces_sum_to_zero(formulation, variable_h, two_phases):
     assert np.all(np.abs(fv.sum(axis=0)) <= 1e-12 * max(sv, scale))
 
 
-def test_total_mass_constant_over_a_run():
-    """A short dam-break run (particles move and are re-sorted every step): the fluid mass, and
-    the multiset of particle masses, do not change."""
-    scene = ts.dam_break(dx=0.1)
+def _fluid_volume(p, phase):
+    f = (p["kind"] == FLUID) & (p["phase"] == phase)
+    return float((p["mass"][f].astype(np.float64) / p["density"][f].astype(np.float64)).sum())
+
+
+def test_mass_and_volume_over_a_run():
+    """An air-water dam break (two phases, masses 775x apart; particles move and the fields
+    are re-ordered every 8 steps): every particle keeps its own mass and phase (read by
+    particle id through the public API: a re-ordering that moved masses apart from their
+    particles would fail this, where a sorted multiset of one-mass particles could not), no
+    particle is lost, and the water's volume sum m_i / rho_i -- what the continuity
+    equation (eq. 2 / 17) evolves -- stays within 0.5 % of its start (weakly compressible:
+    c0 = 80 m/s keeps |rho / rho0 - 1| near 1 %)."""
+    scene = ts.build("air_water_dam_break", dx=0.06)
     sim = ts.Simulation(scene)
     p0 = sim.particles()
-    fluid0 = p0["kind"] == FLUID
-    m0 = np.sort(p0["mass"][fluid0].astype(np.float64))
-    sim.advance_to(0.2)
-    assert sim.steps > 20
+    v0 = _fluid_volume(p0, 0)
+    sim.advance_to(0.25)
+    assert sim.steps > 3 * 8  # several re-orderings
     p1 = sim.particles()
-    fluid1 = p1["kind"] == FLUID
-    assert fluid1.sum() == fluid0.sum()
-    moved = np.abs(p1["position"][fluid1] - p0["position"][fluid0]).max()
-    assert moved > scene.dx  # the column has started to collapse
-    m1 = np.sort(p1["mass"][fluid1].astype(np.float64))
-    np.testing.assert_array_equal(m1, m0)
-    assert m1.sum() == pytest.approx(m0.sum(), rel=1e-12)
-    s = sim.solver
-    assert sorted(s.pid.to_numpy()[:s.n]) == list(range(s.n))
+    assert len(p1["mass"]) == len(p0["mass"])
+    fluid = p0["kind"] == FLUID
+    assert len(np.unique(p0["mass"][fluid])) >= 2  # two masses: a mix-up would show
+    moved = np.abs(p1["position"][fluid] - p0["position"][fluid]).max()
+    assert moved > 2 * scene.dx  # the column has started to collapse
+    np.testing.assert_array_equal(p1["mass"], p0["mass"])
+    np.testing.assert_array_equal(p1["phase"], p0["phase"])
+    np.testing.assert_array_equal(p1["kind"], p0["kind"])
+    v1 = _fluid_volume(p1, 0)
+    print(f"water volume {v0:.6f} -> {v1:.6f} m^2 ({(v1 / v0 - 1) * 100:+.3f} %)")
+    assert v1 == pytest.approx(v0, rel=5e-3)

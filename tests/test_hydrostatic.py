@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import taichi_sph as ts
-from taichi_sph.lab import study
+from taichi_sph.analysis import metrics
 from taichi_sph.core.solver import FLUID
 
 DX = 0.05
@@ -54,7 +54,7 @@ def test_pressure_is_hydrostatic(tank_run):
         if smp["t"] < scene.gravity_ramp + 0.1:
             continue
         n_samples += 1
-        rows = study.hydrostatic_rows(smp["x"], smp["p"], H, rho0, g, DX, h)
+        rows = metrics.hydrostatic_rows(smp["x"], smp["p"], H, rho0, g, DX, h)
         for y, err in rows:
             assert abs(err) < 0.03, (smp["t"], y, err)
         assert len(rows) >= n_rows, (smp["t"], len(rows))

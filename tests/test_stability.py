@@ -33,6 +33,7 @@ import pytest
 
 import taichi_sph as ts
 from taichi_sph.scenes import library as scenes
+from taichi_sph.analysis import metrics
 from taichi_sph.lab import study
 from taichi_sph.analysis.checks import PeakSpeed, PhaseBound, all_of
 
@@ -244,7 +245,7 @@ def test_still_tank_10_seconds():
         v = p["velocity"][f].astype(float)
         rows.append((sim.time, 0.5 * float((p["mass"][f] * (v * v).sum(1)).sum()),
                      float(np.sqrt((v * v).sum(1)).max()),
-                     study.hydrostatic_error(x, p["pressure"][f].astype(float), H, 1000.0, G,
+                     metrics.hydrostatic_error(x, p["pressure"][f].astype(float), H, 1000.0, G,
                                              sc.dx, sc.h), float(x[:, 1].max())))
     t, ke, vmax, perr, top = (np.array(c) for c in zip(*rows))
     pe = 1000.0 * G * H * H * W / 2

@@ -17,7 +17,9 @@ import pytest
 
 import taichi_sph as ts
 from taichi_sph import cli
-from taichi_sph.lab import study
+from taichi_sph.analysis import convergence as conv
+from taichi_sph.analysis import metrics, theory
+from taichi_sph.lab import figures, study
 from taichi_sph.lab import validate
 from taichi_sph.data import load as load_reference
 
@@ -114,24 +116,30 @@ def test_sweep_parsing_and_combinations():
 def test_pareto_front():
     cost = [1.0, 2.0, 3.0, 4.0, 2.5, math.nan]
     err = [0.5, 0.6, 0.2, 0.1, 0.2, 0.0]
-    assert study.pareto_front(cost, err) == [0, 4, 3]
+    assert figures.pareto_front(cost, err) == [0, 4, 3]
 
 
 def test_observed_orders_on_known_data():
     for p_true, dxs in ((2.0, [0.04, 0.02, 0.01]), (1.3, [0.03, 0.02, 0.0125]),
                         (0.7, [0.1, 0.05, 0.03])):
         q = [3.0 - 5.0 * d**p_true for d in dxs]
-        p, qinf = study.richardson_order(dxs, q)
+        p, qinf = conv.richardson_order(dxs, q)
         assert p == pytest.approx(p_true, rel=1e-6) and qinf == pytest.approx(3.0)
-        assert study.fit_order(dxs, [5.0 * d**p_true for d in dxs]) == pytest.approx(p_true)
+        assert conv.fit_order(dxs, [5.0 * d**p_true for d in dxs]) == pytest.approx(p_true)
     # oscillatory convergence: no order
-    assert math.isnan(study.richardson_order([0.04, 0.02, 0.01], [1.0, 1.2, 1.1])[0])
+    assert math.isnan(conv.richardson_order([0.04, 0.02, 0.01], [1.0, 1.2, 1.1])[0])
     rows = [{"dx": d, "dx_fine": d, "status": "ok", "quantity": 1 + d**2, "error": d**2,
              "precision": "f32"} for d in (0.08, 0.04, 0.02, 0.01)]
-    conv = study.convergence(rows, ["dx", "precision"])
-    assert len(conv) == 1 and len(conv[0]["richardson"]) == 2
-    assert conv[0]["order_richardson_finest"] == pytest.approx(2.0)
-    assert conv[0]["order_fit_error"] == pytest.approx(2.0)
+    orders = conv.convergence(rows, ["dx", "precision"])
+    assert len(orders) == 1 and len(orders[0]["richardson"]) == 2
+    assert orders[0]["order_richardson_finest"] == pytest.approx(2.0)
+    assert orders[0]["order_fit_error"] == pytest.approx(2.0)
+    # the converged value a body scene's runs are judged against: extrapolated where the
+    # finest three are monotone, else the finest run's own value
+    assert conv.reference_value([0.04, 0.02, 0.01], [3 - 5 * d**2 for d in (0.04, 0.02, 0.01)]) \
+        == (pytest.approx(3.0), "extrapolated")
+    assert conv.reference_value([0.04, 0.02, 0.01], [1.0, 1.2, 1.1]) == (1.1, "finest")
+    assert conv.reference_value([0.02, 0.01], [1.0, 1.2]) == (1.2, "finest")
 
 
 def test_metric_functions_on_known_data():
@@ -139,18 +147,18 @@ def test_metric_functions_on_known_data():
     ref = load_reference("dam_break")["koshizuka_oka_1996_mps"]
     T = np.arange(0.0, 2.5001, 0.05)
     Z = np.interp(T, ref["T"], ref["Z"])
-    assert study.dam_break_front_error(T, Z)["error"] == pytest.approx(0.0, abs=1e-12)
-    assert study.dam_break_front_error(T, Z + 0.1)["error"] == pytest.approx(0.1)
+    assert metrics.dam_break_front_error(T, Z)["error"] == pytest.approx(0.0, abs=1e-12)
+    assert metrics.dam_break_front_error(T, Z + 0.1)["error"] == pytest.approx(0.1)
     # wedge entry: a force midway between von Karman and Wagner is inside the band
     t = np.linspace(0, 0.02, 400)
-    F = 0.5 * (ts.theory.von_karman_force(t, 5.0, 30.0) + ts.theory.wagner_force(t, 5.0, 30.0))
-    r = study.wedge_entry_band(t, F, 5.0, 30.0, 0.005, 0.015)
+    F = 0.5 * (theory.von_karman_force(t, 5.0, 30.0) + theory.wagner_force(t, 5.0, 30.0))
+    r = metrics.wedge_entry_band(t, F, 5.0, 30.0, 0.005, 0.015)
     assert r["error"] == 0.0 and 4 / math.pi**2 < r["quantity"] < 1.0
-    r = study.wedge_entry_band(t, 1.5 * ts.theory.wagner_force(t, 5.0, 30.0), 5.0, 30.0,
+    r = metrics.wedge_entry_band(t, 1.5 * theory.wagner_force(t, 5.0, 30.0), 5.0, 30.0,
                                0.005, 0.015)
     assert r["error"] == pytest.approx(0.5, rel=0.02)
-    assert study.band_distance(100.0, 86.6, 136.0) == 0.0
-    assert study.band_distance(150.0, 86.6, 136.0) == pytest.approx(14 / 136)
+    assert metrics.band_distance(100.0, 86.6, 136.0) == 0.0
+    assert metrics.band_distance(150.0, 86.6, 136.0) == pytest.approx(14 / 136)
 
 
 # ------------------------------------------------------------------------------ a tiny study
@@ -200,9 +208,9 @@ def test_plot_without_matplotlib(tmp_path, monkeypatch):
             raise ImportError(name)
         return real(name, *a, **k)
     monkeypatch.setattr(builtins, "__import__", no_mpl)
-    p = study.Panel("t", "x", "y", logx=True).line([1, 2, 4], [3, 2, 1], "a", "o-")
+    p = figures.Panel("t", "x", "y", logx=True).line([1, 2, 4], [3, 2, 1], "a", "o-")
     p.band(1.5, 2.5, "band").hline(2.0, "ref").vline(2.0, "v")
-    path = study.save_figure([p, study.Panel("empty")], str(tmp_path / "f.png"))
+    path = figures.save_figure([p, figures.Panel("empty")], str(tmp_path / "f.png"))
     assert open(path, "rb").read()[:4] == b"\x89PNG"
 
 

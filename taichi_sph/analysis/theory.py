@@ -80,3 +80,50 @@ def peak_time(v0, mass, deadrise_deg, rho=1000.0, theory="wagner"):
 def free_fall(drop_height, g=9.81):
     """(time, speed) at the end of a free fall from rest through drop_height."""
     return math.sqrt(2 * drop_height / g), math.sqrt(2 * g * drop_height)
+
+
+def heeled_drop(v0, mass, deadrise_deg, heel_deg, half_breadth, rho=1000.0,
+                theory="wagner", n=20001):
+    """Momentum (added-mass) theory of a heeled wedge dropped vertically, applied per side.
+
+    A wedge of deadrise beta heeled by theta meets the water with one side at deadrise
+    beta - theta and the other at beta + theta.  Each side s is taken as half of a symmetric
+    wedge of its own deadrise beta_s (the per-side form of PHYSICS.md section 9; the two
+    sides' flows are not coupled and the heel is held constant):
+        c_s(y) = min(gamma_w y cot(beta_s), b_s)    wetted width of side s at penetration y,
+                                                    b_s = L cos(beta_s) the chine's offset
+                                                    from the keel, L = half_breadth / cos beta
+        m_a(y) = sum_s (pi rho / 4) c_s^2           (= rho pi c^2 / 2 when symmetric)
+    and momentum is conserved between the body and its added mass (gravity neglected):
+        v(y) = M v0 / (M + m_a),   deceleration a(y) = M^2 v0^2 m_a'(y) / (M + m_a)^3,
+        t(y) = integral_0^y (M + m_a) / (M v0) dy.
+    Without the chine cap and heel this is theory.drop_deceleration (a_max at m_a = M/5).
+    Once a side's chine wets its added mass is held (flow separation at the chine; the
+    added mass that separation adds later, Zhao et al. 1996, is left out).  Returns
+    {'peak_deceleration', 'peak_time' (after keel contact), 'peak_penetration',
+    'chine_wetting_times' (low side, high side; inf if not reached by the end), 'y', 't', 'a'}
+    with y up to the penetration where both chines are wet or 4 y* of the symmetric wedge."""
+    g = _gamma(theory)
+    beta, heel = math.radians(deadrise_deg), math.radians(heel_deg)
+    sides = (beta - heel, beta + heel)
+    if not (0.0 < sides[0] and sides[1] < 0.5 * math.pi):
+        raise ValueError(f"deadrise {deadrise_deg} deg and heel {heel_deg} deg: both sides' "
+                         f"deadrise must lie in (0, 90) deg")
+    L = half_breadth / math.cos(beta)
+    b = [L * math.cos(s) for s in sides]
+    k = [g / math.tan(s) for s in sides]          # dc_s/dy before the chine
+    y_chine = [bs / ks for bs, ks in zip(b, k)]
+    y_sym = math.sqrt(mass / (5 * _K(deadrise_deg, rho, theory)))
+    y = np.linspace(0.0, max(max(y_chine) * 1.5, 4 * y_sym), n)
+    c = [np.minimum(ks * y, bs) for ks, bs in zip(k, b)]
+    dc = [np.where(ks * y < bs, ks, 0.0) for ks, bs in zip(k, b)]
+    ma = sum(0.25 * math.pi * rho * cs * cs for cs in c)
+    dma = sum(0.5 * math.pi * rho * cs * d for cs, d in zip(c, dc))
+    a = mass**2 * v0**2 * dma / (mass + ma) ** 3
+    f = (mass + ma) / (mass * v0)
+    t = np.concatenate([[0.0], np.cumsum(0.5 * (f[1:] + f[:-1]) * np.diff(y))])
+    j = int(np.argmax(a))
+    wet = [float(np.interp(yc, y, t)) if yc <= y[-1] else math.inf for yc in y_chine]
+    return {"peak_deceleration": float(a[j]), "peak_time": float(t[j]),
+            "peak_penetration": float(y[j]), "chine_wetting_times": tuple(wet),
+            "y": y, "t": t, "a": a}

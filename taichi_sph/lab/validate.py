@@ -29,9 +29,10 @@ from ..analysis import theory
 from ..analysis.checks import PeakSpeed
 from ..core.errors import SceneError, SimulationError
 from ..data import load as load_reference
-from .study import (OGER_CONTACT, OGER_PEAK, Panel, dam_break_front_error, hydrostatic_error,
-                    oger_times, rights_the_wedge, run_study, save_figure,
-                    smooth, wedge_drop_peak)
+from ..analysis import impact
+from ..analysis.metrics import dam_break_front_error, hydrostatic_error, smooth, wedge_drop_peak
+from .figures import Panel, save_figure
+from .study import run_study
 
 LEVELS = ("smoke", "quick", "full")
 
@@ -253,42 +254,66 @@ def case_zhao(lv, out, arch):
 
 
 def case_oger(lv, out, arch):
+    """The paper's heeled wedge, judged against momentum theory for the section simulated
+    (analysis/impact.py: per side at deadrise 10 -/+ 5 deg); keel contact (set by the
+    free-fall start) and the paper's 0.365 s are reported, not judged."""
     from ..simulation import Simulation
     sc = scenes.oger2005(dx=lv["dx"], air=lv["air"], t_end=lv["t_end"])
     sim = Simulation(sc, arch=arch)
     sim.advance_to(sc.t_end)
     h = sim.bodies()["wedge"]
-    r = oger_times(h, sc.bodies[0], sc.info)
-    rights = rights_the_wedge(h)
+    m = impact.impact_metrics(h, sc.bodies[0], sc.info)
+    th = impact.section_theory(sc.info, 0.5 * sc.info["breadth"])
+    (alo, ahi), (tlo, thi) = impact.peak_bounds(th)
+    tc = m["contact_time"]
     t = h["time"]
+    M = sc.info["mass"]
     p1 = Panel("heeled wedge: vertical deceleration", "t [s]", "F_y / M [m/s^2]")
-    p1.line(t, h["force"][:, 1] / 990.0, "SPH (raw)", "-", colour="grey")
-    p1.line(t, smooth(t, h["force"][:, 1]) / 990.0, "SPH (1 ms average)", "-")
+    p1.line(t, h["force"][:, 1] / M, "SPH (raw)", "-", colour="grey")
+    p1.line(t, smooth(t, h["force"][:, 1]) / M, "SPH (1 ms average)", "-")
     p1.hline(0.0, None, "-", "grey")
+    for name, col in (("wagner", "tab:red"), ("von_karman", "k")):
+        r = th[name]
+        keep = r["t"] <= t[-1] - tc
+        p1.line(tc + r["t"][keep], r["a"][keep], name.replace("_", " ") + " (per side)", "--",
+                colour=col)
     p2 = Panel("angular acceleration", "t [s]", "rad/s^2")
     p2.line(t, h["angular_acceleration"], "SPH", "-")
     for p in (p1, p2):
-        p.vline(OGER_CONTACT, "keel contact 0.3527 s", ":", "grey")
-        p.vline(OGER_PEAK, "paper's load peak 0.365 s", "--", "k")
+        p.vline(tc, f"keel contact {tc:.4f} s", ":", "grey")
+        p.vline(impact.PAPER_PEAK_TIME, "paper's load peak 0.365 s (not judged)", "--", "grey")
     fig = save_figure([p1, p2], os.path.join(out, "oger2005.png"))
+    after_ms = m["peak_after_contact"] * 1e3
     return {"title": "Oger et al. (2005): the paper's heeled wedge" +
                      (" through air" if lv["air"] else " (water only)"),
             "figure": fig,
-            "setup": f"0.61 m drop, 5 deg heel, dx = {sc.dx} m, air = {lv['air']}, gap "
-                     f"0.04 m; {sim.solver.n} particles, {sim.steps} steps",
+            "setup": f"0.61 m drop, 5 deg heel, finest dx = {lv['dx']} m, air = {lv['air']}, "
+                     f"gap 0.04 m; {sim.solver.n} particles, {sim.steps} steps",
             "note": "The section's breadth, deadrise, mass and inertia are not in the paper "
-                    "(../shared/reference/oger2005_wedge.json): they were chosen so that "
-                    "Wagner theory for the symmetric wedge peaks at 0.365 s; with the 5 deg "
-                    "heel the low side meets the water at 5 deg deadrise and loads earlier.",
-            "checks": [Check("keel contact time - 0.3527 s", r["contact_error_ms"],
-                             "|.| <= 2 ms", abs(r["contact_error_ms"]) <= 2.0, "ms"),
-                       Check("peak-load time - 0.365 s (1 ms average)", r["peak_error_ms"],
-                             "|.| <= 7 ms (Wagner 0.365 s .. von Karman 0.372 s)",
-                             abs(r["peak_error_ms"]) <= 7.0, "ms"),
-                       Check("peak deceleration", r["peak_deceleration"],
-                             "reported (Wagner, symmetric: 69.4)", None, "m/s^2"),
-                       Check("first angular acceleration rights the wedge", rights, "true",
-                             rights)],
+                    "(data/oger2005_wedge.json): the load is judged against momentum theory "
+                    "for the section simulated, per side at its own deadrise under the heel "
+                    "(theory.heeled_drop: 5 and 15 deg; the low side's chine wets first, at "
+                    f"{th['wagner']['chine_wetting_times'][0] * 1e3:.1f} ms (Wagner) .. "
+                    f"{th['von_karman']['chine_wetting_times'][0] * 1e3:.1f} ms (von Karman) "
+                    "after contact).  The paper's 0.365 s is shown for reference.",
+            "checks": [Check("peak F_y / M (1 ms mean) after keel contact", m["peak"],
+                             f"in [0.85 x {th['von_karman']['peak_deceleration']:.1f}, 1.15 x "
+                             f"{th['wagner']['peak_deceleration']:.1f}] (von Karman .. Wagner, "
+                             "per side)", alo <= m["peak"] <= ahi, "m/s^2"),
+                       Check("time of the peak after keel contact", after_ms,
+                             f"in [0.7 x {th['wagner']['peak_time'] * 1e3:.2f}, 1.3 x "
+                             f"{th['von_karman']['peak_time'] * 1e3:.2f}] ms (Wagner .. von "
+                             "Karman, per side)", tlo * 1e3 <= after_ms <= thi * 1e3, "ms"),
+                       Check("the fluid rights the wedge (angular impulse, angular velocity "
+                             "and heel from contact to the end)", m["rights"], "true",
+                             m["rights"]),
+                       Check("keel contact time (set by the free-fall start)", tc,
+                             "reported (free fall: 0.3527 s)", None, "s"),
+                       Check("peak time - the paper's 0.365 s", (m["peak_time"] - 0.365) * 1e3,
+                             "reported (the paper's section is not the one simulated)", None,
+                             "ms"),
+                       Check("time to half the peak", m["half_peak_time"], "reported", None,
+                             "s")],
             "wall": sim.wall_seconds}
 
 

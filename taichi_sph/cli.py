@@ -167,6 +167,34 @@ def cmd_validate(args):
     return 0 if report["passed"] == report["total"] else 1
 
 
+def cmd_convergence(args):
+    """taichi-sph convergence: the headline case's convergence table (lab/headline.py)."""
+    from .lab.headline import headline_convergence
+    res = headline_convergence(args.runs, args.resolutions, out=args.out,
+                               run_missing=args.run_missing, arch=args.arch,
+                               progress=None if args.quiet else print)
+    if not args.quiet:
+        from .lab.headline import markdown
+        print(markdown(res, [r for r in args.resolutions.split(",") if r]))
+        print("wrote " + ", ".join(res["files"].values()))
+    return 0
+
+
+def add_convergence_parser(sub):
+    cv = sub.add_parser("convergence", help="oger2005 with and without air at coarse, medium, "
+                        "fine: peak load, times, keel overpressure, observed orders, from run "
+                        "folders RUNS/oger2005_<resolution>_<air|water>")
+    cv.add_argument("--runs", metavar="DIR", required=True,
+                    help="folder of the run folders (analysed as they are; not re-run)")
+    cv.add_argument("--resolutions", default="coarse,medium,fine", metavar="R1,R2,...")
+    cv.add_argument("--run-missing", action="store_true",
+                    help="run the missing runs first (fine takes hours on a CPU)")
+    cv.add_argument("--out", metavar="DIR", required=True,
+                    help="writes DIR/convergence.md, .csv, .json, .png")
+    cv.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "vulkan"])
+    cv.add_argument("--quiet", action="store_true")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="taichi-sph", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -221,6 +249,7 @@ def main(argv=None):
     va.add_argument("--out", metavar="DIR", required=True)
     va.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "vulkan"])
     va.add_argument("--quiet", action="store_true")
+    add_convergence_parser(sub)
     args = ap.parse_args(argv)
     try:
         if args.cmd == "scenes":
@@ -233,6 +262,8 @@ def main(argv=None):
             return cmd_study(args)
         if args.cmd == "validate":
             return cmd_validate(args)
+        if args.cmd == "convergence":
+            return cmd_convergence(args)
     except SceneError as e:
         print(f"taichi-sph: error: {e}", file=sys.stderr)
         return 2

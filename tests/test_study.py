@@ -241,3 +241,190 @@ def test_validation_report_smoke(tmp_path, monkeypatch):
         validate.run_validation("medium", str(out))
     with pytest.raises(ts.SceneError, match="case"):
         validate.run_validation("smoke", str(out), cases=["nope"])
+
+
+# ------------------------------------------------------------------------------ impact metrics
+def test_heeled_drop_theory_on_known_cases():
+    """theory.heeled_drop (per side, chine cap): with no heel and a chine out of reach it is
+    the closed form of PHYSICS.md section 9; with a heel and no cap it is the closed form
+    with K the mean of the two sides' K; with the oger2005 section the low side's chine
+    wets before the uncapped peak and the peak is at that wetting."""
+    for th in ("wagner", "von_karman"):
+        r = theory.heeled_drop(6.15, 241.0, 30.0, 0.0, 10.0, theory=th)
+        assert r["peak_deceleration"] == pytest.approx(
+            theory.peak_deceleration(6.15, 241.0, 30.0, theory=th), rel=1e-4)
+        assert r["peak_time"] == pytest.approx(theory.peak_time(6.15, 241.0, 30.0, theory=th),
+                                               rel=1e-3)
+        g = theory.THEORIES[th]
+        K = 0.5 * math.pi * 1000.0 * g * g * 0.5 * sum(1 / math.tan(math.radians(b))**2
+                                                       for b in (5.0, 15.0))
+        ys = math.sqrt(990.0 / (5 * K))
+        r = theory.heeled_drop(3.459, 990.0, 10.0, 5.0, 50.0, theory=th)
+        assert r["peak_deceleration"] == pytest.approx(
+            2 * K * ys * 3.459**2 / (990.0 * 1.2**3), rel=1e-4)
+        assert r["peak_time"] == pytest.approx(16 / 15 * ys / 3.459, rel=1e-3)
+        r = theory.heeled_drop(3.459, 990.0, 10.0, 5.0, 0.4, theory=th)
+        assert r["peak_time"] == pytest.approx(r["chine_wetting_times"][0], abs=2e-5)
+    with pytest.raises(ValueError, match="deadrise"):
+        theory.heeled_drop(3.0, 990.0, 10.0, 12.0, 0.4)
+
+
+def _synthetic_drop(peak=70.0, t_peak_after=8e-3, sigma=2e-3, t_c=0.3527, heel_deg=5.0,
+                    torque=None, dt=1e-5, t_end=0.39):
+    """A wedge series with a known answer: the oger2005 body falls at 3.46 m/s to keel contact
+    at t_c, the fluid's F_y / M a Gaussian pulse (peak, t_c + t_peak_after, sigma) sampled
+    on a sample, the torque given (default 0)."""
+    from taichi_sph.scenes import library as scenes
+    scene = scenes.oger2005()
+    body = scene.bodies[0]
+    t = np.round(np.arange(0.341, t_end, dt), 10)
+    ang = np.full(len(t), -math.radians(heel_deg))
+    off = body.lowest_point((0.0, 0.0), ang[0])
+    y = scene.info["water_level"] - off - 3.46 * (t - t_c)
+    a = peak * np.exp(-0.5 * ((t - t_c - t_peak_after) / sigma) ** 2)
+    tau = np.zeros(len(t)) if torque is None else torque(t)
+    om = np.concatenate([[0.0], np.cumsum(0.5 * (tau[1:] + tau[:-1]) * np.diff(t))]) / 60.0
+    ang = ang + np.concatenate([[0.0], np.cumsum(0.5 * (om[1:] + om[:-1]) * np.diff(t))])
+    h = {"time": t, "position": np.stack([np.full(len(t), 1.6), y], 1), "angle": ang,
+         "velocity": np.stack([0 * t, -3.46 + 0 * t], 1), "angular_velocity": om,
+         "acceleration": np.stack([0 * t, a - 9.81], 1), "angular_acceleration": tau / 60.0,
+         "force": np.stack([0 * t, a * 990.0], 1), "torque": tau}
+    return scene, h
+
+
+def test_impact_metrics_on_a_synthetic_drop():
+    from taichi_sph.analysis import impact
+    scene, h = _synthetic_drop()
+    m = impact.impact_metrics(h, scene.bodies[0], scene.info)
+    assert m["contact_time"] == pytest.approx(0.3527, abs=1e-7)
+    # the 1 ms centred mean of a Gaussian of sigma 2 ms at its centre
+    w = 0.5e-3 / (math.sqrt(2) * 2e-3)
+    mean = 70.0 * math.sqrt(math.pi) / (2 * w) * math.erf(w)
+    assert m["peak"] == pytest.approx(mean, rel=1e-3)
+    assert m["peak_time"] == pytest.approx(0.3527 + 8e-3, abs=1.5e-5)
+    # half the (smoothed) peak: s sqrt(2 ln 2) before the peak, s^2 = sigma^2 + (1 ms)^2 / 12
+    # (the 1 ms mean widens the Gaussian: 25 us later than sigma alone would give)
+    s_eff = math.sqrt(2e-3**2 + 1e-3**2 / 12)
+    assert m["half_peak_time"] == pytest.approx(0.3527 + 8e-3 - s_eff * math.sqrt(2 * math.log(2)),
+                                                abs=3e-6)
+    # at contact: the 1 ms mean of the Gaussian's rising tail (4 sigma before its centre)
+    s2 = 2e-3 * math.sqrt(2)
+    tail = 70.0 * 2e-3 * math.sqrt(math.pi / 2) / 1e-3 * (math.erf((-7.5e-3) / s2)
+                                                          - math.erf((-8.5e-3) / s2))
+    assert m["load_at_contact"] == pytest.approx(tail, rel=0.02)
+    assert not m["rights"]  # no torque: nothing rights it
+    assert all(math.isnan(m[f"keel_overpressure_{k}ms"]) for k in (1, 2, 3))
+    # the keel sensor: a linear pressure rise (its centred mean is itself) over an ambient
+    p = 6.0 + 2e5 * np.clip(h["time"] - 0.345, 0, None)
+    m = impact.impact_metrics(h, scene.bodies[0], scene.info, sensor_pressure=p[:, None],
+                              ambient=6.0)
+    for k in (1, 2, 3):
+        assert m[f"keel_overpressure_{k}ms"] == pytest.approx(2e5 * (0.3527 - k * 1e-3 - 0.345),
+                                                              rel=1e-6)
+
+
+def test_rights_the_wedge_needs_the_heel_to_come_back():
+    """A righting torque pulse rights the wedge; a first righting torque followed by a
+    larger heeling one does not (the old test of the first torque's sign passed it)."""
+    from taichi_sph.analysis import impact
+    pulse = lambda t, c, s: np.exp(-0.5 * ((t - c) / s) ** 2)  # noqa: E731
+    _, h = _synthetic_drop(torque=lambda t: 5000 * pulse(t, 0.357, 2e-3))
+    ok, det = impact.rights_the_wedge(h, 0.3527)
+    assert ok and det["impulse"] > 0 and det["heel_change"] < 0
+    _, h = _synthetic_drop(torque=lambda t: 5000 * pulse(t, 0.357, 1e-3)
+                           - 8000 * pulse(t, 0.366, 2e-3))
+    first = int(np.argmax(np.abs(h["angular_acceleration"])
+                          > 0.05 * np.abs(h["angular_acceleration"]).max()))
+    assert h["angular_acceleration"][first] > 0 and h["angle"][first] < 0  # the old check
+    ok, det = impact.rights_the_wedge(h, 0.3527)
+    assert not ok and det["impulse"] < 0 and det["heel_change"] > 0
+
+
+def test_body_study_judged_against_the_converged_value():
+    rows = [{"dx": d, "dx_fine": d, "status": "ok", "quantity": 100 - 2000 * d**2,
+             "precision": pr} for d in (0.04, 0.02, 0.01) for pr in ("f32", "f64")]
+    rows.append({"dx": 0.005, "dx_fine": 0.005, "status": "unstable", "quantity": math.nan,
+                 "precision": "f32"})
+    q, how = study.judge_against_converged(rows, ["dx", "precision"])
+    assert how == "extrapolated" and q == pytest.approx(100.0)
+    assert rows[0]["error"] == pytest.approx(2000 * 0.04**2 / 100)
+    assert rows[-1]["error"] == math.inf
+
+
+def _write_synthetic_run(folder, resolution, air, peak, t_peak_after, overpressure):
+    """A run.h5 as Simulation.run writes it, with a synthetic wedge series and keel sensor."""
+    import h5py
+    from taichi_sph.io.hdf5 import RunWriter, scene_config
+    from taichi_sph.scenes import library as scenes
+    scene = scenes.oger2005(resolution=resolution, air=air)
+    _, h = _synthetic_drop(peak=peak, t_peak_after=t_peak_after)
+    folder.mkdir(parents=True)
+    w = RunWriter(str(folder / "run.h5"), scene_config(scene), ["wedge"])
+    w.append_bodies("wedge", h)
+    w.close()
+    with h5py.File(folder / "run.h5", "a") as f:
+        g = f["bodies/wedge"].create_group("sensors")
+        ambient = 1.29 * 9.81 * (scene.tank.height - (h["position"][:, 1] - 0.12))
+        g["pressure"] = (ambient + overpressure * np.clip(h["time"] - 0.345, 0, None)
+                         / (0.3527 - 0.345))[:, None]
+        g["position"] = np.array([[0.0, -0.12]])
+
+
+def test_headline_convergence_from_run_folders(tmp_path):
+    """Six synthetic run folders (three resolutions, air and water) with known answers: the
+    peak converges with order 2 at ratio 2 (Richardson finds 2, extrapolates the smoothed
+    limit), the half-peak times give the air-cushion delay, the keel overpressure is read
+    from the sensor less the still air's pressure; not monotone -> no order; missing runs
+    are listed; the CLI writes the table."""
+    from taichi_sph.lab import headline
+    runs = tmp_path / "runs"
+    d = {"coarse": 0.0125, "medium": 0.00625, "fine": 0.003125}
+    for r, dx in d.items():
+        for air in (True, False):
+            _write_synthetic_run(runs / f"oger2005_{r}_{'air' if air else 'water'}", r, air,
+                                 peak=80.0 - 1e5 * dx**2,
+                                 t_peak_after=(8e-3 if air else 6e-3)
+                                 + {"coarse": 1e-3, "medium": -1e-3, "fine": 5e-4}[r],
+                                 overpressure=500.0 + 1e4 * dx)
+    res = headline.headline_convergence(str(runs), out=str(tmp_path / "out"), progress=None)
+    by = {(e["key"], e["air"]): e for e in res["table"]}
+    k = np.arange(-50, 51) * 1e-5  # the 1 ms mean's 101 samples at dt = 10 us
+    f = float(np.mean(np.exp(-0.5 * (k / 2e-3) ** 2)))  # its factor at the Gaussian's peak
+    e = by[("peak", True)]
+    assert e["monotone"] and e["order"] == pytest.approx(2.0, abs=1e-3)
+    assert e["extrapolated"] == pytest.approx(80.0 * f, rel=1e-6)
+    assert not by[("peak_time", True)]["monotone"]  # coarse +1, medium -1, fine +0.5 ms
+    assert by[("cushion_delay", True)]["values"] == pytest.approx([2e-3] * 3, abs=2e-5)
+    e = by[("keel_overpressure_1ms", True)]
+    # the pressure rise 7.7 ms long reaches `overpressure` at contact: 1 ms before, 6.7/7.7
+    assert e["values"] == pytest.approx([(500 + 1e4 * dx) * 6.7 / 7.7 for dx in d.values()],
+                                        rel=1e-3)
+    assert e["order"] == pytest.approx(1.0, abs=1e-2)
+    assert ("keel_overpressure_1ms", False) not in by
+    assert (tmp_path / "out" / "convergence.png").exists()
+    assert "| peak F_y/M (1 ms mean) [m/s^2] | air |" in (tmp_path / "out" /
+                                                         "convergence.md").read_text()
+    # a missing run is listed, not run; the CLI
+    import shutil
+    shutil.rmtree(runs / "oger2005_fine_water")
+    res = headline.headline_convergence(str(runs), progress=None)
+    assert res["missing"] == [str(runs / "oger2005_fine_water")]
+    assert cli.main(["convergence", "--runs", str(runs), "--out", str(tmp_path / "c2"),
+                     "--resolutions", "coarse,medium", "--quiet"]) == 0
+    assert (tmp_path / "c2" / "convergence.md").exists()
+
+
+def test_headline_convergence_bad_input(tmp_path, capsys, no_runs):
+    for argv, word in ((["--runs", str(tmp_path / "none")], "--runs"),
+                       (["--runs", str(tmp_path), "--resolutions", "coarse,huge"], "huge"),
+                       (["--runs", str(tmp_path), "--resolutions", ","], "--resolutions"),
+                       (["--runs", str(tmp_path), "--resolutions", "fine,fine"], "distinct")):
+        assert cli.main(["convergence", *argv, "--out", str(tmp_path / "o")]) == 2, argv
+        assert word in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+    bad = tmp_path / "r" / "oger2005_coarse_air"
+    bad.mkdir(parents=True)
+    (bad / "run.h5").write_text("not hdf5")
+    with pytest.raises(ts.SceneError, match="run.h5"):
+        from taichi_sph.lab import headline
+        headline.headline_convergence(str(tmp_path / "r"), ["coarse"], progress=None)

@@ -15,14 +15,16 @@ from . import theory
 SMOOTH_S = 1e-3      # moving average of body loads [s] (acoustic noise)
 # ------------------------------------------------------------------------------ helpers
 def smooth(t, y, width=SMOOTH_S):
-    """Centred moving average of y over `width` seconds (time series with ~uniform steps)."""
+    """Centred moving average of y over `width` seconds (time series with ~uniform steps):
+    an odd number of samples, 2 round(width / 2 dt) + 1, so that the mean is centred on each
+    sample (an even count would shift it by half a step); shorter at the ends."""
     y = np.asarray(y, float)
     if len(t) < 3:
         return y
-    w = max(1, int(round(width / max(float(np.median(np.diff(t))), 1e-15))))
-    if w <= 1:
+    half = int(round(0.5 * width / max(float(np.median(np.diff(t))), 1e-15)))
+    if half < 1:
         return y
-    k = np.ones(w) / w
+    k = np.ones(2 * half + 1)
     num = np.convolve(y, k, mode="same")
     den = np.convolve(np.ones_like(y), k, mode="same")
     return num / den

@@ -102,7 +102,8 @@ def heeled_drop(v0, mass, deadrise_deg, heel_deg, half_breadth, rho=1000.0,
     added mass that separation adds later, Zhao et al. 1996, is left out).  Returns
     {'peak_deceleration', 'peak_time' (after keel contact), 'peak_penetration',
     'chine_wetting_times' (low side, high side; inf if not reached by the end), 'y', 't', 'a'}
-    with y up to the penetration where both chines are wet or 4 y* of the symmetric wedge."""
+    with y up to 1.5 x the penetration where both chines are wet or 4 y* (the uncapped
+    peak's penetration), whichever is less."""
     g = _gamma(theory)
     beta, heel = math.radians(deadrise_deg), math.radians(heel_deg)
     sides = (beta - heel, beta + heel)
@@ -113,8 +114,10 @@ def heeled_drop(v0, mass, deadrise_deg, heel_deg, half_breadth, rho=1000.0,
     b = [L * math.cos(s) for s in sides]
     k = [g / math.tan(s) for s in sides]          # dc_s/dy before the chine
     y_chine = [bs / ks for bs, ks in zip(b, k)]
-    y_sym = math.sqrt(mass / (5 * _K(deadrise_deg, rho, theory)))
-    y = np.linspace(0.0, max(max(y_chine) * 1.5, 4 * y_sym), n)
+    # the uncapped peak's penetration, K the mean of the two sides' K
+    k_mean = 0.25 * math.pi * rho * sum(ks * ks for ks in k)
+    y_star = math.sqrt(mass / (5 * k_mean))
+    y = np.linspace(0.0, min(4 * y_star, 1.5 * max(y_chine)), n)
     c = [np.minimum(ks * y, bs) for ks, bs in zip(k, b)]
     dc = [np.where(ks * y < bs, ks, 0.0) for ks, bs in zip(k, b)]
     ma = sum(0.25 * math.pi * rho * cs * cs for cs in c)

@@ -68,6 +68,7 @@ def test_free_fall_in_empty_tank():
     assert np.all(np.abs(h["force"]) < 1e-6)
 
 
+@pytest.mark.slow
 def test_floating_box_settles_at_archimedes_draft():
     """A box of density 500 in still water floats at half its height (within 5 %).  The
     draft is 8 dx; released at 80 % of it, the box heaves and settles; the mean draft over
@@ -97,6 +98,7 @@ def test_floating_box_settles_at_archimedes_draft():
     assert np.mean(drafts) == pytest.approx(draft, rel=0.05)
 
 
+@pytest.mark.slow
 def test_constant_velocity_wedge_between_von_karman_and_wagner():
     """30 deg wedge at 5 m/s: vertical force within [von Karman - 15 %, Wagner + 15 %] from a
     penetration of 3 dx until the knuckles wet (Wagner's wetting, the earliest)."""
@@ -121,6 +123,7 @@ def test_constant_velocity_wedge_between_von_karman_and_wagner():
     assert np.all(F[win] <= hi), (F[win] / hi).max()
 
 
+@pytest.mark.slow
 def test_zhao1996_peak_deceleration():
     """Zhao et al. drop: peak deceleration (fluid force / M) between 0.85 x 86.6 and
     1.15 x 136 m/s^2, at a time after contact between 0.7 x 11.5 ms and 1.3 x 18.4 ms."""
@@ -159,6 +162,7 @@ def _check_oger_peak(scene, h, label):
     return m
 
 
+@pytest.mark.slow
 def test_oger2005_monophasic_peak_and_self_righting():
     """The paper's heeled wedge, zoned coarse (finest dx 0.0125), without air, to 0.39 s:
     no fluid in the body, the peak load against theory for the section simulated and the
@@ -253,6 +257,7 @@ def _half_peak_time(sim):
     return h["time"][int(np.argmax(a >= 0.5 * a.max()))], h
 
 
+@pytest.mark.slow
 def test_oger2005_air_cushion_delays_and_softens_the_impact():
     """Paper Fig. 3: with air the load starts later (the half-peak time of the deceleration
     is later than without air), an overpressure builds in the air under the keel before

@@ -81,6 +81,7 @@ def _fluid_volume(p, phase):
     return float((p["mass"][f].astype(np.float64) / p["density"][f].astype(np.float64)).sum())
 
 
+@pytest.mark.slow
 def test_mass_and_volume_over_a_run():
     """An air-water dam break (two phases, masses 775x apart; particles move and the fields
     are re-ordered every 8 steps): every particle keeps its own mass and phase (read by

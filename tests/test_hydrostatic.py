@@ -34,6 +34,7 @@ def tank_run():
     return scene, samples
 
 
+@pytest.mark.slow
 def test_pressure_is_hydrostatic(tank_run):
     """Depth-binned mean pressure, rows at least 3 h below the free surface, at every sample
     from 0.1 s after the ramp on: |P - rho g (H - y)| / (rho g H) < 0.03.
@@ -61,6 +62,7 @@ def test_pressure_is_hydrostatic(tank_run):
     assert n_samples >= 30
 
 
+@pytest.mark.slow
 def test_kinetic_energy_decays_after_ramp(tank_run):
     """KE over [0.8, 1.2] s is below KE over [0.4, 0.8] s (mean and peak), and the run after
     the ramp is quieter than the ramp itself.
@@ -81,6 +83,7 @@ def test_kinetic_energy_decays_after_ramp(tank_run):
     assert ke[w1].mean() < ke[ramp].mean()
 
 
+@pytest.mark.slow
 def test_no_fluid_crosses_a_wall(tank_run):
     scene, samples = tank_run
     W, Ht = scene.tank.width, scene.tank.height

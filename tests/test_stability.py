@@ -41,6 +41,7 @@ G = 9.81
 
 
 # ------------------------------------------------------------------------------ density ratio
+@pytest.mark.slow
 @pytest.mark.parametrize("ratio", [1, 1000])
 def test_density_ratio_extremes(ratio):
     sc = scenes.air_water_tank(dx=0.025, width=0.25, water_depth=0.5, tank_height=1.0,
@@ -108,6 +109,7 @@ def test_free_drop_speed_scale_is_the_entry_speed():
 CFLS = (0.1, 0.25, 0.5, 0.75, 1.0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("integrator", ["symplectic", "predictor_corrector"])
 def test_cfl_range(integrator):
     rows = {}
@@ -181,6 +183,7 @@ def test_pc_above_stable_cfl_refused(monkeypatch):
 
 
 # ------------------------------------------------------------------------------ impact speed
+@pytest.mark.slow
 def test_impact_velocity_1_to_15():
     with warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always")
@@ -205,6 +208,7 @@ def test_impact_velocity_1_to_15():
 
 
 # ------------------------------------------------------------------------------ h / dx
+@pytest.mark.slow
 def test_h_over_dx_range():
     for hf in (0.9, 2.1):
         with pytest.raises(ts.SceneError, match="h_factor"):
@@ -220,6 +224,7 @@ def test_h_over_dx_range():
 
 
 # ------------------------------------------------------------------------------ long still tank
+@pytest.mark.slow
 def test_still_tank_10_seconds():
     """10 s of still water (the scene's defaults: alpha = 0.05, no delta-SPH), a 0.45 m deep,
     0.9 m wide tank at dx = 0.05, c0 = 40 m/s (Mach 0.074 at sqrt(2 g H)).  The square

@@ -215,6 +215,7 @@ def test_plot_without_matplotlib(tmp_path, monkeypatch):
 
 
 # ------------------------------------------------------------------------------ validation
+@pytest.mark.slow
 def test_validation_report_smoke(tmp_path, monkeypatch):
     """Level smoke, two cases, plus a case that goes unstable: one Markdown page with each
     case's figure, numbers, tolerance and pass/fail; the unstable case fails with the

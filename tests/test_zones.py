@@ -298,6 +298,7 @@ def _still_tank_checks(scene, sim, box, level, ref, rho_ref, t_settled, samples,
     return worst
 
 
+@pytest.mark.slow
 def test_still_tank_with_a_refined_box():
     """Hydrostatic tank (depth 0.9, width 2, gravity ramped in over 0.3 s), far field
     dx = 0.05, a box (0.6..1.4) x (0.2..0.7) at 0.025 in the middle of the water; Wendland C2,
@@ -312,6 +313,7 @@ def test_still_tank_with_a_refined_box():
                        np.arange(0.05, 1.0 + 1e-9, 0.05), "still tank, refined box")
 
 
+@pytest.mark.slow
 def test_air_water_tank_with_a_refined_box():
     """air_water_tank (water 0.5 under air 0.5, 1 m wide, 775:1), far field dx = 0.05, a box
     (0.3..0.7)^2 at 0.025 across the interface; Wendland C2, h = 1.5 dx_i.  From 0.3 s to
@@ -347,6 +349,7 @@ def _zhao(zoned):
     return scene
 
 
+@pytest.mark.slow
 def test_zhao1996_zoned_matches_uniform_fine():
     """Mean deceleration (fluid force / mass) of the zoned drop within 5 % of the uniform
     fine one over the two halves of the impact, 0-10 ms and 10-20 ms after contact (the rise

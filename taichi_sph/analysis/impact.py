@@ -83,7 +83,7 @@ def sensor_overpressure(t, pressure, t_contact, ambient=0.0, before=BEFORE_CONTA
     t_contact - tau for each tau in `before`: the centred `width` mean of the pressure less
     `ambient` (the still air's pressure at the sensor).  {tau: Pa}; nan where outside."""
     ps = smooth(t, pressure, width)
-    return {tau: value_at(t, ps, t_contact - tau) - ambient for tau in before}
+    return {tau: float(value_at(t, ps, t_contact - tau) - ambient) for tau in before}
 
 
 def rights_the_wedge(h, t_contact=None, heel=None):

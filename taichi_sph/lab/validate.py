@@ -53,6 +53,8 @@ SETTINGS = {
                        "full": dict(dx=0.025, t_end=1.0)},
     "convergence": {"full": dict(zhao=[0.02, 0.015, 0.01, 0.0075],
                                  dam_break=[0.05, 1 / 30, 0.025])},
+    "oger2005_convergence": {"full": dict(runs=os.environ.get("TAICHI_SPH_RUNS", "runs"),
+                                          resolutions=["coarse", "medium", "fine"])},
 }
 
 
@@ -317,6 +319,20 @@ def case_oger(lv, out, arch):
             "wall": sim.wall_seconds}
 
 
+def air_row_error(x, p, scene):
+    """Worst |mean P - (P_b + rho_a g (H - y))| [Pa] over rows of height dx of the air
+    particles (positions x, pressures p) of a still air-water tank (the row mean averages
+    the particle noise out, as metrics.hydrostatic_rows does for water)."""
+    ra, g, H = scene.phases[1].rho0, abs(scene.gravity[1]), scene.tank.height
+    rows = np.floor(x[:, 1] / scene.dx).astype(int)
+    worst = 0.0
+    for r in np.unique(rows):
+        sel = rows == r
+        y = x[sel, 1].mean()
+        worst = max(worst, abs(p[sel].mean() - scene.background_pressure - ra * g * (H - y)))
+    return float(worst)
+
+
 def case_air_water_tank(lv, out, arch):
     from ..simulation import Simulation
     sc = scenes.air_water_tank(dx=lv["dx"], width=0.25, water_depth=0.5, tank_height=1.0,
@@ -334,6 +350,8 @@ def case_air_water_tank(lv, out, arch):
                                              ra * g * (H - x[:, 1]))
     scale = rw * g * Hi + ra * g * (H - Hi)
     perr = float(np.abs(p - phyd)[wa].max() / scale)
+    air_col = ra * g * (H - Hi)
+    air_err = air_row_error(x[ai], p[ai], sc) / air_col
     mix = float(max((Hi - x[ai, 1]).max(), (x[wa, 1] - Hi).max()) / sc.h)
     p1 = Panel("still air-water tank: pressure", "y [m]", "P [Pa]")
     p1.line(x[wa, 1], p[wa], "water", "o")
@@ -348,6 +366,12 @@ def case_air_water_tank(lv, out, arch):
                      f"{sc.t_end} s; {sim.solver.n} particles, {sim.steps} steps",
             "checks": [Check("water pressure error / (rho_w g H_w + rho_a g H_a)", perr,
                              "< 0.05", perr < 0.05),
+                       Check("air pressure, depth-binned (rows of dx): worst |mean P - (P_b + "
+                             "rho_a g (H - y))| / (rho_a g H_a) (the air's own column, "
+                             f"{air_col:.2f} Pa)", air_err,
+                             "< 1 (an error below the air's own column: its hydrostatics "
+                             "resolved at all; 5 % of the water's scale would be 39x that)",
+                             air_err < 1.0),
                        Check("deepest phase crossing of the interface", mix, "< 2 h", mix < 2),
                        Check("peak speed", peak.peak, "< 0.8 m/s (1 % of c_water)",
                              peak.peak < 0.8, "m/s")],
@@ -355,33 +379,98 @@ def case_air_water_tank(lv, out, arch):
 
 
 def case_convergence(lv, out, arch):
+    """zhao1996 and dam_break over dx: judged checks that fail if the runs do not converge
+    (the change between the two finest runs smaller than between the two coarsest) or do
+    not approach the reference (the finest run's error no larger than the coarsest's; the
+    Zhao peak in the momentum-theory band's tolerance); observed orders reported."""
+    from ..analysis.metrics import drop_bands
     checks, figs, wall = [], [], 0.0
     for scene, dxs, label in (("zhao1996", lv["zhao"], "peak deceleration"),
                               ("dam_break", lv["dam_break"], "mean front 0.5 <= T <= 2.5")):
         sub = os.path.join(out, f"convergence_{scene}")
         res = run_study(scene, {"dx": dxs}, out=sub, progress=None)
         wall += sum(float(r["step_s"]) for r in res.rows)
+        ok = [r for r in sorted(res.rows, key=lambda r: -float(r["dx_fine"]))
+              if r["status"] == "ok"]
+        if len(ok) < len(res.rows):
+            checks.append(Check(f"{scene}: runs that finished", f"{len(ok)} of {len(res.rows)}",
+                                "all", False))
+        q = [float(r["quantity"]) for r in ok]
+        if len(q) >= 3:
+            d_coarse, d_fine = abs(q[1] - q[0]), abs(q[-1] - q[-2])
+            checks.append(Check(f"{scene}: {label}, change between the two finest / the two "
+                                f"coarsest runs ({', '.join(f'{v:.4g}' for v in q)})",
+                                d_fine / max(d_coarse, 1e-300), "< 1 (converging)",
+                                d_fine < d_coarse))
+        if scene == "dam_break" and len(ok) >= 2:
+            e0, e1 = float(ok[0]["error"]), float(ok[-1]["error"])
+            checks.append(Check("dam_break: front error vs MPS, finest / coarsest run",
+                                e1 / max(e0, 1e-300), "<= 1 (approaching the reference)",
+                                e1 <= e0))
+        if scene == "zhao1996" and ok:
+            (alo, ahi), _ = drop_bands({"entry_velocity": 6.15, "mass": 241.0}, 30.0)
+            checks.append(Check("zhao1996: finest run's peak deceleration", q[-1],
+                                f"in [0.85 x {alo:.1f}, 1.15 x {ahi:.1f}] m/s^2",
+                                0.85 * alo <= q[-1] <= 1.15 * ahi, "m/s^2"))
         for c in res.convergence:
             what = {"quantity": label, "velocity_drop": "speed lost in the first 20 ms",
                     "front_T2": "front at T = 2"}.get(c["key"], c["key"])
             checks.append(Check(f"{scene}: observed order of the {what} (Richardson on the "
                                 f"finest three of dx {', '.join(f'{d:.4g}' for d in c['dx'])}; "
-                                f"nan: oscillatory)", c["order_richardson_finest"],
+                                f"nan: not monotone)", c["order_richardson_finest"],
                                 "reported", None))
-            checks.append(Check(f"{scene}: {what}, values / extrapolated",
-                                f"{', '.join(f'{v:.4g}' for v in c['quantity'])} / "
-                                f"{c['extrapolated']:.4g}", "reported", None))
-            checks.append(Check(f"{scene}: error against the reference, log-log slope",
-                                c["order_fit_error"], "reported", None))
         figs.append(os.path.relpath(res.files["png"], out))
     return {"title": "Convergence with resolution", "figure": figs,
             "setup": "taichi_sph.lab.study.run_study over dx; Richardson extrapolation on the "
                      "three finest", "checks": checks, "wall": wall}
 
 
+def case_oger_convergence(lv, out, arch):
+    """The headline case's convergence (lab/headline.py) from the run folders in lv['runs']
+    (TAICHI_SPH_RUNS, default runs/; `taichi-sph convergence --run-missing` makes them),
+    judged on the finest air run: its peak and peak time against the section's theory,
+    the air-cushion delay > 0 and the keel overpressure rising before contact."""
+    from .headline import headline_convergence, markdown
+    res = headline_convergence(lv["runs"], lv["resolutions"], out=os.path.join(
+        out, "oger2005_convergence"), progress=None)
+    checks = []
+    if res["missing"]:
+        checks.append(Check("run folders missing", ", ".join(res["missing"]),
+                            "none (taichi-sph convergence --runs DIR --run-missing)", False))
+    airs = [(r, m) for (r, a), m in res["rows"].items() if a]
+    if airs:
+        r, m = airs[-1]
+        sc = scenes.oger2005(resolution=r)
+        th = impact.section_theory(sc.info, 0.5 * sc.info["breadth"])
+        (alo, ahi), (tlo, thi) = impact.peak_bounds(th)
+        checks += [
+            Check(f"{r} air: peak F_y / M (1 ms mean)", m["peak"],
+                  f"in [{alo:.1f}, {ahi:.1f}] (0.85 von Karman .. 1.15 Wagner, per side)",
+                  alo <= m["peak"] <= ahi, "m/s^2"),
+            Check(f"{r} air: peak after keel contact", m["peak_after_contact"] * 1e3,
+                  f"in [{tlo * 1e3:.2f}, {thi * 1e3:.2f}] ms", tlo <= m["peak_after_contact"]
+                  <= thi, "ms"),
+            Check(f"{r}: air-cushion delay of the half-peak time", m["cushion_delay"] * 1e3,
+                  "> 0 (the air delays the load, PHYSICS.md section 9)",
+                  m["cushion_delay"] > 0, "ms"),
+            Check(f"{r} air: keel overpressure 1 ms / 3 ms before contact",
+                  f"{m['keel_overpressure_1ms']:.4g} / {m['keel_overpressure_3ms']:.4g}",
+                  "1 ms > 3 ms > 0 (a cushion building)",
+                  m["keel_overpressure_1ms"] > m["keel_overpressure_3ms"] > 0, "Pa")]
+    for e in res["table"]:
+        checks.append(Check(f"{e['label']} ({'air' if e['air'] else 'water'}): "
+                            + ", ".join(f"{v * e['scale']:.4g}" for v in e["values"]),
+                            e["order"], "observed order, reported (nan: not monotone)", None))
+    return {"title": "oger2005 with and without air, coarse .. fine (issue 13)",
+            "figure": [os.path.relpath(res["files"]["png"], out)] if res["files"] else None,
+            "setup": f"run folders {lv['runs']}/oger2005_<resolution>_<air|water>",
+            "note": markdown(res, lv["resolutions"]), "checks": checks, "wall": math.nan}
+
+
 CASES = {"hydrostatic_tank": case_hydrostatic, "dam_break": case_dam_break,
          "wedge_entry": case_wedge_entry, "zhao1996": case_zhao, "oger2005": case_oger,
-         "air_water_tank": case_air_water_tank, "convergence": case_convergence}
+         "air_water_tank": case_air_water_tank, "convergence": case_convergence,
+         "oger2005_convergence": case_oger_convergence}
 
 
 # ------------------------------------------------------------------------------ report

@@ -87,11 +87,12 @@ def test_floating_box_settles_at_archimedes_draft():
     def record(s):
         if s.time < 1.5 or s.steps % 100:
             return
-        p = s.solver.particles()
+        p = s.particles()
         x = p["position"][p["kind"] == 0]
         far = np.abs(x[:, 0] - W / 2) > w / 2 + 0.3  # free surface away from the box
         level = np.percentile(x[far, 1], 99.5) + 0.5 * scene.dx
-        drafts.append(level - (s.solver.bpos[0][1] - hgt / 2))
+        y_box = s.bodies(start=s.steps - 1)["box"]["position"][-1, 1]
+        drafts.append(level - (y_box - hgt / 2))
 
     sim.advance_to(3.0, on_step=record)
     print(f"floating box: draft {np.mean(drafts):.4f} m (Archimedes {draft:.4f} m)")

@@ -19,7 +19,6 @@ SAMPLE = 0.02
 def tank_run():
     scene = ts.hydrostatic_tank(dx=DX, t_end=T_END)
     sim = ts.Simulation(scene)
-    s = sim.solver
     samples = []
     for t in np.arange(SAMPLE, T_END + 1e-9, SAMPLE):
         sim.advance_to(t)
@@ -30,7 +29,7 @@ def tank_run():
         samples.append(dict(t=sim.time, x=p["position"][f].astype(np.float64),
                             p=p["pressure"][f].astype(np.float64),
                             ke=0.5 * float((m * (v * v).sum(axis=1)).sum())))
-    assert s.n == sim.info["n_total"]
+    assert len(p["kind"]) == sim.info["n_total"]  # no particle lost
     return scene, samples
 
 

@@ -49,8 +49,10 @@ def lowest_points(body, position, angle):
 
 
 def load_peak(t, a, t_from=-math.inf):
-    """(peak, time) of a (already the 1 ms mean) at t >= t_from."""
+    """(peak, time) of a (already the 1 ms mean) at t >= t_from; (nan, nan) if no sample."""
     t, a = np.asarray(t, float), np.asarray(a, float)
+    if not (t >= t_from).any():
+        return math.nan, math.nan
     sel = np.where(t >= t_from, a, -np.inf)
     k = int(np.argmax(sel))
     return float(a[k]), float(t[k])
@@ -129,7 +131,8 @@ def section_theory(info, half_breadth):
 def impact_metrics(h, body, info, sensor_pressure=None, ambient=0.0):
     """The headline numbers of one run of a dropped wedge (issue 13 item 6):
       contact_time     keel contact (lowest point at the still water level) [s]
-      peak             peak of the 1 ms mean F_y / M after contact [m/s^2]
+      peak             peak of the 1 ms mean F_y / M after contact [m/s^2] (nan without
+                       contact or when it is within 1 ms of the series' end: not reached)
       peak_time        its time [s];  peak_after_contact = peak_time - contact_time [s]
       half_peak_time   first time the 1 ms mean reaches half the peak [s]
       load_at_contact  the 1 ms mean F_y / M at keel contact [m/s^2]
@@ -139,13 +142,23 @@ def impact_metrics(h, body, info, sensor_pressure=None, ambient=0.0):
       rights, righting_impulse   rights_the_wedge from contact
     h: the body's series; body: its RigidBody (for the outline); info: the scene's info."""
     t = np.asarray(h["time"], float)
+    if len(t) < 3:  # a run that has not started (or an empty series): nothing to measure
+        keys = ("contact_time", "peak", "peak_time", "peak_after_contact", "half_peak_time",
+                "load_at_contact", *(f"keel_overpressure_{tau * 1e3:.0f}ms"
+                                     for tau in BEFORE_CONTACT), "righting_impulse",
+                "heel_change")
+        return dict({k: math.nan for k in keys}, rights=False)
     low = lowest_points(body, h["position"], h["angle"])
     tc = keel_contact_time(t, low, info["water_level"])
     a = smooth(t, np.asarray(h["force"], float)[:, 1]) / info["mass"]
-    after = tc if np.isfinite(tc) else -math.inf
-    peak, tp = load_peak(t, a, after)
+    # no contact yet, or the largest load within 1 ms of the series' end (a run still going
+    # or stopped early): no peak to report
+    peak, tp = load_peak(t, a, tc) if np.isfinite(tc) else (math.nan, math.nan)
+    if np.isfinite(tp) and tp > t[-1] - 1e-3:
+        peak, tp = math.nan, math.nan
     out = {"contact_time": tc, "peak": peak, "peak_time": tp,
-           "peak_after_contact": tp - tc, "half_peak_time": half_peak_time(t, a, peak),
+           "peak_after_contact": tp - tc,
+           "half_peak_time": half_peak_time(t, a, peak) if np.isfinite(peak) else math.nan,
            "load_at_contact": value_at(t, a, tc) if np.isfinite(tc) else math.nan}
     ov = {tau: math.nan for tau in BEFORE_CONTACT}
     if sensor_pressure is not None and np.size(sensor_pressure) and np.isfinite(tc):

@@ -78,7 +78,8 @@ def _ambient(scene, h, sensors, t_contact):
     """The still air's pressure at the keel sensor at contact: P_b + rho_air g (H - y), with
     H the tank top; nan without an air phase or sensors."""
     names = [p.name for p in scene.phases]
-    if "air" not in names or sensors is None or "position" not in sensors:
+    if "air" not in names or sensors is None or "position" not in sensors \
+            or not np.isfinite(t_contact):
         return math.nan
     k = int(np.clip(np.searchsorted(h["time"], t_contact), 0, len(h["time"]) - 1))
     a = h["angle"][k]
@@ -95,7 +96,8 @@ def analyse_run(folder):
     h, sensors, scene = read_run(folder)
     body = scene.bodies[0]
     low = impact.lowest_points(body, h["position"], h["angle"])
-    tc = impact.keel_contact_time(h["time"], low, scene.info["water_level"])
+    tc = impact.keel_contact_time(h["time"], low, scene.info["water_level"]) \
+        if len(low) else math.nan
     air = any(p.name == "air" for p in scene.phases)
     ambient = _ambient(scene, h, sensors, tc) if air else math.nan
     sp = sensors["pressure"] if (sensors is not None and air) else None
@@ -204,8 +206,9 @@ def markdown(res, resolutions):
              "extrapolated |", "|---|---|" + "---|" * len(resolutions) + "---|---|"]
     for e in res["table"]:
         vals = dict(zip(e["resolutions"], e["values"]))
+        finite = int(np.isfinite(e["values"]).sum())
         order = f"{e['order']:.2f}" if e["monotone"] else (
-            "not monotone" if len(e["values"]) >= 3 else "—")
+            "not monotone" if finite >= 3 else "—")
         lines.append(f"| {e['label']} [{e['unit']}] | {'air' if e['air'] else 'water'} | " +
                      " | ".join(_cell(vals.get(r, math.nan), e["scale"]) for r in resolutions)
                      + f" | {order} | {_cell(e['extrapolated'], e['scale'])} |")

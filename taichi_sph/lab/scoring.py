@@ -23,7 +23,8 @@ import math
 import numpy as np
 
 from ..analysis import impact, theory
-from ..analysis.metrics import (band_distance, dam_break_front_error, drop_bands, hydrostatic_error,
+from ..analysis.metrics import (band_distance, dam_break_front_error, drop_bands,
+                                hydrostatic_error,
                                 wedge_drop_peak, wedge_entry_band)
 from ..core.errors import SceneError
 

@@ -25,11 +25,10 @@ import numpy as np
 
 from .. import __version__
 from ..scenes import library as scenes
-from ..analysis import theory
+from ..analysis import impact, theory
 from ..analysis.checks import PeakSpeed
 from ..core.errors import SceneError, SimulationError
 from ..data import load as load_reference
-from ..analysis import impact
 from ..analysis.metrics import dam_break_front_error, hydrostatic_error, smooth, wedge_drop_peak
 from .figures import Panel, save_figure
 from .study import run_study

@@ -390,6 +390,7 @@ def test_zhao1996_zoned_matches_uniform_fine():
 
 
 # ------------------------------------------------------------------------------ oger2005
+@pytest.mark.slow
 def test_oger2005_resolutions():
     """Zoned by default with `resolution` presets (dx: the finest spacing); `paper` seeds
     about the paper's 230,000 particles; the parameter is listed by `taichi-sph scenes`."""

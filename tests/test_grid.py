@@ -187,7 +187,7 @@ def test_neighbour_overflow_is_a_fault():
 def test_neighbour_overflow_stops_the_run_with_a_message():
     import taichi_sph as ts
     from taichi_sph.core.solver import ERR_NEIGHBOURS
-    sim = ts.Simulation(ts.scenes.hydrostatic_tank(dx=0.1))
+    sim = ts.Simulation(ts.hydrostatic_tank(dx=0.1))
     sim.solver.err[ERR_NEIGHBOURS] = 1  # as f_build_neighbours sets it
     sim.solver.err_pid[ERR_NEIGHBOURS] = 0
     with pytest.raises(ts.SimulationError, match=r"particle 0 has more than 48 neighbours "

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import taichi_sph as ts
-from taichi_sph.lab import study
+from taichi_sph.analysis import metrics
 from taichi_sph.core.solver import FLUID
 
 DX = 0.05
@@ -19,7 +19,6 @@ SAMPLE = 0.02
 def tank_run():
     scene = ts.hydrostatic_tank(dx=DX, t_end=T_END)
     sim = ts.Simulation(scene)
-    s = sim.solver
     samples = []
     for t in np.arange(SAMPLE, T_END + 1e-9, SAMPLE):
         sim.advance_to(t)
@@ -30,10 +29,11 @@ def tank_run():
         samples.append(dict(t=sim.time, x=p["position"][f].astype(np.float64),
                             p=p["pressure"][f].astype(np.float64),
                             ke=0.5 * float((m * (v * v).sum(axis=1)).sum())))
-    assert s.n == sim.info["n_total"]
+    assert len(p["kind"]) == sim.info["n_total"]  # no particle lost
     return scene, samples
 
 
+@pytest.mark.slow
 def test_pressure_is_hydrostatic(tank_run):
     """Depth-binned mean pressure, rows at least 3 h below the free surface, at every sample
     from 0.1 s after the ramp on: |P - rho g (H - y)| / (rho g H) < 0.03.
@@ -54,13 +54,14 @@ def test_pressure_is_hydrostatic(tank_run):
         if smp["t"] < scene.gravity_ramp + 0.1:
             continue
         n_samples += 1
-        rows = study.hydrostatic_rows(smp["x"], smp["p"], H, rho0, g, DX, h)
+        rows = metrics.hydrostatic_rows(smp["x"], smp["p"], H, rho0, g, DX, h)
         for y, err in rows:
             assert abs(err) < 0.03, (smp["t"], y, err)
         assert len(rows) >= n_rows, (smp["t"], len(rows))
     assert n_samples >= 30
 
 
+@pytest.mark.slow
 def test_kinetic_energy_decays_after_ramp(tank_run):
     """KE over [0.8, 1.2] s is below KE over [0.4, 0.8] s (mean and peak), and the run after
     the ramp is quieter than the ramp itself.
@@ -81,6 +82,7 @@ def test_kinetic_energy_decays_after_ramp(tank_run):
     assert ke[w1].mean() < ke[ramp].mean()
 
 
+@pytest.mark.slow
 def test_no_fluid_crosses_a_wall(tank_run):
     scene, samples = tank_run
     W, Ht = scene.tank.width, scene.tank.height

@@ -25,13 +25,13 @@ import numpy as np
 
 from .. import __version__
 from ..scenes import library as scenes
-from ..analysis import theory
+from ..analysis import impact, theory
 from ..analysis.checks import PeakSpeed
 from ..core.errors import SceneError, SimulationError
 from ..data import load as load_reference
-from .study import (OGER_CONTACT, OGER_PEAK, Panel, dam_break_front_error, hydrostatic_error,
-                    oger_times, rights_the_wedge, run_study, save_figure,
-                    smooth, wedge_drop_peak)
+from ..analysis.metrics import dam_break_front_error, hydrostatic_error, smooth, wedge_drop_peak
+from .figures import Panel, save_figure
+from .study import run_study
 
 LEVELS = ("smoke", "quick", "full")
 
@@ -52,6 +52,8 @@ SETTINGS = {
                        "full": dict(dx=0.025, t_end=1.0)},
     "convergence": {"full": dict(zhao=[0.02, 0.015, 0.01, 0.0075],
                                  dam_break=[0.05, 1 / 30, 0.025])},
+    "oger2005_convergence": {"full": dict(runs=os.environ.get("TAICHI_SPH_RUNS", "runs"),
+                                          resolutions=["coarse", "medium", "fine"])},
 }
 
 
@@ -253,43 +255,81 @@ def case_zhao(lv, out, arch):
 
 
 def case_oger(lv, out, arch):
+    """The paper's heeled wedge, judged against momentum theory for the section simulated
+    (analysis/impact.py: per side at deadrise 10 -/+ 5 deg); keel contact (set by the
+    free-fall start) and the paper's 0.365 s are reported, not judged."""
     from ..simulation import Simulation
     sc = scenes.oger2005(dx=lv["dx"], air=lv["air"], t_end=lv["t_end"])
     sim = Simulation(sc, arch=arch)
     sim.advance_to(sc.t_end)
     h = sim.bodies()["wedge"]
-    r = oger_times(h, sc.bodies[0], sc.info)
-    rights = rights_the_wedge(h)
+    m = impact.impact_metrics(h, sc.bodies[0], sc.info)
+    th = impact.section_theory(sc.info, 0.5 * sc.info["breadth"])
+    (alo, ahi), (tlo, thi) = impact.peak_bounds(th)
+    tc = m["contact_time"]
     t = h["time"]
+    M = sc.info["mass"]
     p1 = Panel("heeled wedge: vertical deceleration", "t [s]", "F_y / M [m/s^2]")
-    p1.line(t, h["force"][:, 1] / 990.0, "SPH (raw)", "-", colour="grey")
-    p1.line(t, smooth(t, h["force"][:, 1]) / 990.0, "SPH (1 ms average)", "-")
+    p1.line(t, h["force"][:, 1] / M, "SPH (raw)", "-", colour="grey")
+    p1.line(t, smooth(t, h["force"][:, 1]) / M, "SPH (1 ms average)", "-")
     p1.hline(0.0, None, "-", "grey")
+    for name, col in (("wagner", "tab:red"), ("von_karman", "k")):
+        r = th[name]
+        keep = r["t"] <= t[-1] - tc
+        p1.line(tc + r["t"][keep], r["a"][keep], name.replace("_", " ") + " (per side)", "--",
+                colour=col)
     p2 = Panel("angular acceleration", "t [s]", "rad/s^2")
     p2.line(t, h["angular_acceleration"], "SPH", "-")
     for p in (p1, p2):
-        p.vline(OGER_CONTACT, "keel contact 0.3527 s", ":", "grey")
-        p.vline(OGER_PEAK, "paper's load peak 0.365 s", "--", "k")
+        p.vline(tc, f"keel contact {tc:.4f} s", ":", "grey")
+        p.vline(impact.PAPER_PEAK_TIME, "paper's load peak 0.365 s (not judged)", "--", "grey")
     fig = save_figure([p1, p2], os.path.join(out, "oger2005.png"))
+    after_ms = m["peak_after_contact"] * 1e3
     return {"title": "Oger et al. (2005): the paper's heeled wedge" +
                      (" through air" if lv["air"] else " (water only)"),
             "figure": fig,
-            "setup": f"0.61 m drop, 5 deg heel, dx = {sc.dx} m, air = {lv['air']}, gap "
-                     f"0.04 m; {sim.solver.n} particles, {sim.steps} steps",
+            "setup": f"0.61 m drop, 5 deg heel, finest dx = {lv['dx']} m, air = {lv['air']}, "
+                     f"gap 0.04 m; {sim.solver.n} particles, {sim.steps} steps",
             "note": "The section's breadth, deadrise, mass and inertia are not in the paper "
-                    "(../shared/reference/oger2005_wedge.json): they were chosen so that "
-                    "Wagner theory for the symmetric wedge peaks at 0.365 s; with the 5 deg "
-                    "heel the low side meets the water at 5 deg deadrise and loads earlier.",
-            "checks": [Check("keel contact time - 0.3527 s", r["contact_error_ms"],
-                             "|.| <= 2 ms", abs(r["contact_error_ms"]) <= 2.0, "ms"),
-                       Check("peak-load time - 0.365 s (1 ms average)", r["peak_error_ms"],
-                             "|.| <= 7 ms (Wagner 0.365 s .. von Karman 0.372 s)",
-                             abs(r["peak_error_ms"]) <= 7.0, "ms"),
-                       Check("peak deceleration", r["peak_deceleration"],
-                             "reported (Wagner, symmetric: 69.4)", None, "m/s^2"),
-                       Check("first angular acceleration rights the wedge", rights, "true",
-                             rights)],
+                    "(data/oger2005_wedge.json): the load is judged against momentum theory "
+                    "for the section simulated, per side at its own deadrise under the heel "
+                    "(theory.heeled_drop: 5 and 15 deg; the low side's chine wets first, at "
+                    f"{th['wagner']['chine_wetting_times'][0] * 1e3:.1f} ms (Wagner) .. "
+                    f"{th['von_karman']['chine_wetting_times'][0] * 1e3:.1f} ms (von Karman) "
+                    "after contact).  The paper's 0.365 s is shown for reference.",
+            "checks": [Check("peak F_y / M (1 ms mean) after keel contact", m["peak"],
+                             f"in [0.85 x {th['von_karman']['peak_deceleration']:.1f}, 1.15 x "
+                             f"{th['wagner']['peak_deceleration']:.1f}] (von Karman .. Wagner, "
+                             "per side)", alo <= m["peak"] <= ahi, "m/s^2"),
+                       Check("time of the peak after keel contact", after_ms,
+                             f"in [0.7 x {th['wagner']['peak_time'] * 1e3:.2f}, 1.3 x "
+                             f"{th['von_karman']['peak_time'] * 1e3:.2f}] ms (Wagner .. von "
+                             "Karman, per side)", tlo * 1e3 <= after_ms <= thi * 1e3, "ms"),
+                       Check("the fluid rights the wedge (angular impulse, angular velocity "
+                             "and heel from contact to the end)", m["rights"], "true",
+                             m["rights"]),
+                       Check("keel contact time (set by the free-fall start)", tc,
+                             "reported (free fall: 0.3527 s)", None, "s"),
+                       Check("peak time - the paper's 0.365 s", (m["peak_time"] - 0.365) * 1e3,
+                             "reported (the paper's section is not the one simulated)", None,
+                             "ms"),
+                       Check("time to half the peak", m["half_peak_time"], "reported", None,
+                             "s")],
             "wall": sim.wall_seconds}
+
+
+def air_row_error(x, p, scene):
+    """Worst |mean P - (P_b + rho_a g (H - y))| [Pa] over rows of height dx of the air
+    particles (positions x, pressures p) of a still air-water tank (the row mean averages
+    the particle noise out, as metrics.hydrostatic_rows does for water)."""
+    ra, g, H = scene.phases[1].rho0, abs(scene.gravity[1]), scene.tank.height
+    rows = np.floor(x[:, 1] / scene.dx).astype(int)
+    worst = 0.0
+    for r in np.unique(rows):
+        sel = rows == r
+        y = x[sel, 1].mean()
+        worst = max(worst, abs(p[sel].mean() - scene.background_pressure - ra * g * (H - y)))
+    return float(worst)
 
 
 def case_air_water_tank(lv, out, arch):
@@ -309,6 +349,8 @@ def case_air_water_tank(lv, out, arch):
                                              ra * g * (H - x[:, 1]))
     scale = rw * g * Hi + ra * g * (H - Hi)
     perr = float(np.abs(p - phyd)[wa].max() / scale)
+    air_col = ra * g * (H - Hi)
+    air_err = air_row_error(x[ai], p[ai], sc) / air_col
     mix = float(max((Hi - x[ai, 1]).max(), (x[wa, 1] - Hi).max()) / sc.h)
     p1 = Panel("still air-water tank: pressure", "y [m]", "P [Pa]")
     p1.line(x[wa, 1], p[wa], "water", "o")
@@ -323,6 +365,12 @@ def case_air_water_tank(lv, out, arch):
                      f"{sc.t_end} s; {sim.solver.n} particles, {sim.steps} steps",
             "checks": [Check("water pressure error / (rho_w g H_w + rho_a g H_a)", perr,
                              "< 0.05", perr < 0.05),
+                       Check("air pressure, depth-binned (rows of dx): worst |mean P - (P_b + "
+                             "rho_a g (H - y))| / (rho_a g H_a) (the air's own column, "
+                             f"{air_col:.2f} Pa)", air_err,
+                             "< 1 (an error below the air's own column: its hydrostatics "
+                             "resolved at all; 5 % of the water's scale would be 39x that)",
+                             air_err < 1.0),
                        Check("deepest phase crossing of the interface", mix, "< 2 h", mix < 2),
                        Check("peak speed", peak.peak, "< 0.8 m/s (1 % of c_water)",
                              peak.peak < 0.8, "m/s")],
@@ -330,33 +378,98 @@ def case_air_water_tank(lv, out, arch):
 
 
 def case_convergence(lv, out, arch):
+    """zhao1996 and dam_break over dx: judged checks that fail if the runs do not converge
+    (the change between the two finest runs smaller than between the two coarsest) or do
+    not approach the reference (the finest run's error no larger than the coarsest's; the
+    Zhao peak in the momentum-theory band's tolerance); observed orders reported."""
+    from ..analysis.metrics import drop_bands
     checks, figs, wall = [], [], 0.0
     for scene, dxs, label in (("zhao1996", lv["zhao"], "peak deceleration"),
                               ("dam_break", lv["dam_break"], "mean front 0.5 <= T <= 2.5")):
         sub = os.path.join(out, f"convergence_{scene}")
         res = run_study(scene, {"dx": dxs}, out=sub, progress=None)
         wall += sum(float(r["step_s"]) for r in res.rows)
+        ok = [r for r in sorted(res.rows, key=lambda r: -float(r["dx_fine"]))
+              if r["status"] == "ok"]
+        if len(ok) < len(res.rows):
+            checks.append(Check(f"{scene}: runs that finished", f"{len(ok)} of {len(res.rows)}",
+                                "all", False))
+        q = [float(r["quantity"]) for r in ok]
+        if len(q) >= 3:
+            d_coarse, d_fine = abs(q[1] - q[0]), abs(q[-1] - q[-2])
+            checks.append(Check(f"{scene}: {label}, change between the two finest / the two "
+                                f"coarsest runs ({', '.join(f'{v:.4g}' for v in q)})",
+                                d_fine / max(d_coarse, 1e-300), "< 1 (converging)",
+                                d_fine < d_coarse))
+        if scene == "dam_break" and len(ok) >= 2:
+            e0, e1 = float(ok[0]["error"]), float(ok[-1]["error"])
+            checks.append(Check("dam_break: front error vs MPS, finest / coarsest run",
+                                e1 / max(e0, 1e-300), "<= 1 (approaching the reference)",
+                                e1 <= e0))
+        if scene == "zhao1996" and ok:
+            (alo, ahi), _ = drop_bands({"entry_velocity": 6.15, "mass": 241.0}, 30.0)
+            checks.append(Check("zhao1996: finest run's peak deceleration", q[-1],
+                                f"in [0.85 x {alo:.1f}, 1.15 x {ahi:.1f}] m/s^2",
+                                0.85 * alo <= q[-1] <= 1.15 * ahi, "m/s^2"))
         for c in res.convergence:
             what = {"quantity": label, "velocity_drop": "speed lost in the first 20 ms",
                     "front_T2": "front at T = 2"}.get(c["key"], c["key"])
             checks.append(Check(f"{scene}: observed order of the {what} (Richardson on the "
                                 f"finest three of dx {', '.join(f'{d:.4g}' for d in c['dx'])}; "
-                                f"nan: oscillatory)", c["order_richardson_finest"],
+                                f"nan: not monotone)", c["order_richardson_finest"],
                                 "reported", None))
-            checks.append(Check(f"{scene}: {what}, values / extrapolated",
-                                f"{', '.join(f'{v:.4g}' for v in c['quantity'])} / "
-                                f"{c['extrapolated']:.4g}", "reported", None))
-            checks.append(Check(f"{scene}: error against the reference, log-log slope",
-                                c["order_fit_error"], "reported", None))
         figs.append(os.path.relpath(res.files["png"], out))
     return {"title": "Convergence with resolution", "figure": figs,
             "setup": "taichi_sph.lab.study.run_study over dx; Richardson extrapolation on the "
                      "three finest", "checks": checks, "wall": wall}
 
 
+def case_oger_convergence(lv, out, arch):
+    """The headline case's convergence (lab/headline.py) from the run folders in lv['runs']
+    (TAICHI_SPH_RUNS, default runs/; `taichi-sph convergence --run-missing` makes them),
+    judged on the finest air run: its peak and peak time against the section's theory,
+    the air-cushion delay > 0 and the keel overpressure rising before contact."""
+    from .headline import headline_convergence, markdown
+    res = headline_convergence(lv["runs"], lv["resolutions"], out=os.path.join(
+        out, "oger2005_convergence"), progress=None)
+    checks = []
+    if res["missing"]:
+        checks.append(Check("run folders missing", ", ".join(res["missing"]),
+                            "none (taichi-sph convergence --runs DIR --run-missing)", False))
+    airs = [(r, m) for (r, a), m in res["rows"].items() if a]
+    if airs:
+        r, m = airs[-1]
+        sc = scenes.oger2005(resolution=r)
+        th = impact.section_theory(sc.info, 0.5 * sc.info["breadth"])
+        (alo, ahi), (tlo, thi) = impact.peak_bounds(th)
+        checks += [
+            Check(f"{r} air: peak F_y / M (1 ms mean)", m["peak"],
+                  f"in [{alo:.1f}, {ahi:.1f}] (0.85 von Karman .. 1.15 Wagner, per side)",
+                  alo <= m["peak"] <= ahi, "m/s^2"),
+            Check(f"{r} air: peak after keel contact", m["peak_after_contact"] * 1e3,
+                  f"in [{tlo * 1e3:.2f}, {thi * 1e3:.2f}] ms", tlo <= m["peak_after_contact"]
+                  <= thi, "ms"),
+            Check(f"{r}: air-cushion delay of the half-peak time", m["cushion_delay"] * 1e3,
+                  "> 0 (the air delays the load, PHYSICS.md section 9)",
+                  m["cushion_delay"] > 0, "ms"),
+            Check(f"{r} air: keel overpressure 1 ms / 3 ms before contact",
+                  f"{m['keel_overpressure_1ms']:.4g} / {m['keel_overpressure_3ms']:.4g}",
+                  "1 ms > 3 ms > 0 (a cushion building)",
+                  m["keel_overpressure_1ms"] > m["keel_overpressure_3ms"] > 0, "Pa")]
+    for e in res["table"]:
+        checks.append(Check(f"{e['label']} ({'air' if e['air'] else 'water'}): "
+                            + ", ".join(f"{v * e['scale']:.4g}" for v in e["values"]),
+                            e["order"], "observed order, reported (nan: not monotone)", None))
+    return {"title": "oger2005 with and without air, coarse .. fine (issue 13)",
+            "figure": [os.path.relpath(res["files"]["png"], out)] if res["files"] else None,
+            "setup": f"run folders {lv['runs']}/oger2005_<resolution>_<air|water>",
+            "note": markdown(res, lv["resolutions"]), "checks": checks, "wall": math.nan}
+
+
 CASES = {"hydrostatic_tank": case_hydrostatic, "dam_break": case_dam_break,
          "wedge_entry": case_wedge_entry, "zhao1996": case_zhao, "oger2005": case_oger,
-         "air_water_tank": case_air_water_tank, "convergence": case_convergence}
+         "air_water_tank": case_air_water_tank, "convergence": case_convergence,
+         "oger2005_convergence": case_oger_convergence}
 
 
 # ------------------------------------------------------------------------------ report

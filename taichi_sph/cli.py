@@ -4,6 +4,9 @@
     taichi-sph run SCENE [--set key=value ...] --out DIR [--arch cpu] [--quiet]
     taichi-sph run --restart DIR [--set t_end=T] [--out DIR2]     (continue a run)
     taichi-sph render DIR [--field pressure] [--roi x0 y0 x1 y1] [--size W H] [--every K]
+    taichi-sph status DIR                     (where a run stands, running or not)
+    taichi-sph export DIR --csv [--out FOLDER]   (body series and sensors as CSV)
+    taichi-sph --version
 
 Bad input (unknown scene or key, wrong type, value out of range) exits with code 2 and
 writes nothing.
@@ -57,6 +60,55 @@ def _check_out(out):
         raise SceneError("--out", out, "a folder that can be written")
 
 
+def check_compression(value):
+    from .io.hdf5 import check_compression as check
+    return check(value)
+
+
+def cmd_status(args):
+    """Where the run in DIR stands (io/status.py), from its files, running or not."""
+    from .io.status import describe
+    print("\n".join(describe(args.dir)))
+    return 0
+
+
+def cmd_export(args):
+    """The body series (and hull pressure sensors) of DIR's run as CSV (io/export.py)."""
+    if not args.csv:
+        raise SceneError("format", None, "--csv (the export format there is)")
+    from .io.export import export_csv
+    paths = export_csv(args.dir, out=args.out)
+    if not args.quiet:
+        print("wrote " + ", ".join(paths))
+    return 0
+
+
+def version_text():
+    """taichi-sph's version and those of the libraries its files depend on (read from
+    the installed packages' metadata: nothing is imported)."""
+    from importlib import metadata
+    from . import __version__
+    libs = []
+    for name in ("taichi", "numpy", "h5py"):
+        try:
+            libs.append(f"{name} {metadata.version(name)}")
+        except metadata.PackageNotFoundError:
+            libs.append(f"{name} not installed")
+    return f"taichi-sph {__version__} ({', '.join(libs)})"
+
+
+def add_io_commands(sub):
+    """The status and export subcommands (issue 18, issue 16)."""
+    s = sub.add_parser("status", help="where a run stands (time, steps, speed, bodies, "
+                       "error), from its files, running or not")
+    s.add_argument("dir", metavar="DIR", help="run folder (holding status.json / run.h5)")
+    e = sub.add_parser("export", help="write a run's body series (and sensors) as CSV")
+    e.add_argument("dir", metavar="DIR", help="run folder holding run.h5")
+    e.add_argument("--csv", action="store_true", help="CSV files, one per body")
+    e.add_argument("--out", metavar="FOLDER", help="output folder (default DIR/export)")
+    e.add_argument("--quiet", action="store_true")
+
+
 def cmd_restart(args):
     """Continue DIR's run from the last snapshot of DIR/run.h5, appending to it (or, with
     --out, into a new run.h5 there); only t_end and output_interval may be changed."""
@@ -86,7 +138,8 @@ def cmd_restart(args):
                   f"nothing to do (--set t_end=... continues it further)")
         return 0
     t_start, steps0, k = sim.time, sim.steps, sim.restarted["index"]
-    sim.run(out=out, progress=(not args.quiet) and sys.stderr.isatty())
+    sim.run(out=out, progress=(not args.quiet) and sys.stderr.isatty(),
+            compression=args.compression)
     if not args.quiet:
         n = sim.steps - steps0
         print(f"continued {src} from snapshot {k} (t = {t_start:.4f} s, step {steps0}) to "
@@ -116,8 +169,10 @@ def cmd_run(args):
     if not os.access(parent if not os.path.exists(out) else out, os.W_OK):
         raise SceneError("--out", out, "a folder that can be written")
     from .simulation import Simulation
+    check_compression(args.compression)
     sim = Simulation(scene, arch=args.arch)
-    sim.run(out=out, progress=(not args.quiet) and sys.stderr.isatty())
+    sim.run(out=out, progress=(not args.quiet) and sys.stderr.isatty(),
+            compression=args.compression)
     if not args.quiet:
         print(f"wrote {os.path.join(out, 'run.h5')}: {sim.steps} steps, "
               f"t = {sim.time:.4f} s, {sim.solver.n} particles, {sim.wall_seconds:.1f} s wall, "
@@ -169,6 +224,7 @@ def cmd_validate(args):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="taichi-sph", description=__doc__.splitlines()[0])
+    ap.add_argument("--version", action="version", version=version_text())
     sub = ap.add_subparsers(dest="cmd", required=True)
     sub.add_parser("scenes", help="list scenes with their parameters, defaults and units")
     r = sub.add_parser("run", help="run a scene, write DIR/run.h5 (or continue one: "
@@ -182,6 +238,8 @@ def main(argv=None):
     r.add_argument("--restart", metavar="DIR", help="continue the run in DIR from the last "
                    "snapshot of DIR/run.h5")
     r.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "vulkan"])
+    r.add_argument("--compression", default="gzip", metavar="gzip|none",
+                   help="snapshot compression: gzip (+ shuffle, the default) or none")
     r.add_argument("--quiet", action="store_true")
     d = sub.add_parser("render", help="draw PNG frames (and a GIF) of a saved run's snapshots")
     d.add_argument("dir", metavar="DIR", help="run folder holding run.h5")
@@ -221,6 +279,7 @@ def main(argv=None):
     va.add_argument("--out", metavar="DIR", required=True)
     va.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "vulkan"])
     va.add_argument("--quiet", action="store_true")
+    add_io_commands(sub)
     args = ap.parse_args(argv)
     try:
         if args.cmd == "scenes":
@@ -233,6 +292,10 @@ def main(argv=None):
             return cmd_study(args)
         if args.cmd == "validate":
             return cmd_validate(args)
+        if args.cmd == "status":
+            return cmd_status(args)
+        if args.cmd == "export":
+            return cmd_export(args)
     except SceneError as e:
         print(f"taichi-sph: error: {e}", file=sys.stderr)
         return 2

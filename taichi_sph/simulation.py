@@ -20,7 +20,7 @@ import numpy as np
 
 from .core import integrator, runtime
 from .core.errors import SceneError, SimulationError
-from .io.hdf5 import RunWriter, scene_config, scene_from_config
+from .io.hdf5 import RunWriter, check_compression, open_run, scene_config, scene_from_config
 from .scenes.seeding import build_particles, wall_layers
 from .core.solver import (ERR_BODY_OUT, ERR_ESCAPE, ERR_IN_BODY, ERR_NAN, ERR_NEIGHBOURS, ERR_SPEED,
                      HIST, Solver)
@@ -334,12 +334,16 @@ class Simulation:
         return out
 
     # -------------------------------------------------------------------- full run
-    def run(self, out=None, t_end=None, progress=None, on_output=None, frames=None):
-        """Run to t_end, writing snapshots every scene.output_interval to out/run.h5.
+    def run(self, out=None, t_end=None, progress=None, on_output=None, frames=None,
+            compression="gzip"):
+        """Run to t_end, writing snapshots every scene.output_interval to out/run.h5 (and
+        out/snapshots/, out/run.xdmf, out/status.json: docs/output.md).
         frames: PNG frames during the run, a render.FrameRecorder, or an interval [s] (or a
-        dict of FrameRecorder arguments) for out/frames/frame_00000.png ... and movie.gif."""
+        dict of FrameRecorder arguments) for out/frames/frame_00000.png ... and movie.gif.
+        compression: 'gzip' (gzip + shuffle on the snapshot datasets) or 'none'."""
         scene = self.scene
         t_end = scene.t_end if t_end is None else t_end
+        check_compression(compression)
         if frames is not None:  # checked before any file is written
             if not callable(frames):
                 from .render.frames import FrameRecorder
@@ -362,20 +366,20 @@ class Simulation:
             path = os.path.join(out, "run.h5")
             if append:  # drop what follows the snapshot (a killed or failed run's tail)
                 try:
-                    writer = RunWriter(path, cfg, mode="a")
-                except OSError as e:  # e.g. held open by a run still going on
-                    raise SceneError("out", out, f"a run.h5 that can be opened for writing "
+                    writer = RunWriter(path, cfg, mode="a", compression=compression)
+                except OSError as e:
+                    raise SceneError("out", out, f"a run.h5 that can be read and replaced "
                                      f"({e})") from None
                 writer.truncate(restart["index"] + 1, restart["time"])
                 writer.set_attr("config", json.dumps(cfg))
-                if "error" in writer.f.attrs:
-                    del writer.f.attrs["error"]
-                runs = json.loads(writer.f.attrs.get("restarts", "[]"))
+                writer.del_attr("error")
+                runs = json.loads(writer.attrs.get("restarts", "[]"))
                 runs.append({"snapshot": restart["index"], "time": restart["time"],
                              "step": restart["step"]})
                 writer.set_attr("restarts", json.dumps(runs))
             else:
-                writer = RunWriter(path, cfg, [b.name for b in scene.bodies])
+                writer = RunWriter(path, cfg, [b.name for b in scene.bodies],
+                                   compression=compression)
         if progress is None:
             progress = sys.stderr.isatty()
         flushed = [len(self.body_history())]
@@ -408,6 +412,9 @@ class Simulation:
         t_wall0 = _time.perf_counter()
         time0, steps0 = self.time, self.steps
         last_print = [0.0]
+        status = _RunStatus(self, out, writer, t_end, t_wall0) if out is not None else None
+        if status is not None:
+            status.update(force=True)
 
         def report(sim):
             now = _time.perf_counter()
@@ -427,19 +434,33 @@ class Simulation:
                 report(sim)
             if frames is not None:
                 frames(sim)
+            if status is not None and status.due():
+                status.update(flush_bodies)
 
         try:
             while self.time < t_end - 1e-12:
                 self.advance_to(min(next_out, t_end),
-                                on_step=step_hook if progress or frames is not None else None)
+                                on_step=step_hook if progress or frames is not None
+                                or status is not None else None)
                 output()
                 next_out += interval
+                if status is not None:
+                    status.update(force=True)
             if frames is not None and hasattr(frames, "finish"):
                 frames.finish()
+            if status is not None:
+                status.update(force=True, state="finished")
         except SimulationError as e:
             if writer is not None:
                 flush_bodies()
                 writer.set_attr("error", str(e))
+            if status is not None:
+                status.update(force=True, state="failed", error=str(e))
+            raise
+        except BaseException as e:  # KeyboardInterrupt, a callback's error, ...
+            if status is not None:
+                status.update(force=True, state="interrupted",
+                              error=f"{type(e).__name__}: {e}")
             raise
         finally:
             if progress:
@@ -451,6 +472,52 @@ class Simulation:
 
 _SERIES_KEYS = ("time", "position", "angle", "velocity", "angular_velocity", "acceleration",
                 "angular_acceleration", "force", "torque")
+
+
+class _RunStatus:
+    """out/status.json of a running Simulation.run (io/status.py): time, step, speed, last
+    body state; every STATUS_SECONDS of wall time (and at each snapshot, the end or an
+    error).  Every LIVE_INDEX_SECONDS without a snapshot it also has the body rows written
+    to run.h5, so a reader sees them during a long output interval."""
+    LIVE_INDEX_SECONDS = 30.0
+
+    def __init__(self, sim, out, writer, t_end, t_wall0):
+        from .io.status import StatusFile
+        self.sim, self.writer, self.t_end, self.t_wall0 = sim, writer, t_end, t_wall0
+        self.file = StatusFile(out)
+        self.time0, self.steps0 = sim.time, sim.steps
+
+    def due(self):
+        return self.file.due()
+
+    def update(self, flush_bodies=None, force=False, state="running", error=None):
+        sim, s = self.sim, self.sim.solver
+        now = _time.perf_counter()
+        if (flush_bodies is not None and self.writer is not None
+                and _time.monotonic() - self.writer.written > self.LIVE_INDEX_SECONDS):
+            flush_bodies()
+            self.writer.flush()
+        wall = now - self.t_wall0
+        steps = sim.steps - self.steps0
+        frac = (sim.time - self.time0) / max(self.t_end - self.time0, 1e-12)
+        nb = len(sim.scene.bodies)
+        bodies = {}
+        if nb:
+            st = {k: fld(s).to_numpy()[:nb] for k, fld in _BODY_FIELDS[:8]}
+            for b, body in enumerate(sim.scene.bodies):
+                bodies[body.name] = {"time": sim.time, **{k: st[k][b].tolist() for k in (
+                    "position", "angle", "velocity", "angular_velocity", "force", "torque")}}
+        w = self.writer
+        fields = {"state": state, "scene": sim.scene.name, "time": sim.time,
+                  "t_end": self.t_end, "step": sim.steps, "dt": float(s.dt[None]),
+                  "particles": s.n, "run_steps": steps, "run_wall_seconds": wall,
+                  "particle_steps_per_second": steps * s.n / wall if wall > 0 else None,
+                  "eta_seconds": max(0.0, wall * (1 - frac) / frac) if frac > 0 else None,
+                  "snapshots": w.n_snap if w is not None else None,
+                  "last_snapshot_time": w.snapshots[-1]["time"] if w is not None and
+                  w.n_snap else None,
+                  "bodies": bodies, "error": error}
+        self.file.update(fields, force=force)
 
 
 def run(scene, out=None, arch="cpu", progress=None, t_end=None):
@@ -499,21 +566,21 @@ def read_snapshot(path, snapshot=None):
     """The state saved in a snapshot of a run.h5 (path: the file or its folder; snapshot:
     index, default the last one holding restart data): scene, particle data, body state,
     time, step, dt.  SceneError if there is none; the file is only read."""
-    import h5py
+    from .io.hdf5 import snapshot_keys
     path = os.fspath(path)
     h5 = os.path.join(path, "run.h5") if os.path.isdir(path) else path
     what = "a run folder whose run.h5 holds a snapshot with restart data"
     if not os.path.isfile(h5):
         raise SceneError("restart", path, what + " (there is no run.h5)")
     try:
-        f = h5py.File(h5, "r", locking=False)
+        f = open_run(h5)
     except OSError as e:
         raise SceneError("restart", path, f"{what} (run.h5 cannot be read: {e})") from None
     with f:
         try:
             cfg = json.loads(f.attrs["config"])
             parts = f["particles"]
-            keys = sorted(parts.keys(), key=int)
+            keys = snapshot_keys(f)
             nb = len(cfg.get("bodies") or [])
         except (KeyError, ValueError, TypeError, AttributeError) as e:
             raise SceneError("restart", path, f"{what} (run.h5 is not a taichi-sph run file: "

@@ -157,11 +157,14 @@ def check_xdmf(xdmf_path, h5_path, n_snap):
                 assert path in f, path
                 dims = tuple(int(d) for d in item.get("Dimensions").split())
                 assert dims == f[path].shape
-                seen.add(path.rsplit("/", 1)[1])
-            assert seen == set(f["particles"][str(k)].keys())
+                seen.add(path)
+            # every field of the snapshot but the restart-only arrays (io/xdmf.py), and the
+            # Polyvertex connectivity /vertices
+            from taichi_sph.io.hdf5 import RESTART_ONLY
+            fields = set(f["particles"][str(k)].keys()) - set(RESTART_ONLY)
+            assert seen == {f"/particles/{k}/{d}" for d in fields} | {"/vertices"}
         attrs = {a.get("Name") for a in grids[0].findall("Attribute")}
-        assert {"pressure", "density", "velocity", "velocity_x", "velocity_y", "phase",
-                "kind", "mass"} <= attrs
+        assert {"pressure", "density", "velocity", "phase", "kind", "mass"} <= attrs
 
 
 def test_xdmf_references_existing_datasets(tmp_path):

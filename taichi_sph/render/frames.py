@@ -1014,7 +1014,6 @@ def render_run(run_dir, field="pressure", roi=None, size=(1280, 720), every=1, v
     that replaces the old frames only once every frame is done.  Returns the frame paths."""
     import json
 
-    import h5py
     h5_path = os.path.join(os.fspath(run_dir), "run.h5")
     if not os.path.isfile(h5_path):
         raise SceneError("DIR", run_dir, "a run folder containing run.h5")
@@ -1031,12 +1030,13 @@ def render_run(run_dir, field="pressure", roi=None, size=(1280, 720), every=1, v
     if not os.path.isdir(parent):
         why = "is a file" if os.path.exists(parent) else "does not exist"
         raise SceneError("out", out, f"a folder that can be written (its parent {parent} {why})")
+    from ..io.hdf5 import open_run, snapshot_keys
     try:
-        f = h5py.File(h5_path, "r")
+        f = open_run(h5_path)
     except OSError as e:
         raise SceneError("DIR", run_dir, f"a run folder with a readable run.h5 ({e})") from None
     with f:
-        keys = sorted(f["particles"].keys(), key=int)[::every]
+        keys = snapshot_keys(f)[::every]
         if not keys:
             raise SceneError("DIR", run_dir, "a run whose run.h5 holds at least one snapshot")
         cfg = json.loads(f.attrs.get("config", "{}"))

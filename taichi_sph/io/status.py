@@ -1,0 +1,175 @@
+"""Where a run stands: DIR/status.json, written whole (files.write_atomic) by the running
+Simulation.run at every snapshot and at most every STATUS_SECONDS of wall time between
+them, and read by `taichi-sph status DIR` (issue 18 item 3).
+
+status.json (all SI units, times in s):
+    state         running | finished | failed | interrupted
+    pid, host     the process writing it (a 'running' run whose process is gone on this
+                  host was killed)
+    started, updated   UTC, ISO 8601
+    time, t_end, step, dt, particles
+    run_steps, run_wall_seconds   steps and wall time of this process (a continued run
+                  counts from its restart), particle_steps_per_second, eta_seconds
+    snapshots, last_snapshot_time
+    bodies        {name: {time, position [m], angle [rad], velocity [m/s],
+                  angular_velocity [rad/s], force [N/m], torque [N]}}: the last body row
+    error         the SimulationError's message, or null
+"""
+import datetime
+import json
+import math
+import os
+import socket
+import time as _time
+
+from ..core.errors import SceneError
+from .files import write_atomic
+
+STATUS_NAME = "status.json"
+STATUS_SECONDS = 2.0
+
+
+def _utc(t=None):
+    return datetime.datetime.fromtimestamp(_time.time() if t is None else t,
+                                           datetime.timezone.utc).isoformat(timespec="seconds")
+
+
+class StatusFile:
+    """status.json of a run folder; update() rewrites it (at most every `interval` s of wall
+    time unless force=True)."""
+
+    def __init__(self, folder, interval=STATUS_SECONDS):
+        self.path = os.path.join(os.fspath(folder), STATUS_NAME)
+        self.interval = interval
+        self.last = -math.inf
+        self.started = _utc()
+
+    def due(self):
+        return _time.monotonic() - self.last >= self.interval
+
+    def update(self, fields, force=False):
+        if not force and not self.due():
+            return False
+        doc = {"state": "running", "pid": os.getpid(), "host": socket.gethostname(),
+               "started": self.started, "updated": _utc()}
+        doc.update(fields)
+        write_atomic(self.path, json.dumps(doc, indent=1, default=_plain) + "\n")
+        self.last = _time.monotonic()
+        return True
+
+
+def _plain(o):
+    if hasattr(o, "tolist"):
+        return o.tolist()
+    return str(o)
+
+
+def _process_gone(pid, host):
+    """True if the writing process is known not to exist any more (same host only)."""
+    if host != socket.gethostname() or not isinstance(pid, int):
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except OSError:
+        return False
+    return False
+
+
+def read_status(folder):
+    """What is known of the run in `folder`: status.json's fields, completed (or, without
+    status.json, made) from run.h5: snapshots, last snapshot time, body rows, error.
+    SceneError if the folder holds neither."""
+    from .hdf5 import open_run, snapshot_keys
+    folder = os.fspath(folder)
+    sj, h5 = os.path.join(folder, STATUS_NAME), os.path.join(folder, "run.h5")
+    if not os.path.isdir(folder):
+        raise SceneError("DIR", folder, "a run folder (it does not exist)")
+    if not os.path.isfile(sj) and not os.path.isfile(h5):
+        raise SceneError("DIR", folder, "a run folder holding status.json or run.h5")
+    st = {}
+    if os.path.isfile(sj):
+        try:
+            with open(sj) as f:
+                st = json.load(f)
+        except (OSError, ValueError) as e:
+            raise SceneError("DIR", folder, f"a run folder with a readable status.json ({e})") \
+                from None
+    if os.path.isfile(h5):
+        try:
+            with open_run(h5) as f:
+                keys = snapshot_keys(f)
+                st["snapshots"] = len(keys)
+                if keys:
+                    g = f["particles"][keys[-1]]
+                    st["last_snapshot_time"] = float(g.attrs.get("time", math.nan))
+                    st.setdefault("time", st["last_snapshot_time"])
+                    st.setdefault("step", int(g.attrs.get("step", 0)))
+                    st.setdefault("particles", int(g["position"].shape[0]))
+                if "error" in f.attrs and not st.get("error"):
+                    st["error"] = str(f.attrs["error"])
+                cfg = json.loads(f.attrs.get("config", "{}"))
+                st.setdefault("t_end", cfg.get("t_end"))
+                st.setdefault("scene", cfg.get("name"))
+                if "bodies" not in st and "bodies" in f:
+                    st["bodies"] = {}
+                    for name, g in f["bodies"].items():
+                        if g["time"].shape[0]:
+                            st["bodies"][name] = {k: g[k][-1].tolist() for k in
+                                                  ("time", "position", "angle", "velocity",
+                                                   "angular_velocity", "force", "torque")}
+                st.setdefault("state", "failed" if st.get("error") else "unknown")
+        except (OSError, KeyError, ValueError) as e:
+            st["h5_error"] = f"run.h5 cannot be read: {e}"
+    if st.get("state") == "running" and _process_gone(st.get("pid"), st.get("host")):
+        st["state"] = "stopped"
+    return st
+
+
+def _num(v, fmt):
+    return "?" if v is None or (isinstance(v, float) and not math.isfinite(v)) else fmt.format(v)
+
+
+def describe(folder):
+    """Lines of text: where the run in `folder` stands (read_status)."""
+    st = read_status(folder)
+    state = st.get("state", "unknown")
+    note = {"running": f"running (pid {st.get('pid')} on {st.get('host')})",
+            "stopped": f"stopped: its process (pid {st.get('pid')}) is gone without "
+                       f"finishing (killed?); `taichi-sph run --restart {folder}` continues it",
+            "finished": "finished", "failed": "failed", "interrupted": "interrupted",
+            "unknown": "state unknown (no status.json: written by an older version?)"}
+    lines = [f"{folder}: {note.get(state, state)}"
+             + (f", updated {st['updated']}" if st.get("updated") else "")]
+    t, te = st.get("time"), st.get("t_end")
+    frac = f" ({100 * t / te:.1f} %)" if isinstance(t, (int, float)) and te else ""
+    lines.append(f"  t = {_num(t, '{:.6g}')} s of t_end = {_num(te, '{:.6g}')} s{frac}, "
+                 f"step {st.get('step', '?')}"
+                 + (f", dt = {st['dt']:.3g} s" if st.get("dt") else "")
+                 + (f", {st['particles']} particles" if st.get("particles") else ""))
+    if st.get("run_wall_seconds") is not None:
+        eta = st.get("eta_seconds")
+        lines.append(f"  speed: {_num(st.get('particle_steps_per_second'), '{:.3g}')} "
+                     f"particle-steps/s, {st.get('run_steps', '?')} steps in "
+                     f"{st['run_wall_seconds']:.1f} s wall"
+                     + (f", ETA {eta:.0f} s" if state == "running" and eta is not None
+                        else ""))
+    if "snapshots" in st:
+        lines.append(f"  snapshots: {st['snapshots']} in run.h5"
+                     + (f", last at t = {st['last_snapshot_time']:.6g} s"
+                        if st.get("last_snapshot_time") is not None else ""))
+    for name, b in (st.get("bodies") or {}).items():
+        try:
+            lines.append(f"  body {name} at t = {b['time']:.6g} s: position "
+                         f"({b['position'][0]:.5g}, {b['position'][1]:.5g}) m, angle "
+                         f"{math.degrees(b['angle']):.4g} deg, velocity "
+                         f"({b['velocity'][0]:.4g}, {b['velocity'][1]:.4g}) m/s, force "
+                         f"({b['force'][0]:.4g}, {b['force'][1]:.4g}) N/m")
+        except (KeyError, TypeError, IndexError):
+            continue
+    if st.get("error"):
+        lines.append(f"  error: {st['error']}")
+    if st.get("h5_error"):
+        lines.append(f"  {st['h5_error']}")
+    return lines

@@ -508,7 +508,7 @@ class _RunStatus:
                 bodies[body.name] = {"time": sim.time, **{k: st[k][b].tolist() for k in (
                     "position", "angle", "velocity", "angular_velocity", "force", "torque")}}
         w = self.writer
-        fields = {"state": state, "scene": sim.scene.name, "time": sim.time,
+        fields = {"state": state, "scene": sim.scene.name, "time": sim.time, "t0": sim.t0,
                   "t_end": self.t_end, "step": sim.steps, "dt": float(s.dt[None]),
                   "particles": s.n, "run_steps": steps, "run_wall_seconds": wall,
                   "particle_steps_per_second": steps * s.n / wall if wall > 0 else None,

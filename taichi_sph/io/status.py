@@ -7,7 +7,7 @@ status.json (all SI units, times in s):
     pid, host     the process writing it (a 'running' run whose process is gone on this
                   host was killed)
     started, updated   UTC, ISO 8601
-    time, t_end, step, dt, particles
+    time, t0 (the scene's start), t_end, step, dt, particles
     run_steps, run_wall_seconds   steps and wall time of this process (a continued run
                   counts from its restart), particle_steps_per_second, eta_seconds
     snapshots, last_snapshot_time
@@ -111,6 +111,7 @@ def read_status(folder):
                     st["error"] = str(f.attrs["error"])
                 cfg = json.loads(f.attrs.get("config", "{}"))
                 st.setdefault("t_end", cfg.get("t_end"))
+                st.setdefault("t0", (cfg.get("info") or {}).get("t0", 0.0))
                 st.setdefault("scene", cfg.get("name"))
                 if "bodies" not in st and "bodies" in f:
                     st["bodies"] = {}
@@ -140,10 +141,13 @@ def describe(folder):
                        f"finishing (killed?); `taichi-sph run --restart {folder}` continues it",
             "finished": "finished", "failed": "failed", "interrupted": "interrupted",
             "unknown": "state unknown (no status.json: written by an older version?)"}
-    lines = [f"{folder}: {note.get(state, state)}"
-             + (f", updated {st['updated']}" if st.get("updated") else "")]
-    t, te = st.get("time"), st.get("t_end")
-    frac = f" ({100 * t / te:.1f} %)" if isinstance(t, (int, float)) and te else ""
+    lines = [f"{folder}: {note.get(state, state)}"]
+    if st.get("updated"):
+        lines.append(f"  last written {st['updated']} (started {st.get('started', '?')})")
+    t, te, t0 = st.get("time"), st.get("t_end"), st.get("t0") or 0.0
+    frac = (f" ({min(100.0, 100 * (t - t0) / (te - t0)):.1f} % from t0 = {t0:.6g} s)"
+            if isinstance(t, (int, float)) and isinstance(te, (int, float)) and te > t0
+            else "")
     lines.append(f"  t = {_num(t, '{:.6g}')} s of t_end = {_num(te, '{:.6g}')} s{frac}, "
                  f"step {st.get('step', '?')}"
                  + (f", dt = {st['dt']:.3g} s" if st.get("dt") else "")

@@ -525,12 +525,14 @@ def run(scene, out=None, arch="cpu", progress=None, t_end=None):
     return Simulation(scene, arch=arch).run(out=out, t_end=t_end, progress=progress)
 
 
-def restart(run_dir, arch="cpu", progress=None, t_end=None, output_interval=None):
+def restart(run_dir, arch="cpu", progress=None, t_end=None, output_interval=None,
+            compression="gzip"):
     """Continue the run in run_dir from the last snapshot of its run.h5 to its t_end (or
     `t_end`), appending to that file."""
     sim = Simulation.from_snapshot(run_dir, arch=arch, t_end=t_end,
                                    output_interval=output_interval)
-    return sim.run(out=os.path.dirname(sim.restarted["path"]), progress=progress)
+    return sim.run(out=os.path.dirname(sim.restarted["path"]), progress=progress,
+                   compression=compression)
 
 
 # ------------------------------------------------------------------------ restart data

@@ -15,7 +15,6 @@ from taichi_sph import cli
 from taichi_sph.io.hdf5 import (BODY_SERIES, RESTART_ONLY, RunWriter, open_run,
                                 snapshot_keys)
 
-meshio = pytest.importorskip("meshio")  # the test extra installs it
 
 
 @pytest.fixture(scope="module")
@@ -39,6 +38,7 @@ def _walk(f):
 
 
 def test_meshio_reads_the_xdmf_time_series_back(dam_runs):
+    import meshio  # in the test extra (pyproject.toml)
     d = dam_runs["gzip"]
     with open_run(d) as f, meshio.xdmf.TimeSeriesReader(os.path.join(d, "run.xdmf")) as r:
         keys = snapshot_keys(f)

@@ -1,4 +1,4 @@
-"""The run's HDF5 file (taichi_sph/output.py, Simulation.run(out=DIR)): layout, snapshot
+"""The run's HDF5 file (taichi_sph/io/hdf5.py, Simulation.run(out=DIR)): layout, snapshot
 times, readable while a run is going on and after it is killed, and after a run that fails."""
 import json
 import math
@@ -96,15 +96,15 @@ def test_readable_while_running_and_after_kill(tmp_path):
             time.sleep(0.5)
             if not path.exists():
                 continue
-            try:  # the writer holds the file open: read without HDF5's file lock
-                with h5py.File(path, "r", locking=False) as f:
+            try:  # plain h5py, HDF5's default locking: run.h5 is never open for writing
+                with h5py.File(path, "r") as f:
                     seen = _complete_snapshots(f)
                     if len(seen) >= 2:
                         pos = f["particles"][seen[1]]["position"][()]
                         assert pos.ndim == 2 and pos.shape[1] == 2
                         break
-            except (OSError, KeyError):
-                continue  # caught mid-write: try again
+            except OSError as e:  # a half-written file would land here: it must not
+                raise AssertionError(f"run.h5 could not be read while the run wrote it: {e}")
         assert proc.poll() is None, proc.communicate()
         assert len(seen) >= 2, "no two snapshots within 120 s"
     finally:

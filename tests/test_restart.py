@@ -198,6 +198,45 @@ def test_cli_restart_appends_to_run_h5(tmp_path, capsys):
     assert open(h5, "rb").read() == before
 
 
+def test_restart_of_an_older_single_file_run(tmp_path):
+    """A run.h5 of the older layout (snapshots as groups inside it) continues: its snapshots
+    move out into snapshot files, linked from run.h5, their data unchanged."""
+    from taichi_sph.io.hdf5 import snapshot_keys
+    d = str(tmp_path / "run")
+    sets, t0 = _zhao_settings(0.006)
+    assert cli.main(["run", "zhao1996"] + sets + ["--out", d, "--quiet"]) == 0
+    h5, old = os.path.join(d, "run.h5"), os.path.join(d, "old.h5")
+    with h5py.File(h5, "r") as f, h5py.File(old, "w") as g:
+        for k, v in f.attrs.items():
+            g.attrs[k] = v
+        f.copy(f["bodies"], g, "bodies")
+        parts = g.create_group("particles")
+        keys = snapshot_keys(f)
+        for k in keys:
+            f.copy(f["particles"][k], parts, k)
+        before = {k: f["particles"][k]["position"][()] for k in keys}
+        rows0 = f["bodies/wedge/time"].shape[0]
+    import shutil
+    shutil.rmtree(os.path.join(d, "snapshots"))
+    os.replace(old, h5)
+    with h5py.File(h5, "r") as f:
+        assert all(isinstance(f["particles"].get(k, getlink=True), h5py.HardLink) for k in keys)
+    assert cli.main(["run", "--restart", d, "--set", f"t_end={t0 + 0.012!r}", "--quiet"]) == 0
+    with h5py.File(h5, "r") as f:
+        new = snapshot_keys(f)
+        assert len(new) > len(keys) and new == [str(k) for k in range(len(new))]
+        for k in new:
+            link = f["particles"].get(k, getlink=True)
+            assert isinstance(link, h5py.ExternalLink) and link.filename == \
+                f"snapshots/snapshot_{int(k):05d}.h5"
+        for k in keys:
+            np.testing.assert_array_equal(f["particles"][k]["position"][()], before[k])
+        times = [f["particles"][k].attrs["time"] for k in new]
+        assert np.all(np.diff(times) > 0) and times[-1] >= t0 + 0.012 - 1e-12
+        bt = f["bodies/wedge/time"][()]
+        assert len(bt) > rows0 and np.all(np.diff(bt) > 0)
+
+
 def _listing(root):
     out = {}
     for dirpath, _, files in os.walk(root):

@@ -2,18 +2,26 @@
 
     python benchmarks/output_size.py [--scene zhao1996] [--dx 0.03] [--span 0.01]
                                      [--interval 0.003] [--out /tmp/output_size]
+                                     [--write-particles 100000] [--body-rows 2000]
 
 Runs the scene from its t0 for `span` seconds twice, with compression="gzip" and "none",
 one Taichi thread, and prints per run: snapshot files' bytes, the snapshot datasets' stored
-bytes against their raw bytes, run.h5's bytes, wall time.  Figures, not tests
-(docs/output.md).
+bytes against their raw bytes, run.h5's bytes, wall time.  Then times
+RunWriter.write_snapshot alone for 5 snapshots of --write-particles particles (the run's
+last snapshot, all restart arrays included, tiled to that count and jittered) with
+--body-rows new body rows each, gzip and none.  Figures, not tests (docs/output.md).
 """
 import argparse
+import glob
 import os
+import shutil
 import time
 
+import h5py
+import numpy as np
+
 import taichi_sph as ts
-from taichi_sph.io.hdf5 import open_run, snapshot_keys
+from taichi_sph.io.hdf5 import BODY_SERIES, RunWriter, open_run, snapshot_keys
 from taichi_sph.scenes import library as scenes
 
 
@@ -24,6 +32,8 @@ def main():
     ap.add_argument("--span", type=float, default=0.01)
     ap.add_argument("--interval", type=float, default=0.003)
     ap.add_argument("--out", default="/tmp/output_size")
+    ap.add_argument("--write-particles", type=int, default=100000)
+    ap.add_argument("--body-rows", type=int, default=2000)
     a = ap.parse_args()
     ts.init("cpu", threads=1)
     res = {}
@@ -49,6 +59,38 @@ def main():
               f"{os.path.getsize(os.path.join(d, 'run.h5'))} B; wall {wall:.1f} s")
     print(f"snapshot files gzip/none {res['gzip'][0] / res['none'][0]:.3f}; "
           f"datasets stored/raw with gzip {res['gzip'][1] / res['gzip'][2]:.3f}")
+    write_cost(a.out, a.write_particles, a.body_rows)
+
+
+def write_cost(out, n, rows):
+    """Seconds per RunWriter.write_snapshot at n particles and `rows` body rows each."""
+    last = sorted(glob.glob(os.path.join(out, "gzip", "snapshots", "*.h5")))[-1]
+    with h5py.File(last, "r") as f:
+        base = {k: f[k][()] for k in f}
+        attrs = {k: v for k, v in f.attrs.items() if k not in ("time", "step", "snapshot")}
+    reps = n // len(base["position"]) + 1
+    data = {k: np.concatenate([a] * reps)[:n] for k, a in base.items()}
+    rng = np.random.default_rng(0)
+    data["position"] = data["position"] + rng.normal(0, 1e-3, data["position"].shape).astype(
+        data["position"].dtype)
+    for comp in ("gzip", "none"):
+        d = os.path.join(out, f"write_{comp}")
+        shutil.rmtree(d, ignore_errors=True)
+        os.makedirs(d)
+        w = RunWriter(os.path.join(d, "run.h5"), {"name": "bench"}, ["body"], compression=comp)
+        secs = []
+        for k in range(5):
+            w.append_bodies("body", {key: np.full((rows,) + tail, float(k)) if key != "time"
+                                     else k + np.arange(rows) / rows for key, tail in
+                                     BODY_SERIES})
+            t = time.perf_counter()
+            w.write_snapshot(0.1 * k, k, data, attrs)
+            secs.append(time.perf_counter() - t)
+        w.close()
+        size = sum(os.path.getsize(p) for p in glob.glob(os.path.join(d, "**", "*.h5"),
+                                                          recursive=True))
+        print(f"write_snapshot, {n} particles, {rows} body rows each, {comp}: "
+              f"{', '.join(f'{x:.3f}' for x in secs)} s; 5 snapshots {size} B")
 
 
 if __name__ == "__main__":

@@ -142,7 +142,7 @@ class RunWriter:
         self.folder = os.path.dirname(self.path)
         self.compression = compression
         self.attrs = {}
-        self.snapshots = []   # per snapshot: {"file", "time", "step", "datasets": {name: (shape, dtype)}}
+        self.snapshots = []   # {"file", "time", "step", "datasets": {name: (shape, dtype)}}
         self.series = {}      # body name -> {series key: [arrays]}
         self.sensors = {}     # body name -> S x 2 positions
         self.n_particles = None
@@ -178,7 +178,7 @@ class RunWriter:
         if name not in self.series:
             raise SceneError("body_sensors", name, f"one of the bodies {sorted(self.series)}")
         if self.series[name]["time"]:
-            raise SceneError("body_sensors", name, "sensors given before the body's first rows")
+            raise SceneError("body_sensors", name, "sensors declared before any row of the body")
         self.sensors[name] = pos
         self.series[name]["sensor_pressure"] = []
 

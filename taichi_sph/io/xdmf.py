@@ -15,8 +15,8 @@ out.  Element and attribute names follow the XDMF 3 model (DataType, TopologyTyp
 GeometryType, as meshio writes them), which ParaView's XDMF readers take.  File paths
 inside are relative (the run folder can move).
 Checked: meshio.xdmf.TimeSeriesReader (tests/test_export.py) and VTK 9.7's vtkXdmfReader
-(ParaView's "XDMF Reader"; docs/output.md) read every snapshot, time, point and field back
-equal to run.h5.
+(ParaView's "XDMF Reader"; benchmarks/check_xdmf_vtk.py, during a run and after a kill)
+read every snapshot, time, point and field back equal to run.h5.
 """
 import os
 from xml.sax.saxutils import quoteattr

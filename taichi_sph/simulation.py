@@ -513,9 +513,9 @@ class _RunStatus:
                   "particles": s.n, "run_steps": steps, "run_wall_seconds": wall,
                   "particle_steps_per_second": steps * s.n / wall if wall > 0 else None,
                   "eta_seconds": max(0.0, wall * (1 - frac) / frac) if frac > 0 else None,
-                  "snapshots": w.n_snap if w is not None else None,
-                  "last_snapshot_time": w.snapshots[-1]["time"] if w is not None and
-                  w.n_snap else None,
+                  "snapshots": w.linked if w is not None else None,  # in run.h5
+                  "last_snapshot_time": w.snapshots[w.linked - 1]["time"] if w is not None
+                  and w.linked else None,
                   "bodies": bodies, "error": error}
         self.file.update(fields, force=force)
 

@@ -217,3 +217,33 @@ def test_status_of_finished_and_failed_runs(dam_runs, tmp_path, capsys):
     assert cli.main(["status", str(tmp_path / "bad")]) == 0
     text = capsys.readouterr().out
     assert ": failed" in text and f"error: {e.value}" in text
+
+
+def test_run_h5_rewrites_held_to_a_share_of_the_wall_time(tmp_path):
+    """A run.h5 slow to rewrite (a long run's body series) is not rewritten at every
+    snapshot: the snapshot file is there at once, run.h5 and run.xdmf link it at the next
+    rewrite (here flush)."""
+    import xml.etree.ElementTree as ET
+    d = tmp_path / "run"
+    d.mkdir()
+    p = {"position": np.zeros((100, 2), np.float32), "pressure": np.ones(100, np.float32)}
+    w = RunWriter(str(d / "run.h5"), {"name": "x"})
+    w.index_cost = 0.0  # a cheap run.h5 (whatever the load on this machine): rewritten at once
+    w.write_snapshot(0.0, 0, p)
+
+    def linked():
+        with open_run(str(d)) as f:
+            keys = snapshot_keys(f)
+        grids = ET.parse(str(d / "run.xdmf")).getroot().findall("./Domain/Grid/Grid")
+        return keys, len(grids)
+    assert linked() == (["0"], 1)
+    w.index_cost = 1e3  # as if run.h5 took 1000 s to write
+    w.write_snapshot(0.1, 1, p)
+    assert (d / "snapshots" / "snapshot_00001.h5").exists()
+    assert linked() == (["0"], 1)
+    w.flush()
+    assert linked() == (["0", "1"], 2)
+    w.index_cost = 1e3
+    w.write_snapshot(0.2, 2, p)
+    w.close()
+    assert linked() == (["0", "1", "2"], 3)

@@ -43,6 +43,7 @@ Restart data (Simulation.run writes it into every snapshot; Simulation.from_snap
                             body_angular_acceleration, body_force (B x 2), body_torque
 """
 import json
+import math
 import os
 import re
 import time
@@ -76,6 +77,8 @@ COMPRESSIONS = ("gzip", "none")
 # and any HDF5 >= 1.10 (2016; ParaView >= 5.6) reads it; a newer upper bound could use
 # format features only the newest library reads.
 LIBVER = ("v110", "v110")
+INDEX_SHARE = 0.05  # most of the wall time rewriting run.h5 may take (RunWriter.index_due)
+INDEX_CHEAP = 0.05  # [s] a run.h5 written faster than this is rewritten at every snapshot
 GZIP_LEVEL = 4
 SNAPSHOT_DIR = "snapshots"
 
@@ -147,6 +150,7 @@ class RunWriter:
         self.sensors = {}     # body name -> S x 2 positions
         self.n_particles = None
         self._xdmf_grids = []
+        self.index_cost, self.written, self.linked = 0.0, -math.inf, 0
         if mode == "a":
             self._load()
         elif mode == "w":
@@ -211,8 +215,9 @@ class RunWriter:
             self.n_particles = datasets["position"][0][0]
         self.snapshots.append({"file": rel, "time": float(time), "step": int(step),
                                "datasets": datasets})
-        self.write_index()
-        self.write_xdmf()
+        if self.index_due():
+            self.write_index()
+            self.write_xdmf()
 
     def _filters(self, a):
         if self.compression == "none" or a.size < 64 or a.dtype.kind not in "fiub":
@@ -262,7 +267,7 @@ class RunWriter:
     def write_index(self):
         """run.h5, whole: attributes, body series, links to the snapshot files; written to a
         temporary file and renamed over run.h5 (atomic_path)."""
-        self.written = time.monotonic()
+        t0 = time.monotonic()
         with atomic_path(self.path) as tmp:
             with h5py.File(tmp, "w", libver=LIBVER) as f:
                 for key, v in self.attrs.items():
@@ -292,21 +297,35 @@ class RunWriter:
                         self.n_particles, dtype=np.int32).reshape(-1, 1),
                         **self._filters(np.zeros(self.n_particles, np.int32)))
                     d.attrs["units"] = UNITS["vertices"]
+        self.written = time.monotonic()
+        self.index_cost = self.written - t0
+        self.linked = len(self.snapshots)
+
+    def index_due(self):
+        """Whether a snapshot rewrites run.h5 now: yes if the last rewrite took less than
+        INDEX_CHEAP seconds, or less than INDEX_SHARE of the wall time since it -- a long
+        run's body series makes run.h5 grow, and rewriting it at every snapshot would cost
+        time quadratic in the steps.  A snapshot not yet linked is linked by the next
+        rewrite (flush, a later snapshot, close); Simulation.run flushes at least every 30 s."""
+        return (self.index_cost < INDEX_CHEAP
+                or time.monotonic() - self.written >= self.index_cost / INDEX_SHARE)
 
     def flush(self):
-        """Rewrite run.h5 now (body rows appended since the last snapshot become readable)."""
+        """Rewrite run.h5 (and run.xdmf) now: body rows appended since the last rewrite,
+        and snapshots not yet linked, become readable."""
         self.write_index()
+        self.write_xdmf()
 
     def write_xdmf(self):
         """run.xdmf beside run.h5 (xdmf.py), from what this writer knows (no file read)."""
         from .xdmf import grid_text, document, xdmf_path_for
         from .files import write_atomic
         n_done = len(self._xdmf_grids)
-        for k in range(n_done, len(self.snapshots)):
+        for k in range(n_done, self.linked):  # only what run.h5 links
             s = self.snapshots[k]
             self._xdmf_grids.append(grid_text(k, s["time"], s["datasets"],
                                               os.path.basename(self.path)))
-        write_atomic(xdmf_path_for(self.path), document(self._xdmf_grids))
+        write_atomic(xdmf_path_for(self.path), document(self._xdmf_grids[:self.linked]))
 
     def truncate(self, n_snapshots, t_max):
         """Keep snapshots 0 .. n_snapshots - 1 and the body rows with time <= t_max (a run

@@ -30,8 +30,9 @@ a reader opening either at any moment gets a complete, closed HDF5 file, with no
 and no environment variable needed; a kill leaves the last complete versions.  The
 snapshots are reached from run.h5 by HDF5 external links (relative: resolved from run.h5's
 folder, so the run folder can move), so /particles/<k>/<name> reads as it always did.
-run.h5 is rewritten whole at each snapshot: its body series cost 104 bytes per step (plus
-8 per sensor), small against a snapshot's ~60 bytes per particle.
+run.h5 is rewritten whole at each snapshot (RunWriter.index_due: while that stays cheap):
+its body series cost 104 bytes per step (plus 8 per sensor), small against a snapshot's
+~60 bytes per particle.
 
 Restart data (Simulation.run writes it into every snapshot; Simulation.from_snapshot reads it):
     /particles/<k>/         datasets acceleration (N x 2), density_rate, volume,

@@ -54,6 +54,7 @@ import numpy as np
 
 from .. import __version__
 from ..core.errors import SceneError
+from ..core.kinds import KIND_NAMES as _KINDS
 from .files import atomic_path
 
 BODY_SERIES = (("time", ()), ("position", (2,)), ("angle", ()), ("velocity", (2,)),
@@ -71,7 +72,7 @@ BODY_UNITS = {"time": "s", "position": "m", "angle": "rad", "velocity": "m/s",
 SENSOR_UNITS = {"position": "m", "pressure": "Pa"}
 # arrays only a restart needs: kept out of run.xdmf's field list (the viewer's)
 RESTART_ONLY = ("density_rate", "body_id", "body_offset", "slot")
-KIND_NAMES = ("fluid", "wall", "body")  # kind 0, 1, 2 (core.solver FLUID, WALL, BODY)
+KIND_NAMES = tuple(_KINDS[k] for k in range(len(_KINDS)))  # kind 0, 1, 2: fluid, wall, body
 COMPRESSIONS = ("gzip", "none")
 # HDF5 1.10 file format, both bounds: its chunk indexes (no v1 B-tree node per chunked
 # dataset) take a small snapshot's gzip file from 46.6 to 14.9 kB (measured, 51.6 kB of data),
@@ -160,7 +161,8 @@ class RunWriter:
             for name in body_names:
                 self.series[name] = {key: [] for key, _ in BODY_SERIES}
             for name, pos in (body_sensors or {}).items():
-                self.add_sensors(name, pos)
+                if pos is not None and len(pos):  # a body without sensors: []
+                    self.add_sensors(name, pos)
         else:
             raise ValueError(f"mode {mode!r}: 'w' or 'a'")
         self.attrs["compression"] = compression
@@ -232,13 +234,16 @@ class RunWriter:
     # ------------------------------------------------------------------ bodies
     def append_bodies(self, name, series: dict, sensor_rows=None):
         """Rows of body `name`'s series (dict of arrays, one row per step: BODY_SERIES);
-        sensor_rows: n x S pressures [Pa] of its sensors.  Held until the next snapshot,
-        flush or close writes run.h5."""
+        sensor_rows: n x S pressures [Pa] of its sensors (or series["sensor_pressure"], as
+        Simulation.bodies gives them).  Held until the next rewrite of run.h5 (snapshot,
+        flush, close)."""
         if name not in self.series:
             raise SceneError("body", name, f"one of the bodies {sorted(self.series)}")
         n_new = len(series["time"])
         if n_new == 0:
             return
+        if sensor_rows is None:
+            sensor_rows = series.get("sensor_pressure")
         new = {}
         for key, tail in BODY_SERIES:
             new[key] = np.array(series[key], dtype=np.float64)

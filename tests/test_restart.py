@@ -79,7 +79,10 @@ def _compare(a, b):
                 if not np.array_equal(ga.attrs[at], gb.attrs.get(at)):
                     bad.append(f"snapshot {k} attr {at}")
         for name in fa["bodies"]:
-            for d in fa["bodies"][name]:
+            names = []
+            fa["bodies"][name].visititems(lambda n, o: names.append(n)
+                                          if isinstance(o, h5py.Dataset) else None)
+            for d in names:  # the series, and sensors/position, sensors/pressure
                 x, y = fa["bodies"][name][d][()], fb["bodies"][name][d][()]
                 if x.shape != y.shape or not np.array_equal(x, y):
                     bad.append(f"body {name} {d} {x.shape} {y.shape}")
@@ -93,7 +96,10 @@ def _spoil_tail(h5, t):
         k = str(len(f["particles"]))
         f["particles"].create_group(k).create_dataset("position", data=np.zeros((3, 2)))
         for g in f["bodies"].values():
-            for d in g.values():
+            series = [d for d in g.values() if isinstance(d, h5py.Dataset)]
+            if "sensors" in g:  # hull sensors: a pressure row per body row
+                series.append(g["sensors/pressure"])
+            for d in series:
                 n = d.shape[0]
                 d.resize(n + 2, axis=0)
                 d[n:] = d[n - 1]

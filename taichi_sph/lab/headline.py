@@ -57,11 +57,10 @@ def read_run(folder):
     Simulation.bodies()['wedge']), its sensors {'pressure': T x S, 'position': S x 2} or None,
     and the Scene of the run's configuration.  SceneError naming the file if it is not a
     taichi-sph run with a body named wedge."""
-    import h5py
-    from ..io.hdf5 import BODY_SERIES, scene_from_config
+    from ..io.hdf5 import BODY_SERIES, open_run, scene_from_config
     path = os.path.join(folder, "run.h5")
     try:
-        with h5py.File(path, "r") as f:
+        with open_run(path) as f:
             scene = scene_from_config(json.loads(f.attrs["config"]))
             g = f["bodies"]["wedge"]
             h = {k: g[k][()] for k, _ in BODY_SERIES}

@@ -28,9 +28,10 @@ from .interface import ensure_taichi
 
 
 def open_run(h5_path):
-    """The run.h5 at h5_path opened for reading (the one place this package opens it)."""
-    import h5py
-    return h5py.File(h5_path, "r")
+    """The run.h5 at h5_path opened for reading, as every reader opens it (io.hdf5.open_run:
+    readable during a run, after it and after a kill)."""
+    from ..io.hdf5 import open_run as _open
+    return _open(h5_path)
 
 
 def sim_particles(sim):
@@ -278,12 +279,13 @@ def render_run(run_dir, field="pressure", roi=None, size=(1280, 720), every=1, v
     if not os.path.isdir(parent):
         why = "is a file" if os.path.exists(parent) else "does not exist"
         raise SceneError("out", out, f"a folder that can be written (its parent {parent} {why})")
+    from ..io.hdf5 import open_run, snapshot_keys
     try:
         f = open_run(h5_path)
     except OSError as e:
         raise SceneError("DIR", run_dir, f"a run folder with a readable run.h5 ({e})") from None
     with f:
-        keys = sorted(f["particles"].keys(), key=int)[::every]
+        keys = snapshot_keys(f)[::every]
         if not keys:
             raise SceneError("DIR", run_dir, "a run whose run.h5 holds at least one snapshot")
         cfg = json.loads(f.attrs.get("config", "{}"))

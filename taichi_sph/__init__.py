@@ -16,5 +16,6 @@ from .core.runtime import init  # noqa: E402
 from .scenes.body import RigidBody  # noqa: E402
 from .scenes.library import (SCENES, Block, Scene, Tank, build, dam_break,  # noqa: E402
                              hydrostatic_tank)
+from .scenes.regions import Circle, FluidRegion, Inside, Polygon  # noqa: E402
 from .scenes.zones import Zone  # noqa: E402
 from .simulation import Simulation, restart, run  # noqa: E402

@@ -1,12 +1,15 @@
 """Command line: taichi-sph run | scenes | render.
 
-    taichi-sph scenes
-    taichi-sph run SCENE [--set key=value ...] --out DIR [--arch cpu] [--quiet]
+    taichi-sph scenes [SCENE]
+    taichi-sph run SCENE [--set key=value ...] --out DIR [--overwrite] [--arch cpu] [--quiet]
     taichi-sph run --restart DIR [--set t_end=T] [--out DIR2]     (continue a run)
     taichi-sph render DIR [--field pressure] [--roi x0 y0 x1 y1] [--size W H] [--every K]
 
-Bad input (unknown scene or key, wrong type, value out of range) exits with code 2 and
-writes nothing.
+Bad input (unknown scene or key, wrong type, value out of range, an --out that cannot be
+written or already holds a run, a resolution too fine for the memory, a t_end at or before
+the scene's start) exits with code 2, one line naming the parameter, and writes nothing.
+The keys `--set` accepts, their units, ranges and help come from scenes/model.py's field
+specs and scenes/library.py's PARAMS (the same table `taichi-sph scenes SCENE` prints).
 """
 import argparse
 import os
@@ -16,13 +19,11 @@ from .core.errors import SceneError, SimulationError
 
 
 def parse_settings(scene_name, pairs):
-    from .scenes.library import parse_value, scene_parameters
-    from .scenes.library import SCENES
-    import inspect
-    if scene_name not in SCENES:
-        raise SceneError("scene", scene_name, f"one of {sorted(SCENES)}")
-    sig = inspect.signature(SCENES[scene_name]).parameters
-    known = {p: (sig[p].default if p in sig else d) for p, d, _, _ in scene_parameters(scene_name)}
+    """{key: value} from --set key=value pairs, each value converted to the type of the
+    key's default; SceneError for a key scene_name does not take (scenes.library.
+    parameter_table: the builder's parameters, the settable Scene fields, <phase>.attr)."""
+    from .scenes.library import parameter_table, parse_value
+    known = {r["key"]: r["type_default"] for r in parameter_table(scene_name)}
     out = {}
     for pair in pairs or []:
         if "=" not in pair:
@@ -30,31 +31,36 @@ def parse_settings(scene_name, pairs):
         k, v = pair.split("=", 1)
         k = k.strip()
         if k not in known:
-            raise SceneError(k, v, f"a parameter of scene {scene_name}: {sorted(known)}")
+            raise SceneError(k, v, f"a parameter of scene {scene_name}: {sorted(known)} "
+                             f"(taichi-sph scenes {scene_name} describes them)")
         out[k] = parse_value(k, v.strip(), known[k])
     return out
 
 
 def cmd_scenes(args):
-    from .scenes.library import SCENES, scene_parameters
+    """All scenes with their parameters, or one scene (args.name) with each parameter's
+    default, unit, allowed values and meaning."""
+    from .scenes.library import SCENES, parameter_table
+    if args.name is not None:
+        if args.name not in SCENES:
+            raise SceneError("scene", args.name, f"one of {sorted(SCENES)}")
+        doc = (SCENES[args.name].__doc__ or "").strip()
+        print(f"{args.name}: {doc}\n")
+        for r in parameter_table(args.name):
+            print(f"    {r['key']:<22} {str(r['default']):<24} [{r['unit']}]  ({r['where']})")
+            print(f"        {r['help']}; allowed: {r['allowed']}" if r["help"] else
+                  f"        allowed: {r['allowed']}")
+        return 0
     for name in SCENES:
         doc = (SCENES[name].__doc__ or "").strip().splitlines()[0]
         print(f"{name}: {doc}")
-        for p, d, unit, where in scene_parameters(name):
-            print(f"    {p:<22} {str(d):<24} [{unit}]  ({where})")
+        for r in parameter_table(name):
+            print(f"    {r['key']:<22} {str(r['default']):<24} [{r['unit']}]  ({r['where']})")
         print()
     return 0
 
 
 RESTART_SETTINGS = {"t_end": 0.0, "output_interval": 0.0}
-
-
-def _check_out(out):
-    parent = os.path.abspath(os.path.join(out, os.pardir))
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise SceneError("--out", out, "a folder (this is a file)")
-    if not os.access(parent if not os.path.exists(out) else out, os.W_OK):
-        raise SceneError("--out", out, "a folder that can be written")
 
 
 def cmd_restart(args):
@@ -77,16 +83,17 @@ def cmd_restart(args):
     sim = Simulation.from_snapshot(args.restart, arch=args.arch, **over)
     sim.scene.validate()
     out = args.out or os.path.dirname(sim.restarted["path"])
-    _check_out(out)
     t_end, src = sim.scene.t_end, sim.restarted["path"]
     same = os.path.abspath(os.path.join(out, "run.h5")) == src
+    from .preflight import check_out_folder
+    check_out_folder(out, overwrite=args.overwrite, append=same, name="--out")
     if sim.time >= t_end - 1e-12 and same:
         if not args.quiet:
             print(f"{src} is already at t = {sim.time:.4f} s >= t_end = {t_end:.4f} s: "
                   f"nothing to do (--set t_end=... continues it further)")
         return 0
     t_start, steps0, k = sim.time, sim.steps, sim.restarted["index"]
-    sim.run(out=out, progress=(not args.quiet) and sys.stderr.isatty())
+    sim.run(out=out, progress=_progress(args), overwrite=args.overwrite)
     if not args.quiet:
         n = sim.steps - steps0
         print(f"continued {src} from snapshot {k} (t = {t_start:.4f} s, step {steps0}) to "
@@ -110,14 +117,12 @@ def cmd_run(args):
     scene = build(args.scene, **settings)
     scene.validate()
     out = args.out
-    parent = os.path.abspath(os.path.join(out, os.pardir))
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise SceneError("--out", out, "a folder (this is a file)")
-    if not os.access(parent if not os.path.exists(out) else out, os.W_OK):
-        raise SceneError("--out", out, "a folder that can be written")
+    from .preflight import check_memory, check_out_folder
+    check_out_folder(out, overwrite=args.overwrite, name="--out")
+    check_memory(scene)
     from .simulation import Simulation
     sim = Simulation(scene, arch=args.arch)
-    sim.run(out=out, progress=(not args.quiet) and sys.stderr.isatty())
+    sim.run(out=out, progress=_progress(args), overwrite=args.overwrite)
     if not args.quiet:
         print(f"wrote {os.path.join(out, 'run.h5')}: {sim.steps} steps, "
               f"t = {sim.time:.4f} s, {sim.solver.n} particles, {sim.wall_seconds:.1f} s wall, "
@@ -129,6 +134,15 @@ def cmd_run(args):
             print(f"corrections: kept out of bodies: {kept}; inclusion-steps moved with the "
                   f"denser phase: {c['inclusions']}")
     return 0
+
+
+def _progress(args):
+    """--quiet: none; a bar on a terminal; otherwise (a log file, a pipe) a plain line every
+    --progress-every seconds."""
+    if args.quiet:
+        return False
+    from .progress import choose_mode
+    return "bar" if choose_mode(True) == "bar" else args.progress_every
 
 
 def cmd_render(args):
@@ -170,7 +184,10 @@ def cmd_validate(args):
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="taichi-sph", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
-    sub.add_parser("scenes", help="list scenes with their parameters, defaults and units")
+    sc = sub.add_parser("scenes", help="list scenes with their parameters, defaults and "
+                        "units; with SCENE: that scene's parameters with allowed values and "
+                        "meaning")
+    sc.add_argument("name", nargs="?", metavar="SCENE")
     r = sub.add_parser("run", help="run a scene, write DIR/run.h5 (or continue one: "
                        "--restart DIR)")
     r.add_argument("scene", nargs="?")
@@ -181,6 +198,10 @@ def main(argv=None):
                    "itself, appending to its run.h5)")
     r.add_argument("--restart", metavar="DIR", help="continue the run in DIR from the last "
                    "snapshot of DIR/run.h5")
+    r.add_argument("--overwrite", action="store_true", help="replace the run.h5 already "
+                   "in --out (without it a folder holding a run is refused)")
+    r.add_argument("--progress-every", type=float, default=10.0, metavar="SECONDS",
+                   help="seconds between progress lines when stderr is not a terminal")
     r.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "vulkan"])
     r.add_argument("--quiet", action="store_true")
     d = sub.add_parser("render", help="draw PNG frames (and a GIF) of a saved run's snapshots")

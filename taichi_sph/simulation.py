@@ -13,13 +13,14 @@ kernels.
 import json
 import math
 import os
-import sys
 import time as _time
 
 import numpy as np
 
 from .core import integrator, runtime
 from .core.errors import SceneError, SimulationError
+from . import preflight
+from .progress import reporter as progress_reporter
 from .io.hdf5 import RunWriter, scene_config, scene_from_config
 from .scenes.seeding import build_particles, wall_layers
 from .core.solver import (ERR_BODY_OUT, ERR_ESCAPE, ERR_IN_BODY, ERR_NAN, ERR_NEIGHBOURS, ERR_SPEED,
@@ -76,6 +77,7 @@ class Simulation:
         scene.validate()
         self.scene = scene
         if state is None:
+            preflight.check_memory(scene)  # before NumPy allocates the lattices
             self.arrays, self.info = build_particles(scene)
         else:
             self.arrays, self.info = state["arrays"], state["info"]
@@ -334,12 +336,18 @@ class Simulation:
         return out
 
     # -------------------------------------------------------------------- full run
-    def run(self, out=None, t_end=None, progress=None, on_output=None, frames=None):
+    def run(self, out=None, t_end=None, progress=None, on_output=None, frames=None,
+            overwrite=False):
         """Run to t_end, writing snapshots every scene.output_interval to out/run.h5.
         frames: PNG frames during the run, a render.FrameRecorder, or an interval [s] (or a
-        dict of FrameRecorder arguments) for out/frames/frame_00000.png ... and movie.gif."""
+        dict of FrameRecorder arguments) for out/frames/frame_00000.png ... and movie.gif.
+        progress: True, False, None (bar on a terminal or in a notebook) or 'bar'/'lines'
+        (progress.py).  overwrite: replace a run.h5 already in out (else SceneError)."""
         scene = self.scene
         t_end = scene.t_end if t_end is None else t_end
+        if self.restarted is None and self.steps == 0 and not t_end > self.time:
+            raise SceneError("t_end", t_end, f"a time after the run's start t0 = "
+                             f"{self.time:.6g} s")
         if frames is not None:  # checked before any file is written
             if not callable(frames):
                 from .render.frames import FrameRecorder
@@ -354,6 +362,7 @@ class Simulation:
             raise SceneError("out", out, f"another folder: appending the continuation of "
                              f"snapshot {restart['index']} to {restart['path']} would drop "
                              f"its later snapshots")
+        preflight.check_out_folder(out, overwrite=overwrite, append=append)
         self.restarted = None
         if out is not None:
             os.makedirs(out, exist_ok=True)
@@ -376,8 +385,7 @@ class Simulation:
                 writer.set_attr("restarts", json.dumps(runs))
             else:
                 writer = RunWriter(path, cfg, [b.name for b in scene.bodies])
-        if progress is None:
-            progress = sys.stderr.isatty()
+        progress = progress_reporter(progress, self, t_end)
         flushed = [len(self.body_history())]
 
         def flush_bodies():
@@ -405,33 +413,17 @@ class Simulation:
             next_out = self.t0 + interval
             while next_out <= self.time + 1e-12 * max(1.0, abs(self.time)):
                 next_out += interval
-        t_wall0 = _time.perf_counter()
-        time0, steps0 = self.time, self.steps
-        last_print = [0.0]
-
-        def report(sim):
-            now = _time.perf_counter()
-            if now - last_print[0] > 1.0:
-                last_print[0] = now
-                el = now - t_wall0
-                rate = (sim.steps - steps0) * sim.solver.n / max(el, 1e-9)
-                frac = (sim.time - time0) / max(t_end - time0, 1e-12)
-                eta = el * (1 - frac) / max(frac, 1e-9)
-                sys.stderr.write(f"\r t = {sim.time:.4f}/{t_end:.4f} s  step {sim.steps}  "
-                                 f"dt = {sim.solver.dt[None]:.2e}  {rate / 1e6:.2f} M "
-                                 f"particle-steps/s  ETA {eta:.0f} s   ")
-                sys.stderr.flush()
-
         def step_hook(sim):
-            if progress:
-                report(sim)
+            if progress is not None:
+                progress.update(sim)
             if frames is not None:
                 frames(sim)
 
         try:
             while self.time < t_end - 1e-12:
                 self.advance_to(min(next_out, t_end),
-                                on_step=step_hook if progress or frames is not None else None)
+                                on_step=step_hook if progress is not None or frames is not None
+                                else None)
                 output()
                 next_out += interval
             if frames is not None and hasattr(frames, "finish"):
@@ -442,8 +434,8 @@ class Simulation:
                 writer.set_attr("error", str(e))
             raise
         finally:
-            if progress:
-                sys.stderr.write("\n")
+            if progress is not None:
+                progress.close(self)
             if writer is not None:
                 writer.close()
         return self
@@ -453,9 +445,13 @@ _SERIES_KEYS = ("time", "position", "angle", "velocity", "angular_velocity", "ac
                 "angular_acceleration", "force", "torque")
 
 
-def run(scene, out=None, arch="cpu", progress=None, t_end=None):
-    """Run a scene to its t_end (or `t_end`); write out/run.h5 if `out` is given."""
-    return Simulation(scene, arch=arch).run(out=out, t_end=t_end, progress=progress)
+def run(scene, out=None, arch="cpu", progress=None, t_end=None, overwrite=False):
+    """Run a scene to its t_end (or `t_end`); write out/run.h5 if `out` is given (a folder
+    already holding a run.h5 only with overwrite=True: checked before anything runs)."""
+    scene.validate()
+    preflight.check_out_folder(out, overwrite=overwrite)
+    return Simulation(scene, arch=arch).run(out=out, t_end=t_end, progress=progress,
+                                            overwrite=overwrite)
 
 
 def restart(run_dir, arch="cpu", progress=None, t_end=None, output_interval=None):

@@ -1,214 +1,34 @@
-"""Scenes as plain data.
+"""The named scenes: small builder functions that each make a `Scene` (scenes/model.py).
 
-A `Scene` holds everything a run needs: tank, fluid blocks, phases, bodies and the solver
-settings.  Small builder functions (`hydrostatic_tank`, `dam_break`, ...) make one; a script
-changes any field and re-runs:
+A script changes any field and re-runs:
 
     scene = dam_break(dx=0.02)
     scene.viscosity = 0.05
     taichi_sph.run(scene)
 
-`SCENES` maps each scene name to its builder; `UNITS` gives each parameter's unit.
+`SCENES` maps each scene name to its builder; `PARAMS` gives each builder parameter's unit
+and meaning (the Scene fields' are in model.SPECS).  In every builder dx = 0 means the
+scene's own default spacing ("auto", shown by `taichi-sph scenes`).
 """
 import ast
 import inspect
 import math
-from dataclasses import dataclass, field
 
-from ..core.eos import Phase, air, water
+from ..core.eos import Phase, air, water  # noqa: F401  (Phase: for scripts)
 from ..core.errors import SceneError
+from .model import (COMMON, DEFAULTS, FORMULATIONS, INTEGRATORS, KERNELS,  # noqa: F401
+                    PC_CFL_STABLE, PHASE_SPECS, PRECISIONS, SPECS, Block, FluidRegion,
+                    Scene, Tank, _positive)
+from .regions import Circle, Inside, Polygon  # noqa: F401
 from .zones import Zone  # noqa: F401  (refinement zones: Scene.zones)
 
-FORMULATIONS = ("standard", "multiphase")
-INTEGRATORS = ("symplectic", "predictor_corrector")
-PRECISIONS = ("f32", "f64")
-PC_CFL_STABLE = 0.25  # predictor_corrector: largest cfl measured stable (tests/test_stability.py)
-KERNELS = ("cubic_spline", "wendland_c2")  # kernel.KERNELS
 
-
-@dataclass
-class Block:
-    """A rectangle [lo, hi] filled with particles of one phase on a lattice of spacing dx."""
-    phase: str
-    lo: tuple
-    hi: tuple
-
-
-@dataclass
-class Tank:
-    """A closed rectangular tank [0, width] x [0, height], walls of boundary particles."""
-    width: float
-    height: float
-
-
-@dataclass
-class Scene:
-    name: str
-    tank: Tank
-    blocks: list
-    phases: list
-    dx: float = 0.02                   # particle spacing [m]
-    h_factor: float = 1.33             # h = h_factor * dx
-    formulation: str = "multiphase"    # standard (eqs. 10-12) | multiphase (eqs. 15-17)
-    integrator: str = "symplectic"     # symplectic | predictor_corrector
-    precision: str = "f32"             # f32 | f64
-    cfl: float = 0.25                  # Courant number
-    viscosity: float = 0.02            # Monaghan artificial viscosity alpha
-    delta: float = 0.0                 # delta-SPH coefficient (0: off)
-    delta_hydrostatic: bool = False    # delta-SPH on rho minus its hydrostatic part
-    gravity: tuple = (0.0, -9.81)      # [m/s^2]
-    gravity_ramp: float = 0.0          # gravity ramped in smoothly over this time [s]
-    background_pressure: float = 0.0   # P_b shared by all phases [Pa]
-    hydrostatic_init: bool = True      # start from hydrostatic pressure/density
-    inclusion_fraction: float = 0.6    # a light-phase particle moves with a >10x denser
-                                       # phase holding more than this of its kernel sum,
-                                       # at a pressure more than kappa from its own (1: off)
-    t_end: float = 1.0                 # [s]
-    output_interval: float = 0.1       # snapshot interval [s]; 0: first and last only
-    kernel: str = "cubic_spline"       # cubic_spline (eq. 4) | wendland_c2 (kernel.py)
-    bodies: list = field(default_factory=list)
-    zones: list = field(default_factory=list)  # refinement zones (zones.Zone); dx: far field
-    info: dict = field(default_factory=dict)  # scene-specific numbers (for analysis)
-
-    def phase_background_pressure(self, name):
-        """P_b of phase `name`: its own, or the scene's shared one (the default)."""
-        own = self.phase(name).background_pressure
-        return float(self.background_pressure if own is None else own)
-
-    def _check_background_pressures(self):
-        """Blocks of different phases closer than the kernel support 2h touch: their
-        background pressures must be equal (pressure continuous across the interface)."""
-        if not math.isfinite(self.background_pressure):
-            raise SceneError("background_pressure", self.background_pressure, "a finite number")
-        for ph in self.phases:
-            if ph.background_pressure is not None and not (
-                    isinstance(ph.background_pressure, (int, float))
-                    and math.isfinite(ph.background_pressure)):
-                raise SceneError(f"{ph.name}.background_pressure", ph.background_pressure,
-                                 "a finite number, or None for the scene's shared one")
-        for k, b in enumerate(self.blocks):
-            for m in range(k):
-                o = self.blocks[m]
-                if o.phase == b.phase:
-                    continue
-                gx = max(0.0, max(b.lo[0], o.lo[0]) - min(b.hi[0], o.hi[0]))
-                gy = max(0.0, max(b.lo[1], o.lo[1]) - min(b.hi[1], o.hi[1]))
-                pk = self.phase_background_pressure(b.phase)
-                pm = self.phase_background_pressure(o.phase)
-                if math.hypot(gx, gy) < 2.0 * self.h and pk != pm:
-                    raise SceneError(
-                        f"{b.phase}.background_pressure", pk,
-                        f"equal to that of phase {o.phase!r} ({pm} Pa), which it touches "
-                        f"(blocks[{m}] and blocks[{k}] are closer than 2h = {2 * self.h:.4g} m): "
-                        f"pressure must be continuous across an interface")
-
-    def phase(self, name):
-        for ph in self.phases:
-            if ph.name == name:
-                return ph
-        raise SceneError("phase", name, f"one of {[p.name for p in self.phases]}")
-
-    @property
-    def h(self):
-        return self.h_factor * self.dx
-
-    def validate(self):
-        """Raise SceneError on bad input; called before any kernel runs."""
-        _positive("dx", self.dx)
-        if not (1.0 <= self.h_factor <= 2.0):
-            raise SceneError("h_factor", self.h_factor, "between 1.0 and 2.0 (h = h_factor dx)")
-        if not (0.0 < self.cfl <= 1.0):
-            raise SceneError("cfl", self.cfl, "0 < cfl <= 1")
-        for name, allowed in (("formulation", FORMULATIONS), ("integrator", INTEGRATORS),
-                              ("precision", PRECISIONS), ("kernel", KERNELS)):
-            if getattr(self, name) not in allowed:
-                raise SceneError(name, getattr(self, name), f"one of {allowed}")
-        if self.viscosity < 0 or self.viscosity > 1:
-            raise SceneError("viscosity", self.viscosity, "0 <= viscosity (alpha) <= 1")
-        if self.delta < 0 or self.delta > 1:
-            raise SceneError("delta", self.delta, "0 <= delta <= 1")
-        if not (0.5 <= self.inclusion_fraction <= 1.0):
-            raise SceneError("inclusion_fraction", self.inclusion_fraction,
-                             "0.5 <= inclusion_fraction <= 1 (1: off; below 0.5 a resolved "
-                             "interface would count as an inclusion)")
-        _positive("t_end", self.t_end)
-        if self.output_interval < 0:
-            raise SceneError("output_interval", self.output_interval, ">= 0")
-        if self.gravity_ramp < 0:
-            raise SceneError("gravity_ramp", self.gravity_ramp, ">= 0")
-        if len(tuple(self.gravity)) != 2:
-            raise SceneError("gravity", self.gravity, "two components (gx, gy)")
-        _positive("tank.width", self.tank.width)
-        _positive("tank.height", self.tank.height)
-        names = [p.name for p in self.phases]
-        if len(set(names)) != len(names):
-            raise SceneError("phases", names, "distinct phase names")
-        for ph in self.phases:
-            _positive(f"{ph.name}.rho0", ph.rho0)
-            _positive(f"{ph.name}.c0", ph.c0)
-            _positive(f"{ph.name}.gamma", ph.gamma)
-        if not self.blocks:
-            raise SceneError("blocks", self.blocks, "at least one fluid block (the scene is empty)")
-        W, H = self.tank.width, self.tank.height
-        eps = 1e-9
-        for k, b in enumerate(self.blocks):
-            self.phase(b.phase) if b.phase in names else _unknown_phase(k, b, names)
-            if not (b.hi[0] > b.lo[0] and b.hi[1] > b.lo[1]):
-                raise SceneError(f"blocks[{k}]", (b.lo, b.hi), "hi > lo in x and y")
-            if b.lo[0] < -eps or b.lo[1] < -eps or b.hi[0] > W + eps or b.hi[1] > H + eps:
-                raise SceneError(f"blocks[{k}]", (b.lo, b.hi), f"inside the tank [0,{W}]x[0,{H}]")
-            for m in range(k):
-                o = self.blocks[m]
-                if (min(b.hi[0], o.hi[0]) - max(b.lo[0], o.lo[0]) > eps
-                        and min(b.hi[1], o.hi[1]) - max(b.lo[1], o.lo[1]) > eps):
-                    raise SceneError(f"blocks[{k}]", (b.lo, b.hi),
-                                     f"no overlap with blocks[{m}] {(o.lo, o.hi)}")
-            if (b.hi[0] - b.lo[0]) < self.dx or (b.hi[1] - b.lo[1]) < self.dx:
-                raise SceneError(f"blocks[{k}]", (b.lo, b.hi),
-                                 f"at least one particle spacing dx = {self.dx} wide")
-        self._check_background_pressures()
-        from . import zones as _zones
-        _zones.validate(self)
-        for body in self.bodies:
-            body.validate(self)
-        if len({b.name for b in self.bodies}) != len(self.bodies):
-            raise SceneError("bodies", [b.name for b in self.bodies], "distinct body names")
-        if self.formulation == "standard" and len(self.phases) > 1:
-            ratios = [p.rho0 for p in self.phases]
-            if max(ratios) / min(ratios) > 10:
-                import warnings
-                warnings.warn(f"formulation='standard' with density ratio "
-                              f"{max(ratios) / min(ratios):.0f}: eqs. 11-12 carry grad(rho) "
-                              f"across the interface and are unstable at large density ratios "
-                              f"(paper section 2); use formulation='multiphase'", stacklevel=2)
-        if self.integrator == "predictor_corrector" and self.cfl > PC_CFL_STABLE:
-            # refused, not warned: above it the scheme drifts to garbage that no fault check
-            # sees (measured, hydrostatic_tank dx = 0.1: pressure error 9 rho g H after 2 s at
-            # cfl 0.4, 47 rho g H after 0.8 s at cfl 0.5, no NaN, no supersonic particle;
-            # 2.5 % after 10 s at cfl 0.25; the dam break at cfl 1.0 ends with its front
-            # 1.1 column widths off)
-            raise SceneError("cfl", self.cfl,
-                             f"0 < cfl <= {PC_CFL_STABLE} with integrator='predictor_corrector' "
-                             f"(its measured stability limit: above it the run drifts to "
-                             f"garbage with no NaN and no supersonic particle), or up to 1 "
-                             f"with integrator='symplectic'")
-        for ph in self.phases:
-            vmax = self.info.get("max_speed")
-            if vmax and vmax / ph.c0 > 0.1:
-                import warnings
-                warnings.warn(f"phase {ph.name}: Mach number {vmax / ph.c0:.2f} > 0.1 "
-                              f"(c0 = {ph.c0} m/s, expected speed {vmax:.2f} m/s): weak "
-                              f"compressibility is not assured", stacklevel=2)
-        return self
-
-
-def _unknown_phase(k, b, names):
-    raise SceneError(f"blocks[{k}].phase", b.phase, f"one of the scene's phases {names}")
-
-
-def _positive(name, value):
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-        raise SceneError(name, value, "a finite number > 0")
+def _spacing(dx, default):
+    """dx = 0 means the scene's default spacing (the same rule in every builder)."""
+    if isinstance(dx, (int, float)) and not isinstance(dx, bool) and dx == 0:
+        return default
+    _positive("dx", dx)
+    return dx
 
 
 # ----------------------------------------------------------------------------- builders
@@ -219,6 +39,7 @@ def hydrostatic_tank(dx: float = 0.02, depth: float = 0.9, width: float = 2.0,
 
     Water starts at rest with uniform density and gravity is ramped in smoothly over
     `gravity_ramp` seconds; the pressure must settle to rho g (depth - y)."""
+    dx = _spacing(dx, 0.02)
     for name, value in (("depth", depth), ("width", width), ("sound_speed", sound_speed)):
         _positive(name, value)
     return Scene(
@@ -248,6 +69,7 @@ def dam_break(variant: str = "koshizuka_oka", column_width: float = 0.0, dx: flo
         raise SceneError("variant", variant, f"one of {DAM_BREAK_VARIANTS}")
     a = column_width or (1.0 if variant == "koshizuka_oka" else 0.05715)
     _positive("column_width", a)
+    dx = _spacing(dx, a / 40.0)
     if sound_speed:
         _positive("sound_speed", sound_speed)
     length = 4.0 * a if variant == "koshizuka_oka" else 16.0 * a
@@ -258,7 +80,7 @@ def dam_break(variant: str = "koshizuka_oka", column_width: float = 0.0, dx: flo
     return Scene(
         name="dam_break", tank=Tank(length, 4.0 * a),
         blocks=[Block("water", (0.0, 0.0), (a, 2.0 * a))], phases=[water(c0)],
-        dx=dx or a / 40.0, t_end=t_end or 6.0 * tscale, output_interval=0.25 * tscale,
+        dx=dx, t_end=t_end or 6.0 * tscale, output_interval=0.25 * tscale,
         viscosity=0.02, delta=0.1,
         info={"variant": variant, "column_width": a, "time_scale": tscale, "max_speed": vmax})
 
@@ -301,6 +123,7 @@ def wedge_entry(breadth: float = 0.5, deadrise_deg: float = 30.0, side_height: f
 
     The keel starts `gap` (default 2 dx) above the water, so contact is at t = 0; t_end
     (0: auto) lets the wedge go 1.5 times its chine height into the water."""
+    dx = _spacing(dx, 0.01)
     gap = gap or 2.0 * dx
     hc = 0.5 * breadth * math.tan(math.radians(deadrise_deg))
     t_end = t_end or 1.5 * hc / velocity
@@ -323,6 +146,7 @@ def wedge_drop(breadth: float = 0.8, deadrise_deg: float = 10.0, side_height: fl
     drop_height = v^2 / 2g).  With `gap` > 0 the wedge starts only `gap` above the water with
     the free-fall speed of the remaining height, and the clock is set so that t = 0 is still
     the release (PHYSICS.md section 8).  t_end (0: auto) is contact + 40 ms."""
+    dx = _spacing(dx, 0.01)
     g = 9.81
     if entry_velocity:
         _positive("entry_velocity", entry_velocity)
@@ -366,8 +190,7 @@ def oger2005(dx: float = 0.0, resolution: str = "coarse", zones: bool = True,
     depth to 2 dx).  zones=false: one uniform spacing dx, cubic spline, h = 1.33 dx."""
     if resolution not in OGER2005_RESOLUTIONS:
         raise SceneError("resolution", resolution, f"one of {sorted(OGER2005_RESOLUTIONS)}")
-    d = dx or OGER2005_RESOLUTIONS[resolution]
-    _positive("dx", d)
+    d = _spacing(dx, OGER2005_RESOLUTIONS[resolution])
     depth, half_width, air_height = 1.0, 1.6, 0.9
     if zones:
         depth = _snap(depth, 2.0 * d)
@@ -395,6 +218,7 @@ def zhao1996(dx: float = 0.01, air: bool = False, gap: float = 0.0, t_end: float
 
     Breadth 0.5 m, total height 0.29 m; guided vertical drop by default (motion="free" frees
     all three degrees of freedom).  Starts 2 dx above the water unless `gap` is given."""
+    dx = _spacing(dx, 0.01)
     hc = 0.25 * math.tan(math.radians(30.0))
     scene = wedge_drop(breadth=0.5, deadrise_deg=30.0, side_height=0.29 - hc, mass=241.0,
                        inertia=5.0, cog_height=0.15, heel_deg=0.0, entry_velocity=6.15,
@@ -453,6 +277,7 @@ def air_water_tank(dx: float = 0.025, width: float = 1.0, water_depth: float = 0
     contact lines reach 0.83 m/s at 1000:1); cfl 0.15 (0.25 blows up at 1000:1 within 100
     steps: a light particle against the stiff heavy phase).
     air_density changes the light phase's rho0 (density-ratio studies)."""
+    dx = _spacing(dx, 0.025)
     for name, val in (("dx", dx), ("width", width), ("water_depth", water_depth),
                       ("tank_height", tank_height)):
         _positive(name, val)
@@ -491,6 +316,7 @@ def air_water_dam_break(dx: float = 0.02, column_width: float = 1.2,
     air next to the accelerating water face goes unstable with cfl = 0.25 (measured at
     dx = 0.04).  t_end 0: auto, T = t sqrt(g / H) = 5 with H = column_height;
     info["time_scale"] = sqrt(H / g)."""
+    dx = _spacing(dx, 0.02)
     for name, val in (("dx", dx), ("column_width", column_width),
                       ("column_height", column_height), ("tank_width", tank_width),
                       ("tank_height", tank_height)):
@@ -534,70 +360,118 @@ SCENES = {
     "zhao1996": zhao1996,
 }
 
-UNITS = {
-    "dx": "m", "depth": "m", "width": "m", "column_width": "m", "sound_speed": "m/s",
-    "t_end": "s", "gravity_ramp": "s", "variant": "-", "h_factor": "-", "cfl": "-",
-    "viscosity": "- (alpha)", "delta": "-", "gravity": "m/s^2", "background_pressure": "Pa",
-    "output_interval": "s", "formulation": "-", "integrator": "-", "precision": "-",
-    "hydrostatic_init": "-", "kernel": "-", "resolution": "-", "zones": "-",
-    "tank_height": "m", "tank_width": "m", "column_height": "m", "air_density": "kg/m^3",
-    "water_sound_speed": "m/s", "air_sound_speed": "m/s", "delta_hydrostatic": "-",
-    "breadth": "m", "deadrise_deg": "deg", "side_height": "m", "velocity": "m/s", "air": "-",
-    "water_depth": "m", "tank_half_width": "m", "gap": "m", "mass": "kg/m",
-    "inertia": "kg m^2/m", "cog_height": "m (above keel)", "heel_deg": "deg (clockwise)",
-    "drop_height": "m", "entry_velocity": "m/s", "air_height": "m", "motion": "-",
+# Each builder parameter's unit and meaning (a builder checks its own values; the Scene
+# fields' units, ranges and help are model.SPECS).
+PARAMS = {
+    "dx": ("m", "particle spacing (0: the scene's default)"),
+    "t_end": ("s", "end time (0: the scene's default)"),
+    "depth": ("m", "water depth"), "width": ("m", "tank width"),
+    "column_width": ("m", "width a of the water column (0: the variant's)"),
+    "column_height": ("m", "height of the water column"),
+    "sound_speed": ("m/s", "water's numerical sound speed c0 (0: ten times the largest "
+                    "free-fall speed)"),
+    "gravity_ramp": ("s", "gravity ramped in smoothly over this time"),
+    "variant": ("-", "koshizuka_oka (a = 1 m, 4a x 4a tank) or martin_moyce "
+                "(a = 2.25 in, 16a x 4a)"),
+    "resolution": ("-", "finest spacing preset: coarse 0.0125, medium 0.00625, fine "
+                   "0.003125, paper 0.0025 m"),
+    "zones": ("-", "variable particle spacing around the impact (the paper's)"),
+    "tank_height": ("m", "tank height"), "tank_width": ("m", "tank width"),
+    "air_density": ("kg/m^3", "air's reference density rho0"),
+    "water_sound_speed": ("m/s", "water's numerical sound speed c0"),
+    "air_sound_speed": ("m/s", "air's numerical sound speed c0"),
+    "background_pressure": ("Pa", "background pressure P_b shared by all phases (>= 0)"),
+    "breadth": ("m", "wedge breadth"), "deadrise_deg": ("deg", "wedge deadrise angle"),
+    "side_height": ("m", "height of the wedge's vertical sides above the chine"),
+    "velocity": ("m/s", "constant entry velocity"), "air": ("-", "air above the water"),
+    "water_depth": ("m", "water depth"), "tank_half_width": ("m", "half the tank width"),
+    "gap": ("m", "keel height above the water at the start (0: 2 dx, or the full drop)"),
+    "mass": ("kg/m", "body mass per unit length"),
+    "inertia": ("kg m^2/m", "moment of inertia about the centre of gravity"),
+    "cog_height": ("m (above keel)", "centre of gravity above the keel"),
+    "heel_deg": ("deg (clockwise)", "heel angle at release"),
+    "drop_height": ("m", "keel height above the water at release"),
+    "entry_velocity": ("m/s", "speed at contact (sets drop_height = v^2 / 2g; 0: off)"),
+    "air_height": ("m", "air layer above the water"),
+    "motion": ("-", "free, vertical, fixed or velocity"),
 }
-
-# Scene fields a user may set on any scene (besides the builder's own parameters).
-COMMON = ("dx", "h_factor", "formulation", "integrator", "precision", "cfl", "viscosity",
-          "delta", "delta_hydrostatic", "gravity", "gravity_ramp", "background_pressure",
-          "hydrostatic_init", "t_end", "output_interval", "kernel")
+UNITS = {**{k: s.unit for k, s in SPECS.items()}, **{k: u for k, (u, _) in PARAMS.items()},
+         **{f"<phase>.{k}": s.unit for k, s in PHASE_SPECS.items()}}
 
 
 def scene_parameters(name):
-    """[(parameter, default, unit, where)] for a scene: builder parameters, then common ones."""
+    """[(parameter, default, unit, where)] for a scene: builder parameters ("scene"), the
+    settable Scene fields ("solver", model.COMMON) and its phases' rho0, c0, gamma
+    ("phase").  A builder's 0 that means auto shows as 'auto (value)'."""
+    return [(r["key"], r["default"], r["unit"], r["where"]) for r in parameter_table(name)]
+
+
+def parameter_table(name):
+    """Rows {key, default, unit, allowed, help, where} of every key `--set` accepts for
+    scene `name`: read from the builder's signature, PARAMS and model.SPECS (the one place
+    the CLI, `taichi-sph scenes` and docs/scenes.md read)."""
     if name not in SCENES:
         raise SceneError("scene", name, f"one of {sorted(SCENES)}")
     builder = SCENES[name]
     sig = inspect.signature(builder)
-    out = [(p, v.default, UNITS.get(p, "-"), "scene") for p, v in sig.parameters.items()]
     base = builder()
     auto = base.info.get("auto", {})  # a builder's own value of an auto parameter
-    out = [(p, (f"auto ({auto.get(p, getattr(base, p, None))!r})"
-                if (d == 0 and not isinstance(d, bool) and (hasattr(base, p) or p in auto))
-                else d), u, w) for p, d, u, w in out]
-    own = {p for p, *_ in out}
+    rows = []
+    for p, par in sig.parameters.items():
+        d = par.default
+        if d == 0 and not isinstance(d, bool) and (hasattr(base, p) or p in auto):
+            d = f"auto ({auto.get(p, getattr(base, p, None))!r})"
+        unit, text = PARAMS.get(p, (SPECS[p].unit, SPECS[p].help) if p in SPECS
+                                else ("-", ""))
+        allowed = "set by the scene" if p not in SPECS else SPECS[p].allowed(p)
+        if p == "dx":
+            allowed = "dx > 0, or 0 for the scene's default"
+        rows.append(dict(key=p, default=d, unit=unit, allowed=allowed, help=text,
+                         where="scene", type_default=par.default))
+    own = set(sig.parameters)
     for f in COMMON:
         if f not in own:
-            out.append((f, getattr(base, f), UNITS.get(f, "-"), "solver"))
+            sp = SPECS[f]
+            rows.append(dict(key=f, default=getattr(base, f), unit=sp.unit,
+                             allowed=sp.allowed(f), help=sp.help, where="solver",
+                             type_default=DEFAULTS[f]))
     for ph in base.phases:
-        for attr, unit in (("rho0", "kg/m^3"), ("c0", "m/s"), ("gamma", "-")):
-            out.append((f"{ph.name}.{attr}", getattr(ph, attr), unit, "phase"))
-    return out
+        for attr, sp in PHASE_SPECS.items():
+            rows.append(dict(key=f"{ph.name}.{attr}", default=getattr(ph, attr), unit=sp.unit,
+                             allowed=sp.allowed(attr), help=f"{ph.name}: {sp.help}",
+                             where="phase", type_default=float(getattr(ph, attr))))
+    return rows
 
 
 def build(name, **settings):
-    """Build scene `name` with settings given as {key: value} (builder params, common scene
-    fields, or 'phase.attr'); values already of the right type."""
+    """Build scene `name` with settings given as {key: value} (builder params, settable
+    Scene fields model.COMMON, or 'phase.attr'); values already of the right type."""
     if name not in SCENES:
         raise SceneError("scene", name, f"one of {sorted(SCENES)}")
     builder = SCENES[name]
     own = set(inspect.signature(builder).parameters)
+    for k, v in settings.items():  # unknown keys first: before the builder runs
+        if k not in own and k not in COMMON and "." not in k:
+            raise SceneError(k, v, f"a parameter of scene {name}: "
+                             f"{sorted(own | set(COMMON))} or <phase>.rho0|c0|gamma")
     scene = builder(**{k: v for k, v in settings.items() if k in own})
     for k, v in settings.items():
         if k in own:
             continue
         if "." in k:
             pname, attr = k.split(".", 1)
+            if pname not in [p.name for p in scene.phases]:
+                raise SceneError(k, v, f"<phase>.{attr} with <phase> one of scene {name}'s "
+                                 f"phases {[p.name for p in scene.phases]}")
             ph = scene.phase(pname)
-            if attr not in ("rho0", "c0", "gamma"):
-                raise SceneError(k, v, "phase attributes are rho0, c0, gamma")
+            if attr not in PHASE_SPECS:
+                raise SceneError(k, v, f"phase attributes are {', '.join(PHASE_SPECS)}")
+            PHASE_SPECS[attr].check(k, v)
             setattr(ph, attr, v)
-        elif k in COMMON:
-            setattr(scene, k, v)
         else:
-            raise SceneError(k, v, f"a parameter of scene {name}: "
-                             f"{sorted(own | set(COMMON))} or <phase>.rho0|c0|gamma")
+            if k == "dx":
+                v = _spacing(v, scene.dx)
+            setattr(scene, k, v)
     return scene
 
 

@@ -10,6 +10,12 @@ its own phase's inverse EOS of that pressure (continuous pressure across interfa
 With refinement zones (Scene.zones, zones.py) each region is seeded on its own lattice of
 spacing dx_i (m = rho dx_i^2, h = h_factor dx_i), walls and bodies at the local spacing, and
 the fluid next to zone edges is relaxed (zones.relax) before the hydrostatic state is set.
+
+Custom fluid regions (Scene.regions, regions.py) are seeded on the lattice of cell centres
+((i + 1/2) dx, (j + 1/2) dx) anchored at the tank's origin, keeping the centres inside the
+shape; a region replaces the fluid of the blocks and earlier regions it overlaps.  Their
+particles start with the region's velocity and, where given, its pressure (density from the
+inverse of eq. 3).  A tank with walls=False has no wall particles.
 """
 import math
 
@@ -33,6 +39,8 @@ def lattice(lo, hi, dx):
 
 
 def tank_walls(scene):
+    if not scene.tank.walls:
+        return np.zeros((0, 2))
     W, H, dx = scene.tank.width, scene.tank.height, scene.dx
     L = wall_layers(scene)
     nx = int(round(W / dx))
@@ -86,6 +94,87 @@ INITIAL_PRESSURES = {"hydrostatic": hydrostatic_pressure,
                      "dam_break_column": dam_break_column_pressure}
 
 
+def region_particles(scene, k):
+    """(positions, velocities, pressures or None) of the particles of scene.regions[k]: the
+    lattice cell centres inside its shape.  SceneError naming regions[k] if the shape holds
+    no lattice point or a function returns the wrong shape or a non-finite value."""
+    from ..core.errors import SceneError
+    r, dx, nm = scene.regions[k], scene.dx, f"regions[{k}]"
+    if r.restored:
+        raise SceneError(nm, r, "a region that can be seeded (this one was read back from a "
+                         "run file, its functions saved as text: continue that run with "
+                         "restart instead)")
+    lo, hi = r.shape.box()
+    i = np.arange(int(math.floor(lo[0] / dx)), int(math.ceil(hi[0] / dx)) + 1)
+    j = np.arange(int(math.floor(lo[1] / dx)), int(math.ceil(hi[1] / dx)) + 1)
+    X, Y = np.meshgrid((i + 0.5) * dx, (j + 0.5) * dx, indexing="xy")
+    x, y = X.ravel(), Y.ravel()
+    inside = (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1])
+    x, y = x[inside], y[inside]
+    m = _evaluate(r.shape.contains, x, y, f"{nm}.shape", "a bool array (True inside)")
+    pts = np.stack([x[m != 0], y[m != 0]], axis=1)
+    if len(pts) == 0:
+        raise SceneError(f"{nm}.shape", r.shape, f"a shape holding at least one lattice point "
+                         f"at dx = {dx} m (cell centres (i + 1/2) dx)")
+    px, py = pts[:, 0], pts[:, 1]
+    if callable(r.velocity):
+        vel = _evaluate(r.velocity, px, py, f"{nm}.velocity", "(vx, vy) arrays", pair=True)
+    else:
+        vel = np.tile(np.asarray(r.velocity, float), (len(pts), 1))
+    p = None
+    if callable(r.pressure):
+        p = _evaluate(r.pressure, px, py, f"{nm}.pressure", "a pressure array [Pa]")
+    elif r.pressure is not None:
+        p = np.full(len(pts), float(r.pressure))
+    return pts, vel, p
+
+
+def _evaluate(f, x, y, name, what, pair=False):
+    """f(x, y) as a float array of len(x) values (pairs: len(x) x 2), all finite."""
+    from ..core.errors import SceneError
+    try:
+        out = f(x, y)
+        if pair:
+            a = np.stack([np.broadcast_to(np.asarray(c, float), x.shape) for c in out], 1)
+            if a.shape != (len(x), 2):
+                raise ValueError(f"shape {a.shape}")
+        else:
+            a = np.broadcast_to(np.asarray(out, float), x.shape).copy()
+    except Exception as e:  # a user function: say which one failed and how
+        raise SceneError(name, f"{getattr(f, '__name__', f)!s}", f"a function f(x, y) of "
+                         f"the particle coordinate arrays returning {what} ({type(e).__name__}"
+                         f": {e})") from None
+    if not np.all(np.isfinite(a)):
+        raise SceneError(name, f"{getattr(f, '__name__', f)!s}", f"a function returning "
+                         f"finite values ({what}); it returned {int((~np.isfinite(a)).sum())} "
+                         f"non-finite ones")
+    return a
+
+
+def estimate_particles(scene):
+    """About how many particles the scene seeds (fluid, walls, bodies), counted from areas
+    before any lattice is made: fluid area / dx_r^2 per refinement region, tank walls
+    perimeter x layers / dx.  Used to refuse a resolution that cannot fit in memory."""
+    W, H, dx = scene.tank.width, scene.tank.height, scene.dx
+    fluid = sum((b.hi[0] - b.lo[0]) * (b.hi[1] - b.lo[1]) for b in scene.blocks)
+    fluid += sum(r.shape.area() for r in scene.regions)
+    if scene.zones:  # each zone's own area at its spacing, in proportion to the fluid there
+        root = zones.tree(scene)
+        n = 0.0
+        for r in root.walk():
+            own = r.area - sum(c.area for c in r.children)
+            n += own / r.dx ** 2
+        n *= min(1.0, fluid / (W * H))
+        d_wall = zones.finest(scene)
+    else:
+        n = fluid / dx ** 2
+        d_wall = dx
+    L = wall_layers(scene)
+    if scene.tank.walls:
+        n += 2.0 * (W + H + 2.0 * L * dx) * L * dx / d_wall ** 2
+    return int(n)
+
+
 def build_particles(scene):
     """Dict of NumPy arrays (x, v, rho, mass, vol, h, phase, kind, body_id, local), and the
     bookkeeping the run reports (counts per phase, removed particles)."""
@@ -94,7 +183,7 @@ def build_particles(scene):
     if scene.zones:  # refinement zones: each region on its own lattice (zones.py)
         xf, phf, dxf = zones.fluid_lattice(scene)
     else:
-        xs, phs = [], []
+        xs, phs = [np.zeros((0, 2))], [np.zeros(0, np.int32)]
         for b in scene.blocks:
             pts = lattice(b.lo, b.hi, dx)
             xs.append(pts)
@@ -102,12 +191,22 @@ def build_particles(scene):
         xf = np.concatenate(xs)
         phf = np.concatenate(phs)
         dxf = np.full(len(xf), dx)
+    vf = np.zeros((len(xf), 2))
+    pf = np.full(len(xf), np.nan)  # a region's own initial pressure (NaN: the scene's rule)
+    for k, r in enumerate(scene.regions):  # later regions replace what they overlap
+        pts, vel, p = region_particles(scene, k)
+        keep = ~np.asarray(r.shape.contains(xf[:, 0], xf[:, 1]), bool)
+        xf = np.concatenate([xf[keep], pts])
+        phf = np.concatenate([phf[keep], np.full(len(pts), names.index(r.phase), np.int32)])
+        dxf = np.concatenate([dxf[keep], np.full(len(pts), dx)])
+        vf = np.concatenate([vf[keep], vel])
+        pf = np.concatenate([pf[keep], np.full(len(pts), np.nan) if p is None else p])
     removed = 0
     bodies_parts = []
     for bi, body in enumerate(scene.bodies):
         keep = ~body.covers(xf, dxf)
         removed += int((~keep).sum())
-        xf, phf, dxf = xf[keep], phf[keep], dxf[keep]
+        xf, phf, dxf, vf, pf = xf[keep], phf[keep], dxf[keep], vf[keep], pf[keep]
         db = zones.body_spacing(scene, body)
         pts, loc = body.particles(db, wall_layers(scene))
         bodies_parts.append((pts, loc, np.full(len(pts), db)))
@@ -128,10 +227,13 @@ def build_particles(scene):
         if any(ph.background_pressure is not None for ph in scene.phases):
             own = np.array([scene.phase_background_pressure(ph.name) for ph in scene.phases])
             p = p - scene.background_pressure + own[phf]  # each phase on its own P_b
-        rho = _density_vec(scene, phf, p)
     else:
-        rho = rho0.copy()
-    if scene.zones:
+        p = np.array([scene.phase_background_pressure(ph.name) for ph in scene.phases])[phf] \
+            if nf else np.zeros(0)
+    own_p = np.isfinite(pf)
+    p = np.where(own_p, pf, p)
+    rho = _density_vec(scene, phf, p) if (scene.hydrostatic_init or own_p.any()) else rho0.copy()
+    if scene.zones and scene.tank.walls:
         xw, dxw = zones.tank_walls(scene, wall_layers(scene))
     else:
         xw = tank_walls(scene)
@@ -154,7 +256,7 @@ def build_particles(scene):
     dxb = np.concatenate(spacing)  # boundary particles' spacing: volume dx^2
     arrays = {
         "x": x,
-        "v": np.zeros((n, 2)),
+        "v": np.concatenate([vf, np.zeros((nb, 2))]),
         "rho": np.concatenate([rho, np.zeros(nb)]),
         "mass": np.concatenate([rho * dxf * dxf, np.zeros(nb)]),
         "vol": np.concatenate([np.zeros(nf), dxb * dxb]),

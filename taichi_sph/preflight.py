@@ -1,0 +1,95 @@
+"""Checks made before a run starts (before Taichi, before anything is written), each
+raising SceneError with one line that names the parameter, its value and what is allowed.
+
+    check_out_folder(out, overwrite=False)   # --out: a folder that can be created and written,
+                                             # not one holding an earlier run (unless overwrite)
+    check_memory(scene)                      # the particle count must fit in memory
+
+Memory: a particle costs about 42 real-sized slots (positions, velocities, rates, per-phase
+wall values, integrator copies), 13 int32 slots and K = 48 int32 neighbour slots in the
+solver's fields (core/solver.py, core/grid.py), for a capacity rounded up to a power of two,
+plus ~200 bytes of NumPy arrays while seeding: 412 B (f32) or 580 B (f64) per slot, and the
+estimate is refused when it exceeds the memory available now (psutil).
+"""
+import math
+import os
+import tempfile
+
+from .core.errors import SceneError
+
+HOST_BYTES = 200          # NumPy arrays per particle while seeding (x, v, rho, m, h, ...)
+NEIGHBOUR_SLOTS = 48      # simulation.neighbour_slots on a uniform lattice
+
+
+def device_bytes_per_particle(precision):
+    w = 4 if precision == "f32" else 8
+    return 42 * w + 13 * 4 + NEIGHBOUR_SLOTS * 4
+
+
+def available_memory():
+    """Bytes of memory available now (psutil; /proc-free fallback: physical pages)."""
+    try:
+        import psutil
+        return int(psutil.virtual_memory().available)
+    except ImportError:  # psutil is a dependency; keep working without it
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+
+
+def estimated_bytes(scene, n):
+    cap = 1 << int(math.ceil(math.log2(max(n, 1024))))  # simulation._bucket
+    return cap * device_bytes_per_particle(scene.precision) + n * HOST_BYTES
+
+
+def check_memory(scene, available=None):
+    """SceneError("dx", ...) if the scene's estimated particle count (seeding.
+    estimate_particles) needs more memory than is available."""
+    from .scenes.seeding import estimate_particles
+    n = estimate_particles(scene)
+    need = estimated_bytes(scene, n)
+    have = available_memory() if available is None else int(available)
+    if need <= have:
+        return n
+    per = device_bytes_per_particle(scene.precision) * 2 + HOST_BYTES  # capacity up to 2 n
+    n_max = have / per
+    dx_min = scene.dx * math.sqrt(n / max(n_max, 1.0))
+    raise SceneError("dx", scene.dx,
+                     f"a spacing the machine's memory holds: about {n:.3g} particles "
+                     f"(~{need / 2**30:.3g} GiB) at dx = {scene.dx:g} m, but only "
+                     f"{have / 2**30:.3g} GiB is available (about {n_max:.3g} particles): "
+                     f"dx >= {dx_min:.3g} m")
+
+
+def check_out_folder(out, overwrite=False, append=False, name="out"):
+    """SceneError(name, out, ...) unless `out` is (or can be made) a writable folder that
+    holds no earlier run: run.h5 there is refused unless overwrite (append: a continued
+    run writing into its own file).  Writes nothing: the test file it makes to see that the
+    folder can be written is removed at once."""
+    if out is None:
+        return
+    try:
+        path = os.path.abspath(os.fspath(out))
+    except TypeError:
+        raise SceneError(name, out, "a folder path (text)") from None
+    if os.path.exists(path) and not os.path.isdir(path):
+        raise SceneError(name, out, "a folder (this is a file)")
+    probe = path
+    while not os.path.exists(probe):  # the nearest folder that exists must be writable
+        parent = os.path.dirname(probe)
+        if parent == probe:
+            break
+        probe = parent
+    if not os.path.isdir(probe):
+        raise SceneError(name, out, f"a folder path ({probe} is a file, not a folder)")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".taichi-sph-probe-", dir=probe)
+        os.close(fd)
+        os.remove(tmp)
+    except OSError as e:
+        raise SceneError(name, out, f"a folder that can be created and written "
+                         f"({probe}: {e.strerror or e})") from None
+    if append or overwrite:
+        return
+    if os.path.exists(os.path.join(path, "run.h5")):
+        flag = "--overwrite" if name == "--out" else "overwrite=True"
+        raise SceneError(name, out, f"a folder holding no run (it holds run.h5 of an earlier "
+                         f"run: pass {flag} to replace it, or choose another folder)")

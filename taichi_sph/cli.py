@@ -40,7 +40,10 @@ def parse_settings(scene_name, pairs):
 def cmd_scenes(args):
     """All scenes with their parameters, or one scene (args.name) with each parameter's
     default, unit, allowed values and meaning."""
-    from .scenes.library import SCENES, parameter_table
+    from .scenes.library import SCENES, parameter_table, scenes_markdown
+    if args.markdown:
+        print(scenes_markdown(), end="")
+        return 0
     if args.name is not None:
         if args.name not in SCENES:
             raise SceneError("scene", args.name, f"one of {sorted(SCENES)}")
@@ -188,6 +191,8 @@ def main(argv=None):
                         "units; with SCENE: that scene's parameters with allowed values and "
                         "meaning")
     sc.add_argument("name", nargs="?", metavar="SCENE")
+    sc.add_argument("--markdown", action="store_true", help="print docs/scenes.md (every "
+                    "scene's parameters as Markdown tables)")
     r = sub.add_parser("run", help="run a scene, write DIR/run.h5 (or continue one: "
                        "--restart DIR)")
     r.add_argument("scene", nargs="?")

@@ -15,6 +15,8 @@ Jupyter notebook, text on a terminal), a well-kept library that already handles 
 notebooks and redraws; lines mode writes whole lines (no carriage returns) that a log file
 or a pipe keeps.
 """
+import io
+import os
 import sys
 import time
 
@@ -66,6 +68,14 @@ def _isatty(stream):
         return False
 
 
+def _columns(stream):
+    try:
+        size = os.get_terminal_size(stream.fileno())
+        return size.columns if size.lines > 0 else 0
+    except (AttributeError, OSError, ValueError, io.UnsupportedOperation):
+        return 0
+
+
 def _duration(s):
     """12 s, 3 min 05 s, 2 h 03 min."""
     s = max(0.0, float(s))
@@ -91,11 +101,14 @@ class Progress:
         self.bar = None
         if mode == "bar":
             from tqdm.auto import tqdm
-            self.bar = tqdm(total=1000, file=self.stream, leave=True, dynamic_ncols=True,
-                            bar_format="{desc} {percentage:3.0f}%|{bar}| {postfix}",
+            cols = _columns(self.stream)  # 0 on a pty of unknown size: tqdm draws nothing
+            self.bar = tqdm(total=1000, file=self.stream, leave=True,
+                            dynamic_ncols=cols > 0, ncols=None if cols > 0 else 120,
+                            nrows=None if cols > 0 else 20,
+                            bar_format="{desc}  {percentage:3.0f}%|{bar}|",
                             mininterval=0.0, miniters=1)
-            self.bar.set_description_str(self._time_text(sim.time), refresh=False)
-            self.bar.set_postfix_str("compiling kernels (first step)")
+            self.bar.set_description_str(f"{self._time_text(sim.time)}  compiling kernels "
+                                         f"(first step)")
 
     def _time_text(self, t):
         return f"t = {t:.4f}/{self.t_end:.4f} s"
@@ -137,8 +150,8 @@ class Progress:
             span = max(self.t_end - self.t_start, 1e-300)
             frac = min(1.0, max(0.0, (sim.time - self.t_start) / span))
             self.bar.n = int(round(1000 * frac))
-            self.bar.set_description_str(self._time_text(sim.time), refresh=False)
-            self.bar.set_postfix_str(self.text(sim, now))  # refreshes
+            self.bar.set_description_str(f"{self._time_text(sim.time)}  "
+                                         f"{self.text(sim, now)}")  # refreshes
         else:
             span = max(self.t_end - self.t_start, 1e-300)
             pct = 100.0 * min(1.0, (sim.time - self.t_start) / span)

@@ -269,7 +269,7 @@ def build_particles(scene):
     counts = {name: int((phf == k).sum()) for k, name in enumerate(names)}
     info = {"n_fluid": nf, "n_wall": nw, "n_body": nb - nw, "n_total": n,
             "per_phase": counts, "removed_by_bodies": removed,
-            "dx_min": float(min(dxf.min(), dxb.min()))}
+            "dx_min": float(np.concatenate([dxf, dxb]).min())}
     if scene.zones:
         info["per_spacing"] = {f"{d:.6g}": int((dxf == d).sum()) for d in np.unique(dxf)}
     return arrays, info

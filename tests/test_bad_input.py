@@ -1,5 +1,6 @@
 """Bad input raises taichi_sph.SceneError naming the parameter, before any kernel runs."""
 import dataclasses
+import os
 
 import pytest
 
@@ -91,3 +92,108 @@ def test_builder_rejects_bad_arguments():
 
 def test_scene_error_is_a_value_error():
     assert issubclass(ts.SceneError, ValueError)
+
+
+# ------------------------------------------------------------------ issue 16 item 1
+def test_t_end_at_or_before_the_start_is_refused(no_kernels):
+    """zhao1996 starts at t0 = contact - 2 dx / v (0.617 s): t_end = 0.05 ran 0 steps."""
+    scene = ts.build("zhao1996", t_end=0.05)
+    assert scene.start_time > 0.6
+    err = _raises(scene, "t_end")
+    assert f"{scene.start_time:.6g}" in str(err)
+    scene = ts.build("zhao1996")
+    scene.t_end = scene.start_time
+    _raises(scene, "t_end")
+
+
+def test_dx_zero_is_the_default_spacing_in_every_scene():
+    """dx = 0 means the scene's own default in every builder (it meant 'auto' in dam_break
+    and oger2005 and was refused elsewhere)."""
+    from taichi_sph.scenes.library import SCENES
+    for name, builder in SCENES.items():
+        assert ts.build(name, dx=0.0).dx == builder().dx, name
+        assert builder(dx=0.0).dx == builder().dx, name
+        with pytest.raises(ts.SceneError) as e:
+            builder(dx=-0.01)
+        assert e.value.parameter == "dx", name
+
+
+def test_a_resolution_beyond_the_memory_is_refused_before_any_array(no_kernels):
+    """dam_break at dx = 1e-5 (2e10 particles) ended in a NumPy MemoryError ('149 GiB'):
+    now a SceneError naming dx with the estimated count, the memory and the finest dx that
+    fits -- and that dx is accepted against the same memory."""
+    from taichi_sph import preflight
+    scene = ts.dam_break(dx=1e-5)
+    err = _raises(scene, "dx")
+    text = str(err)
+    assert "2e+10 particles" in text and "GiB" in text and "dx >= " in text
+    # a given memory: 1 GiB holds ~1.1 M particles at f32 (412 B device x 2 + 200 B host)
+    scene = ts.dam_break(dx=0.001)  # 2 M fluid particles
+    with pytest.raises(ts.SceneError) as e:
+        preflight.check_memory(scene, available=2**30)
+    dx_ok = float(str(e.value).split("dx >= ")[1].split(" m")[0])
+    assert 0.001 < dx_ok < 0.002
+    preflight.check_memory(ts.dam_break(dx=dx_ok * 1.05), available=2**30)
+
+
+def test_gravity_with_hydrostatic_init_must_point_down(no_kernels):
+    err = _raises(_tank(gravity=(3.0, -9.81)), "gravity")
+    assert "hydrostatic_init" in str(err)
+    _raises(_tank(gravity=(0.0, 9.81)), "gravity")
+    _raises(_tank(gravity=(0.0, float("nan"))), "gravity")
+    _tank(gravity=(3.0, -9.81), hydrostatic_init=False).validate()
+    _tank(gravity=(0.0, 0.0)).validate()
+
+
+def test_every_spec_bound_is_enforced(no_kernels):
+    """Each numeric field spec's bounds (model.SPECS) are what validate enforces: just
+    outside is refused naming the field, the bound itself is accepted unless open."""
+    from taichi_sph.scenes.model import SPECS
+    checked = 0
+    for name, s in SPECS.items():
+        if s.kind != "number" or name in ("dx", "t_end"):
+            continue
+        for bound, is_open, step in ((s.low, s.low_open, -1e-3), (s.high, s.high_open, 1e-3)):
+            if bound is None:
+                continue
+            _raises(_tank(**{name: bound + step}), name)
+            if not is_open:
+                _tank(**{name: float(bound)}).validate()
+            checked += 1
+    assert checked >= 8
+    for name in ("formulation", "integrator", "precision", "kernel"):
+        _raises(_tank(**{name: "nope"}), name)
+    for name in ("hydrostatic_init", "delta_hydrostatic"):
+        _raises(_tank(**{name: "yes"}), name)
+
+
+def test_out_folder_checks_write_nothing(tmp_path):
+    from taichi_sph.preflight import check_out_folder
+    before = sorted(os.listdir(tmp_path))
+    f = tmp_path / "file"
+    f.write_text("x")
+    with pytest.raises(ts.SceneError) as e:
+        check_out_folder(str(f / "sub"))
+    assert e.value.parameter == "out" and "is a file" in str(e.value)
+    with pytest.raises(ts.SceneError):
+        check_out_folder(str(f))
+    with pytest.raises(ts.SceneError) as e:
+        check_out_folder("/proc/nope")
+    assert "written" in str(e.value)
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "run.h5").write_text("")
+    with pytest.raises(ts.SceneError) as e:
+        check_out_folder(str(run))
+    assert "overwrite=True" in str(e.value)
+    check_out_folder(str(run), overwrite=True)
+    check_out_folder(str(tmp_path / "new" / "deeper"))
+    assert sorted(os.listdir(tmp_path)) == sorted(before + ["file", "run"])
+    assert os.listdir(run) == ["run.h5"]
+
+
+def test_python_run_refuses_a_folder_holding_a_run(tmp_path, no_kernels):
+    (tmp_path / "run.h5").write_text("")
+    with pytest.raises(ts.SceneError) as e:
+        ts.run(ts.hydrostatic_tank(dx=0.1), out=str(tmp_path))
+    assert e.value.parameter == "out"

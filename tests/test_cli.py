@@ -127,3 +127,94 @@ def test_console_script_exit_code_2(tmp_path):
     assert r.returncode == 2
     assert "cfl" in r.stderr and "Traceback" not in r.stderr
     assert not out.exists()
+
+
+# ------------------------------------------------------------------ issue 16 item 1
+NO_TRACE = [
+    (["run", "dam_break", "--set", "dx=1e-5"], "dx", "particles"),
+    (["run", "zhao1996", "--set", "t_end=0.05"], "t_end", "start time"),
+    (["run", "dam_break", "--set", "inclusion_fraction=1"], "inclusion_fraction", "parameter"),
+    (["run", "dam_break", "--set", "oil.rho0=800"], "oil.rho0", "water.rho0"),
+    (["run", "dam_break", "--set", "water.c0=-1"], "water.c0", "c0 > 0"),
+]
+
+
+@pytest.mark.parametrize("argv,key,word", NO_TRACE, ids=[k for _, k, _ in NO_TRACE])
+def test_more_bad_input_exit_2(tmp_path, capsys, argv, key, word):
+    out = tmp_path / "never"
+    assert cli.main(argv + ["--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"error: {key} = " in err and word in err, err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_unwritable_out_exit_2_before_taichi(tmp_path):
+    """--out /proc/nope and an --out under a regular file: exit 2, one line, before Taichi
+    starts (no '[Taichi] Starting' on stdout), nothing written."""
+    f = tmp_path / "a_file"
+    f.write_text("x")
+    for out in ("/proc/nope", str(f / "run")):
+        r = subprocess.run(_cli() + ["run", "dam_break", "--set", "dx=0.1", "--out", out],
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 2, (out, r.stderr)
+        assert "--out" in r.stderr and "Traceback" not in r.stderr
+        assert "Starting" not in r.stdout
+    assert not os.path.exists("/proc/nope")
+    assert sorted(os.listdir(tmp_path)) == ["a_file"]
+
+
+def test_a_folder_holding_a_run_needs_overwrite(tmp_path, capsys):
+    out = tmp_path / "run"
+    argv = ["run", "hydrostatic_tank", "--set", "dx=0.1", "--set", "t_end=0.01", "--out",
+            str(out), "--quiet"]
+    assert cli.main(argv) == 0
+    with h5py.File(out / "run.h5", "r") as f:
+        first = f.attrs["config"]
+    stamp = os.stat(out / "run.h5").st_mtime_ns
+    assert cli.main(argv[:-2] + ["--set", "t_end=0.02", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "--overwrite" in err and "run.h5" in err
+    assert os.stat(out / "run.h5").st_mtime_ns == stamp  # untouched
+    assert cli.main(argv[:-2] + ["--set", "t_end=0.02", "--out", str(out), "--quiet",
+                                 "--overwrite"]) == 0
+    with h5py.File(out / "run.h5", "r") as f:
+        assert json.loads(f.attrs["config"])["t_end"] == 0.02
+        assert f.attrs["config"] != first
+
+
+def test_scenes_name_describes_every_key(capsys):
+    """`taichi-sph scenes NAME`: every key --set accepts, with unit, allowed values and
+    meaning; every key it lists is accepted by --set (so none is documented and refused)."""
+    from taichi_sph.scenes.library import parameter_table
+    assert cli.main(["scenes", "oger2005"]) == 0
+    text = capsys.readouterr().out
+    rows = parameter_table("oger2005")
+    for r in rows:
+        assert f"    {r['key']} " in text, r["key"]
+        assert f"allowed: {r['allowed']}" in text
+    for r in rows:
+        cli.parse_settings("oger2005", [f"{r['key']}={_text(r['type_default'])}"])
+    assert cli.main(["scenes", "nope"]) == 2
+
+
+def _text(v):
+    return ",".join(map(str, v)) if isinstance(v, tuple) else str(v)
+
+
+def test_docs_scenes_md_is_current_and_every_key_in_it_is_accepted(capsys):
+    """docs/scenes.md is `taichi-sph scenes --markdown` (regenerate it when a spec
+    changes); each key in its tables is accepted by `--set` for every scene."""
+    from taichi_sph.scenes.library import parameter_table
+    from taichi_sph.scenes.model import COMMON
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    with open(os.path.join(here, "docs", "scenes.md"), encoding="utf-8") as f:
+        doc = f.read()
+    assert cli.main(["scenes", "--markdown"]) == 0
+    assert capsys.readouterr().out == doc, "docs/scenes.md is stale: regenerate it"
+    keys = [ln.split("`")[1] for ln in doc.splitlines() if ln.startswith("| `")]
+    assert set(COMMON) <= set(keys) and "inclusion_fraction" not in keys
+    for name in SCENES:
+        table = {r["key"] for r in parameter_table(name)}
+        for k in COMMON:
+            assert k in table, (name, k)

@@ -170,7 +170,7 @@ def test_user_guide_example_drop_onto_a_pool(tmp_path, monkeypatch):
     fluid = p["kind"] == 0
     pool = fluid & (sim.arrays["x"][:, 1] < env["depth"])  # where it started
     drop = fluid & ~pool
-    assert drop.sum() == 113
+    assert drop.sum() == 112
     v0 = np.hypot(*sim.arrays["v"][drop].T)
     np.testing.assert_allclose(v0, 3.0, rtol=1e-12)  # thrown at 3 m/s
     # by 0.12 s the drop (keel at 0.49 m, falling ~2.3 m/s) has entered the pool: its

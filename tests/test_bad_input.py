@@ -137,12 +137,13 @@ def test_a_resolution_beyond_the_memory_is_refused_before_any_array(no_kernels):
 
 
 def test_gravity_with_hydrostatic_init_must_point_down(no_kernels):
-    err = _raises(_tank(gravity=(3.0, -9.81)), "gravity")
+    err = _raises(_tank(gravity=(3.0, -9.81), hydrostatic_init=True), "gravity")
     assert "hydrostatic_init" in str(err)
-    _raises(_tank(gravity=(0.0, 9.81)), "gravity")
+    _raises(_tank(gravity=(0.0, 9.81), hydrostatic_init=True), "gravity")
     _raises(_tank(gravity=(0.0, float("nan"))), "gravity")
+    _raises(_tank(gravity=(1.0, 2.0, 3.0)), "gravity")
     _tank(gravity=(3.0, -9.81), hydrostatic_init=False).validate()
-    _tank(gravity=(0.0, 0.0)).validate()
+    _tank(gravity=(0.0, 0.0), hydrostatic_init=True).validate()
 
 
 def test_every_spec_bound_is_enforced(no_kernels):

@@ -166,21 +166,17 @@ def test_unwritable_out_exit_2_before_taichi(tmp_path):
 
 def test_a_folder_holding_a_run_needs_overwrite(tmp_path, capsys):
     out = tmp_path / "run"
-    argv = ["run", "hydrostatic_tank", "--set", "dx=0.1", "--set", "t_end=0.01", "--out",
-            str(out), "--quiet"]
-    assert cli.main(argv) == 0
-    with h5py.File(out / "run.h5", "r") as f:
-        first = f.attrs["config"]
+    base = ["run", "hydrostatic_tank", "--set", "dx=0.1", "--out", str(out), "--quiet"]
+    assert cli.main(base + ["--set", "t_end=0.01"]) == 0
     stamp = os.stat(out / "run.h5").st_mtime_ns
-    assert cli.main(argv[:-2] + ["--set", "t_end=0.02", "--out", str(out)]) == 2
+    assert cli.main(base + ["--set", "t_end=0.02"]) == 2
     err = capsys.readouterr().err
-    assert "--overwrite" in err and "run.h5" in err
+    assert "--overwrite" in err and "run.h5" in err and "Traceback" not in err
     assert os.stat(out / "run.h5").st_mtime_ns == stamp  # untouched
-    assert cli.main(argv[:-2] + ["--set", "t_end=0.02", "--out", str(out), "--quiet",
-                                 "--overwrite"]) == 0
+    assert cli.main(base + ["--set", "t_end=0.02", "--overwrite"]) == 0
     with h5py.File(out / "run.h5", "r") as f:
         assert json.loads(f.attrs["config"])["t_end"] == 0.02
-        assert f.attrs["config"] != first
+        assert max(g.attrs["time"] for g in f["particles"].values()) >= 0.02 - 1e-12
 
 
 def test_scenes_name_describes_every_key(capsys):

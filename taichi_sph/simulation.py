@@ -20,7 +20,7 @@ import numpy as np
 from .core import integrator, runtime
 from .core.errors import SceneError, SimulationError
 from . import preflight
-from .progress import reporter as progress_reporter
+from .progress import choose_mode as progress_mode, reporter as progress_reporter
 from .io.hdf5 import RunWriter, scene_config, scene_from_config
 from .scenes.seeding import build_particles, wall_layers
 from .core.solver import (ERR_BODY_OUT, ERR_ESCAPE, ERR_IN_BODY, ERR_NAN, ERR_NEIGHBOURS, ERR_SPEED,
@@ -348,6 +348,7 @@ class Simulation:
         if self.restarted is None and self.steps == 0 and not t_end > self.time:
             raise SceneError("t_end", t_end, f"a time after the run's start t0 = "
                              f"{self.time:.6g} s")
+        progress_mode(progress)  # a bad progress argument: SceneError before any file
         if frames is not None:  # checked before any file is written
             if not callable(frames):
                 from .render.frames import FrameRecorder

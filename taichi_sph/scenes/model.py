@@ -10,6 +10,7 @@ docs/scenes.md (`specs_markdown`) all read, so no key can be documented and refu
     SPECS["cfl"].unit, SPECS["cfl"].allowed(), SPECS["cfl"].help
 """
 import math
+import numbers
 import warnings
 from dataclasses import dataclass, field, fields
 
@@ -70,7 +71,7 @@ class FieldSpec:
             except (TypeError, ValueError):
                 ok = False
         elif self.kind == "number":
-            ok = (isinstance(value, (int, float)) and not isinstance(value, bool)
+            ok = (isinstance(value, numbers.Real) and not isinstance(value, bool)
                   and _finite(value)
                   and (self.low is None or (value > self.low if self.low_open
                                             else value >= self.low))

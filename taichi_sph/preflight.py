@@ -8,8 +8,9 @@ raising SceneError with one line that names the parameter, its value and what is
 Memory: a particle costs about 42 real-sized slots (positions, velocities, rates, per-phase
 wall values, integrator copies), 13 int32 slots and K = 48 int32 neighbour slots in the
 solver's fields (core/solver.py, core/grid.py), for a capacity rounded up to a power of two,
-plus ~200 bytes of NumPy arrays while seeding: 412 B (f32) or 580 B (f64) per slot, and the
-estimate is refused when it exceeds the memory available now (psutil).
+plus ~200 bytes of NumPy arrays while seeding: 412 B (f32) or 580 B (f64) per slot, plus
+16 B per cell of the neighbour grid over the tank; the estimate is refused when it exceeds
+the memory available now (psutil).
 """
 import math
 import os
@@ -35,9 +36,24 @@ def available_memory():
         return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
 
 
-def estimated_bytes(scene, n):
+CELL_BYTES = 16           # neighbour grid: count, start (+ per-cell h with zones), int32/f64
+
+
+def grid_cells(scene):
+    """Cells of the neighbour grid over the tank and its walls: side h_min (2 h / GRID_REACH,
+    simulation.py) -- a tank far larger than the fluid costs memory here."""
+    from .scenes.zones import finest
+    from .scenes.seeding import wall_layers
+    cell = scene.h_factor * finest(scene)
+    pad = (wall_layers(scene) + 1) * scene.dx
+    return (scene.tank.width + 2 * pad) * (scene.tank.height + 2 * pad) / cell ** 2
+
+
+def estimated_bytes(scene, n, grid=True):
     cap = 1 << int(math.ceil(math.log2(max(n, 1024))))  # simulation._bucket
-    return cap * device_bytes_per_particle(scene.precision) + n * HOST_BYTES
+    cells = 1 << int(math.ceil(math.log2(max(grid_cells(scene), 256))))
+    return cap * device_bytes_per_particle(scene.precision) + n * HOST_BYTES \
+        + (cells * CELL_BYTES if grid else 0)
 
 
 def check_memory(scene, available=None):
@@ -52,6 +68,12 @@ def check_memory(scene, available=None):
     per = device_bytes_per_particle(scene.precision) * 2 + HOST_BYTES  # capacity up to 2 n
     n_max = have / per
     dx_min = scene.dx * math.sqrt(n / max(n_max, 1.0))
+    if estimated_bytes(scene, n, grid=False) <= have:  # the particles fit, not the grid
+        raise SceneError("tank", (scene.tank.width, scene.tank.height),
+                         f"a tank whose neighbour grid fits in memory: {grid_cells(scene):.3g} "
+                         f"cells of side h = {scene.h_factor * scene.dx:.3g} m need "
+                         f"~{estimated_bytes(scene, 1) / 2**30:.3g} GiB, "
+                         f"{have / 2**30:.3g} GiB is available")
     raise SceneError("dx", scene.dx,
                      f"a spacing the machine's memory holds: about {n:.3g} particles "
                      f"(~{need / 2**30:.3g} GiB) at dx = {scene.dx:g} m, but only "

@@ -198,3 +198,11 @@ def test_python_run_refuses_a_folder_holding_a_run(tmp_path, no_kernels):
     with pytest.raises(ts.SceneError) as e:
         ts.run(ts.hydrostatic_tank(dx=0.1), out=str(tmp_path))
     assert e.value.parameter == "out"
+
+
+def test_a_tank_too_large_for_its_grid_is_refused(no_kernels):
+    """A wall-less domain 'large enough to be out of the way' costs grid cells: 1 km x 1 km
+    at h = 0.0133 m is 5.7e9 cells (~128 GiB), refused naming the tank."""
+    scene = _tank(tank=ts.Tank(1000.0, 1000.0, walls=False), dx=0.01)
+    err = _raises(scene, "tank")
+    assert "cells" in str(err) and "GiB" in str(err)

@@ -363,8 +363,8 @@ SCENES = {
 # Each builder parameter's unit and meaning (a builder checks its own values; the Scene
 # fields' units, ranges and help are model.SPECS).
 PARAMS = {
-    "dx": ("m", "particle spacing (0: the scene's default)"),
-    "t_end": ("s", "end time (0: the scene's default)"),
+    "dx": ("m", "particle spacing"),
+    "t_end": ("s", "end time of the run"),
     "depth": ("m", "water depth"), "width": ("m", "tank width"),
     "column_width": ("m", "width a of the water column (0: the variant's)"),
     "column_height": ("m", "height of the water column"),
@@ -420,12 +420,14 @@ def parameter_table(name):
     for p, par in sig.parameters.items():
         d = par.default
         if d == 0 and not isinstance(d, bool) and (hasattr(base, p) or p in auto):
-            d = f"auto ({auto.get(p, getattr(base, p, None))!r})"
+            v = auto.get(p, getattr(base, p, None))
+            d = f"auto ({v:.6g})" if isinstance(v, float) else f"auto ({v!r})"
         unit, text = PARAMS.get(p, (SPECS[p].unit, SPECS[p].help) if p in SPECS
                                 else ("-", ""))
-        allowed = "set by the scene" if p not in SPECS else SPECS[p].allowed(p)
-        if p == "dx":
-            allowed = "dx > 0, or 0 for the scene's default"
+        allowed = "checked by the scene's builder" if p not in SPECS else SPECS[p].allowed(p)
+        if p == "dx" or (p in SPECS and isinstance(par.default, (int, float))
+                         and not isinstance(par.default, bool) and par.default == 0):
+            allowed += ", or 0 for the scene's default"
         rows.append(dict(key=p, default=d, unit=unit, allowed=allowed, help=text,
                          where="scene", type_default=par.default))
     own = set(sig.parameters)

@@ -165,13 +165,11 @@ def estimate_particles(scene):
             own = r.area - sum(c.area for c in r.children)
             n += own / r.dx ** 2
         n *= min(1.0, fluid / (W * H))
-        d_wall = zones.finest(scene)
     else:
         n = fluid / dx ** 2
-        d_wall = dx
     L = wall_layers(scene)
-    if scene.tank.walls:
-        n += 2.0 * (W + H + 2.0 * L * dx) * L * dx / d_wall ** 2
+    if scene.tank.walls:  # mostly at the far-field spacing (a zone's walls are finer)
+        n += 2.0 * (W + H + 2.0 * L * dx) * L * dx / dx ** 2
     return int(n)
 
 

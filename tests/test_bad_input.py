@@ -136,10 +136,11 @@ def test_a_resolution_beyond_the_memory_is_refused_before_any_array(no_kernels):
     preflight.check_memory(ts.dam_break(dx=dx_ok * 1.05), available=2**30)
 
 
-def test_gravity_with_hydrostatic_init_must_point_down(no_kernels):
-    err = _raises(_tank(gravity=(3.0, -9.81), hydrostatic_init=True), "gravity")
+def test_gravity_with_hydrostatic_init_must_not_point_up(no_kernels):
+    """The hydrostatic start is the weight rho |gy| (depth): an upward gy has none."""
+    err = _raises(_tank(gravity=(0.0, 9.81), hydrostatic_init=True), "gravity")
     assert "hydrostatic_init" in str(err)
-    _raises(_tank(gravity=(0.0, 9.81), hydrostatic_init=True), "gravity")
+    _tank(gravity=(3.0, -9.81), hydrostatic_init=True).validate()
     _raises(_tank(gravity=(0.0, float("nan"))), "gravity")
     _raises(_tank(gravity=(1.0, 2.0, 3.0)), "gravity")
     _tank(gravity=(3.0, -9.81), hydrostatic_init=False).validate()

@@ -140,7 +140,7 @@ class Scene:
     background_pressure: float = spec(0.0, "Pa", "background pressure P_b shared by all "
                                       "phases (eq. 3)")
     hydrostatic_init: bool = spec(True, "-", "start blocks from the hydrostatic pressure "
-                                  "(needs gravity along -y)", kind="bool")
+                                  "of gy (needs gy <= 0)", kind="bool")
     inclusion_fraction: float = spec(0.6, "-", "a light-phase particle moves with a >10x "
                                      "denser phase holding more than this of its kernel "
                                      "sum (1: off)", low=0.5, high=1.0, settable=False)
@@ -218,11 +218,11 @@ class Scene:
             raise SceneError("t_end", self.t_end, f"a time after the scene's start time "
                              f"t0 = {self.start_time:.6g} s (the clock starts there)")
         g = tuple(float(c) for c in self.gravity)
-        if self.hydrostatic_init and (g[0] != 0.0 or g[1] > 0.0) and self.blocks:
-            raise SceneError("gravity", self.gravity, "gravity along -y, or zero, with "
-                             "hydrostatic_init=true (the initial pressure is the weight of "
-                             "the fluid above each point); set hydrostatic_init=false for "
-                             "another direction")
+        if self.hydrostatic_init and g[1] > 0.0 and self.blocks:
+            raise SceneError("gravity", self.gravity, "a gravity with gy <= 0 with "
+                             "hydrostatic_init=true (the initial pressure is the weight "
+                             "rho |gy| of the fluid above each point); set "
+                             "hydrostatic_init=false for an upward gravity")
         _positive("tank.width", self.tank.width)
         _positive("tank.height", self.tank.height)
         if not isinstance(self.tank.walls, bool):

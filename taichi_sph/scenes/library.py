@@ -201,6 +201,9 @@ def oger2005(dx: float = 0.0, resolution: str = "coarse", zones: bool = True,
                        gap=gap, air=air, water_depth=depth, tank_half_width=half_width,
                        air_height=air_height, dx=d, t_end=t_end)
     scene.name = "oger2005"
+    from .body import wedge_bottom_sensors
+    # hull pressure: keel, both bottoms every 0.1 m, both chines (keel first)
+    scene.bodies[0].sensors = wedge_bottom_sensors(0.8, 10.0, 0.12, spacing=0.1)
     scene.info["paper_peak_time"] = 0.365
     scene.info["resolution"] = resolution if not dx else f"dx = {dx}"
     scene.info["auto"] = {"dx": d}  # dx: the finest spacing (scene.dx: the far field's)

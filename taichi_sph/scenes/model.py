@@ -17,7 +17,7 @@ from dataclasses import dataclass, field, fields
 from ..core.errors import SceneError
 from .regions import FluidRegion, check_regions, regions_from_config
 
-FORMULATIONS = ("standard", "multiphase")
+FORMULATIONS = ("standard", "multiphase", "acoustic_interface")
 INTEGRATORS = ("symplectic", "predictor_corrector")
 PRECISIONS = ("f32", "f64")
 PC_CFL_STABLE = 0.25  # predictor_corrector: largest cfl measured stable (tests/test_stability.py)
@@ -118,8 +118,9 @@ class Scene:
     dx: float = spec(0.02, "m", "particle spacing (with zones: the far field's)",
                      low=0.0, low_open=True)
     h_factor: float = spec(1.33, "-", "smoothing length h = h_factor dx", low=1.0, high=2.0)
-    formulation: str = spec("multiphase", "-", "standard (paper eqs. 10-12) or multiphase "
-                            "(eqs. 15-17, for large density ratios)", kind="choice",
+    formulation: str = spec("acoustic_interface", "-", "acoustic_interface (eqs. 15-17 with "
+                            "the acoustic interface state between phases), multiphase "
+                            "(eqs. 15-17) or standard (paper eqs. 10-12)", kind="choice",
                             choices=FORMULATIONS)
     integrator: str = spec("symplectic", "-", "time integrator (predictor_corrector: "
                            "cfl <= 0.25)", kind="choice", choices=INTEGRATORS)
@@ -141,9 +142,6 @@ class Scene:
                                       "phases (eq. 3)")
     hydrostatic_init: bool = spec(True, "-", "start blocks from the hydrostatic pressure "
                                   "of gy (needs gy <= 0)", kind="bool")
-    inclusion_fraction: float = spec(0.6, "-", "a light-phase particle moves with a >10x "
-                                     "denser phase holding more than this of its kernel "
-                                     "sum (1: off)", low=0.5, high=1.0, settable=False)
     t_end: float = spec(1.0, "s", "end time of the run (after the scene's start time "
                         "info['t0'])", low=0.0, low_open=True)
     output_interval: float = spec(0.1, "s", "snapshot interval (0: first and last only)",

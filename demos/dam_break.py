@@ -30,7 +30,7 @@ def main():
         x = p["position"][p["kind"] == 0]
         rows.append((s.time / tau, x[:, 0].max() / scene.info["column_width"]))
 
-    sim.run(out=a.out, on_output=front)
+    sim.run(out=a.out, on_output=front, overwrite=True)  # a demo re-run replaces its own output
     ref = load_reference("dam_break")
     print(f"{sim.solver.n} particles, {sim.steps} steps, {sim.wall_seconds:.1f} s wall, "
           f"{sim.steps * sim.solver.n / sim.wall_seconds / 1e6:.2f} M particle-steps/s")

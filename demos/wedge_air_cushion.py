@@ -418,7 +418,8 @@ def main(argv=None):
               f"t = {sim.time:.4f} .. {args.t_end:.4f} s", flush=True)
         err = None
         try:
-            sim.run(out=os.path.join(args.out, key), frames=frames, progress=progress)
+            sim.run(out=os.path.join(args.out, key), frames=frames, progress=progress,
+                    overwrite=True)  # a demo re-run replaces its own output
         except ts.SimulationError as e:
             err = str(e)
             print(f"{key}: run stopped: {e}", file=sys.stderr)

@@ -134,7 +134,7 @@ def analyse(sim, scene):
 
 
 def theory_curves(info, mass):
-    """Momentum theory for the symmetric section (PHYSICS.md section 9): deceleration against
+    """Momentum theory for the symmetric section (docs/theory.md section 14): deceleration against
     time for von Karman and Wagner, and their peaks."""
     v0, beta, tc = info["entry_velocity"], info["deadrise_deg"], info["contact_time"]
     res = {}

@@ -1,5 +1,5 @@
 """Free rigid bodies (issue 4): free fall, flotation, wedge entry against theory, the Zhao
-drop, the heeled oger2005 wedge, and bad input.  Tolerances from PHYSICS.md section 9."""
+drop, the heeled oger2005 wedge, and bad input.  Tolerances from docs/theory.md section 14."""
 
 import numpy as np
 import pytest

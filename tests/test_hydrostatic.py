@@ -1,4 +1,4 @@
-"""Hydrostatic tank (Adami et al. 2012; PHYSICS.md section 9): water at rest in a closed tank,
+"""Hydrostatic tank (Adami et al. 2012; docs/theory.md section 14): water at rest in a closed tank,
 gravity ramped in.  After the ramp the pressure at depth is rho g (H - y) within 3 % of
 rho g H away from the surface layer, the kinetic energy decays, and no fluid particle crosses
 a wall.
@@ -41,7 +41,7 @@ def test_pressure_is_hydrostatic(tank_run):
     Note: on a square lattice at h = 1.33 dx the cubic spline's discrete gradient
     normalisation sum_j (x_j - x_i) dW/dx_i dx^2 is 1.0145, not 1, so the pressure gradient
     that balances gravity is rho g / 1.0145: an expected bias of about -1.5 % at the bottom,
-    inside the 3 % tolerance of PHYSICS.md / issue 2.
+    inside the 3 % tolerance of issue 2.
     """
     scene, samples = tank_run
     H = scene.info["depth"]

@@ -1,4 +1,4 @@
-"""Cubic spline kernel (paper eq. 4, PHYSICS.md section 1): normalisation, compact support,
+"""Cubic spline kernel (paper eq. 4, docs/theory.md section 4): normalisation, compact support,
 gradient antisymmetry and consistency with a finite difference of W.
 
 The Taichi functions `kernel.w` and `kernel.grad_factor` are evaluated through the small

@@ -31,7 +31,7 @@ def _check_snapshot(g, n):
 
 
 def _max_dt(scene):
-    """Upper bound of any time step: the CFL limit cfl h / c0 (PHYSICS.md section 6)."""
+    """Upper bound of any time step: the CFL limit cfl h / c0 (docs/theory.md section 11)."""
     return scene.cfl * scene.h / min(p.c0 for p in scene.phases)
 
 

@@ -230,7 +230,7 @@ def test_still_tank_10_seconds():
     0.9 m wide tank at dx = 0.05, c0 = 40 m/s (Mach 0.074 at sqrt(2 g H)).  The square
     lattice is not a stable equilibrium under pressure: from ~1.5 s it rearranges locally
     (diagonal buckling where the pressure is highest, a burst of kinetic energy that the
-    viscosity then damps; PHYSICS.md section 3, Colagrossi et al. 2012).  Drift, reported
+    viscosity then damps; docs/theory.md section 6, Colagrossi et al. 2012).  Drift, reported
     and bounded over the run: depth-binned pressure error < 3.5 % of rho g H, peak speed
     < 2 % of sqrt(2 g H), kinetic energy < 1e-4 of the potential energy rho g H^2 W / 2,
     free-surface height within dx / 4 of its start, and the last second quieter than the

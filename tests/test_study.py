@@ -247,7 +247,7 @@ def test_validation_report_smoke(tmp_path, monkeypatch):
 # ------------------------------------------------------------------------------ impact metrics
 def test_heeled_drop_theory_on_known_cases():
     """theory.heeled_drop (per side, chine cap): with no heel and a chine out of reach it is
-    the closed form of PHYSICS.md section 9; with a heel and no cap it is the closed form
+    the closed form of docs/theory.md section 14; with a heel and no cap it is the closed form
     with K the mean of the two sides' K; with the oger2005 section the low side's chine
     wets before the uncapped peak and the peak is at that wetting."""
     for th in ("wagner", "von_karman"):

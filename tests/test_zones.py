@@ -1,4 +1,4 @@
-"""Refinement zones (issue 6; PHYSICS.md section 7): a particle spacing that varies by region,
+"""Refinement zones (issue 6; docs/theory.md section 12): a particle spacing that varies by region,
 h_i = h_factor dx_i, m_i = rho_i dx_i^2, pairs at h_ij = (h_i + h_j) / 2.
 
 Seeding (lattices meet without gap or overlap, walls and bodies at the local spacing), the

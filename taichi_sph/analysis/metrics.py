@@ -1,6 +1,6 @@
 """What a run is scored by: smoothing of body loads, the hydrostatic pressure error, the dam
 break's surge front against MPS, the wedge drop's peak deceleration and the constant-velocity
-entry force against momentum theory (PHYSICS.md section 9).  Plain functions of arrays (no
+entry force against momentum theory (docs/theory.md section 14).  Plain functions of arrays (no
 simulation here): lab/scoring.py drives the runs and calls them; tests feed them synthetic
 series with known answers.  The oger2005 impact (heeled wedge, keel sensor, righting) is in
 analysis/impact.py.
@@ -82,7 +82,7 @@ def dam_break_front_error(T, Z, lo=0.5, hi=2.5):
 def drop_bands(info, deadrise=30.0):
     """((a_von_Karman, a_Wagner), (t_Wagner, t_von_Karman)): momentum theory's peak
     deceleration and its time after contact for a symmetric wedge dropped with
-    info['entry_velocity'] and info['mass'] (PHYSICS.md section 9)."""
+    info['entry_velocity'] and info['mass'] (docs/theory.md section 14)."""
     v0, M = info["entry_velocity"], info["mass"]
     acc = (theory.peak_deceleration(v0, M, deadrise, theory="von_karman"),
            theory.peak_deceleration(v0, M, deadrise, theory="wagner"))
@@ -115,7 +115,7 @@ def wedge_drop_peak(t, fy, info, deadrise):
 
 def wedge_entry_band(t, fy, V, deadrise, lo, hi):
     """Constant-velocity entry: the 1 ms mean of F_y over lo <= t <= hi against
-    [F_von_Karman(t), F_Wagner(t)] (PHYSICS.md section 9): the largest relative distance
+    [F_von_Karman(t), F_Wagner(t)] (docs/theory.md section 14): the largest relative distance
     outside ('error'), the mean F / F_Wagner over the window ('quantity')."""
     t = np.asarray(t)
     F = smooth(t, fy)

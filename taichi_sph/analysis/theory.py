@@ -88,7 +88,7 @@ def heeled_drop(v0, mass, deadrise_deg, heel_deg, half_breadth, rho=1000.0,
 
     A wedge of deadrise beta heeled by theta meets the water with one side at deadrise
     beta - theta and the other at beta + theta.  Each side s is taken as half of a symmetric
-    wedge of its own deadrise beta_s (the per-side form of PHYSICS.md section 9; the two
+    wedge of its own deadrise beta_s (the per-side form of docs/theory.md section 14; the two
     sides' flows are not coupled and the heel is held constant):
         c_s(y) = min(gamma_w y cot(beta_s), b_s)    wetted width of side s at penetration y,
                                                     b_s = L cos(beta_s) the chine's offset

@@ -67,7 +67,7 @@ RESOLUTION_KEYS = ("dx", "resolution")  # sweeps whose runs differ in resolution
 # ------------------------------------------------------------------------------ variable h
 def refine(scene, ratio=2):
     """The scene with variable h: its body and the impact area in a refinement zone at the
-    scene's dx, the far field at ratio * dx (a Zone; PHYSICS.md section 7).  The tank is
+    scene's dx, the far field at ratio * dx (a Zone; docs/theory.md section 12).  The tank is
     made taller to a whole number of far-field spacings (more air, or a higher lid); the
     tank width and the water depth must already be whole multiples of ratio * dx."""
     from ..scenes.zones import Zone, snap_box

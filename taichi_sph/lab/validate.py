@@ -450,7 +450,7 @@ def case_oger_convergence(lv, out, arch):
                   f"in [{tlo * 1e3:.2f}, {thi * 1e3:.2f}] ms", tlo <= m["peak_after_contact"]
                   <= thi, "ms"),
             Check(f"{r}: air-cushion delay of the half-peak time", m["cushion_delay"] * 1e3,
-                  "> 0 (the air delays the load, PHYSICS.md section 9)",
+                  "> 0 (the air delays the load, docs/theory.md section 14)",
                   m["cushion_delay"] > 0, "ms"),
             Check(f"{r} air: keel overpressure 1 ms / 3 ms before contact",
                   f"{m['keel_overpressure_1ms']:.4g} / {m['keel_overpressure_3ms']:.4g}",

@@ -145,7 +145,7 @@ def wedge_drop(breadth: float = 0.8, deadrise_deg: float = 10.0, side_height: fl
     Released `drop_height` above the water (or with `entry_velocity` at contact, which sets
     drop_height = v^2 / 2g).  With `gap` > 0 the wedge starts only `gap` above the water with
     the free-fall speed of the remaining height, and the clock is set so that t = 0 is still
-    the release (PHYSICS.md section 8).  t_end (0: auto) is contact + 40 ms."""
+    the release (docs/theory.md section 13).  t_end (0: auto) is contact + 40 ms."""
     dx = _spacing(dx, 0.01)
     g = 9.81
     if entry_velocity:
@@ -179,7 +179,7 @@ def oger2005(dx: float = 0.0, resolution: str = "coarse", zones: bool = True,
              t_end: float = 0.40) -> Scene:
     """The paper's case: wedge dropped 0.61 m with a 5 deg heel, through air, onto water.
 
-    Values from ../shared/reference/oger2005_wedge.json (the section's breadth, deadrise,
+    Values from taichi_sph/data/oger2005_wedge.json (the section's breadth, deadrise,
     mass, inertia and centre of gravity are that file's defaults, not the paper's).  air=false
     gives the monophasic comparison.  dx is the finest spacing (0: that of `resolution`:
     coarse 0.0125, medium 0.00625, fine 0.003125, paper 0.0025 m).  zones (default): the
@@ -234,7 +234,7 @@ def zhao1996(dx: float = 0.01, air: bool = False, gap: float = 0.0, t_end: float
 
 # ----------------------------------------------------------------------------- air-water
 def _air_water_phases(air_density, water_sound_speed, air_sound_speed):
-    """water() and air() (PHYSICS.md section 1) with the given sound speeds and air rho0."""
+    """water() and air() (docs/theory.md section 3) with the given sound speeds and air rho0."""
     _positive("air_density", air_density)
     _positive("water_sound_speed", water_sound_speed)
     _positive("air_sound_speed", air_sound_speed)

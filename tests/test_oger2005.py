@@ -14,18 +14,10 @@ import pytest
 import taichi_sph as ts
 from taichi_sph.analysis import impact
 from taichi_sph.scenes import library as scenes
-from taichi_sph.scenes.body import _inside
+
+from test_body import fluid_inside  # tests/test_body.py: fluid inside any body's outline
 
 KEEL = 0  # sensor index of the keel (oger2005 places it first)
-
-
-def _fluid_in_body(sim, body):
-    """Fluid particles inside the body's outline at its current pose."""
-    P = sim.particles()
-    fl = P["kind"] == 0
-    st = sim.solver.bodies_state()[0]
-    ring = body.world_vertices(st["position"], st["angle"])
-    return int(_inside(P["position"][fl].astype(np.float64), ring).sum())
 
 
 def _keel_series(out):
@@ -68,7 +60,7 @@ def test_oger2005_medium_with_air_runs_to_0_40_s():
     scene = scenes.oger2005(resolution="medium")
     sim = ts.Simulation(scene)
     sim.advance_to(0.40)  # a SimulationError (fault) fails the test
-    assert _fluid_in_body(sim, scene.bodies[0]) == 0
+    assert fluid_inside(sim, scene) == 0
     h = sim.bodies()["wedge"]
     m = impact.impact_metrics(h, scene.bodies[0], scene.info)
     th = impact.section_theory(scene.info, 0.4)

@@ -7,12 +7,12 @@ t_Wagner, 1.3 t_von_Karman]).  Under eqs. 15-17 for every pair (formulation "mul
 medium stopped at t = 0.3596-0.3617 s (an air particle against the hull faster than sound)."""
 import math
 
-import h5py
 import numpy as np
 import pytest
 
 import taichi_sph as ts
 from taichi_sph.analysis import impact
+from taichi_sph.io.hdf5 import open_run
 from taichi_sph.scenes import library as scenes
 
 from test_body import fluid_inside  # tests/test_body.py: fluid inside any body's outline
@@ -21,7 +21,7 @@ KEEL = 0  # sensor index of the keel (oger2005 places it first)
 
 
 def _keel_series(out):
-    with h5py.File(out, "r") as f:
+    with open_run(out) as f:
         g = f["bodies/wedge"]
         return g["time"][()], g["sensors/pressure"][()], g["sensors/position"][()]
 

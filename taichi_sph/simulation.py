@@ -22,6 +22,7 @@ from .core.errors import SceneError, SimulationError
 from . import preflight
 from .progress import choose_mode as progress_mode, reporter as progress_reporter
 from .io.hdf5 import RunWriter, check_compression, open_run, scene_config, scene_from_config
+from .io.status import RunStatus
 from .scenes.seeding import build_particles, wall_layers
 from .core.kinds import (ERR_BODY_OUT, ERR_ESCAPE, ERR_IN_BODY, ERR_NAN, ERR_NEIGHBOURS,
                          ERR_SPEED, HIST, HIST_COLS, MAX_SENSORS)
@@ -422,7 +423,7 @@ class Simulation:
             while next_out <= self.time + 1e-12 * max(1.0, abs(self.time)):
                 next_out += interval
         t_wall0 = _time.perf_counter()
-        status = _RunStatus(self, out, writer, t_end, t_wall0) if out is not None else None
+        status = RunStatus(self, out, writer, t_end, t_wall0) if out is not None else None
         if status is not None:
             status.update(force=True)
 
@@ -469,52 +470,6 @@ class Simulation:
 
 _SERIES_KEYS = ("time", "position", "angle", "velocity", "angular_velocity", "acceleration",
                 "angular_acceleration", "force", "torque")
-
-
-class _RunStatus:
-    """out/status.json of a running Simulation.run (io/status.py): time, step, speed, last
-    body state; every STATUS_SECONDS of wall time (and at each snapshot, the end or an
-    error).  Every LIVE_INDEX_SECONDS without a snapshot it also has the body rows written
-    to run.h5, so a reader sees them during a long output interval."""
-    LIVE_INDEX_SECONDS = 30.0
-
-    def __init__(self, sim, out, writer, t_end, t_wall0):
-        from .io.status import StatusFile
-        self.sim, self.writer, self.t_end, self.t_wall0 = sim, writer, t_end, t_wall0
-        self.file = StatusFile(out)
-        self.time0, self.steps0 = sim.time, sim.steps
-
-    def due(self):
-        return self.file.due()
-
-    def update(self, flush_bodies=None, force=False, state="running", error=None):
-        sim, s = self.sim, self.sim.solver
-        now = _time.perf_counter()
-        if (flush_bodies is not None and self.writer is not None
-                and _time.monotonic() - self.writer.written > self.LIVE_INDEX_SECONDS):
-            flush_bodies()
-            self.writer.flush()
-        wall = now - self.t_wall0
-        steps = sim.steps - self.steps0
-        frac = (sim.time - self.time0) / max(self.t_end - self.time0, 1e-12)
-        nb = len(sim.scene.bodies)
-        bodies = {}
-        if nb:
-            st = {k: fld(s).to_numpy()[:nb] for k, fld in _BODY_FIELDS[:8]}
-            for b, body in enumerate(sim.scene.bodies):
-                bodies[body.name] = {"time": sim.time, **{k: st[k][b].tolist() for k in (
-                    "position", "angle", "velocity", "angular_velocity", "force", "torque")}}
-        w = self.writer
-        fields = {"state": state, "scene": sim.scene.name, "time": sim.time, "t0": sim.t0,
-                  "t_end": self.t_end, "step": sim.steps, "dt": float(s.dt[None]),
-                  "particles": s.n, "run_steps": steps, "run_wall_seconds": wall,
-                  "particle_steps_per_second": steps * s.n / wall if wall > 0 else None,
-                  "eta_seconds": max(0.0, wall * (1 - frac) / frac) if frac > 0 else None,
-                  "snapshots": w.linked if w is not None else None,  # in run.h5
-                  "last_snapshot_time": w.snapshots[w.linked - 1]["time"] if w is not None
-                  and w.linked else None,
-                  "bodies": bodies, "error": error}
-        self.file.update(fields, force=force)
 
 
 def run(scene, out=None, arch="cpu", progress=None, t_end=None, overwrite=False,

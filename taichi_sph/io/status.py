@@ -22,6 +22,8 @@ import os
 import socket
 import time as _time
 
+import numpy as np
+
 from ..core.errors import SceneError
 from .files import write_atomic
 
@@ -177,3 +179,45 @@ def describe(folder):
     if st.get("h5_error"):
         lines.append(f"  {st['h5_error']}")
     return lines
+
+
+class RunStatus:
+    """out/status.json of a running Simulation.run (StatusFile above): time, step, speed, last
+    body state; every STATUS_SECONDS of wall time (and at each snapshot, the end or an
+    error).  Every LIVE_INDEX_SECONDS without a snapshot it also has the body rows written
+    to run.h5, so a reader sees them during a long output interval."""
+    LIVE_INDEX_SECONDS = 30.0
+
+    def __init__(self, sim, out, writer, t_end, t_wall0):
+        self.sim, self.writer, self.t_end, self.t_wall0 = sim, writer, t_end, t_wall0
+        self.file = StatusFile(out)
+        self.time0, self.steps0 = sim.time, sim.steps
+
+    def due(self):
+        return self.file.due()
+
+    def update(self, flush_bodies=None, force=False, state="running", error=None):
+        sim, s = self.sim, self.sim.solver
+        now = _time.perf_counter()
+        if (flush_bodies is not None and self.writer is not None
+                and _time.monotonic() - self.writer.written > self.LIVE_INDEX_SECONDS):
+            flush_bodies()
+            self.writer.flush()
+        wall = now - self.t_wall0
+        steps = sim.steps - self.steps0
+        frac = (sim.time - self.time0) / max(self.t_end - self.time0, 1e-12)
+        bodies = {}
+        for body, st in zip(sim.scene.bodies, s.bodies_state()):
+            bodies[body.name] = {"time": sim.time, **{k: np.asarray(st[k]).tolist() for k in (
+                "position", "angle", "velocity", "angular_velocity", "force", "torque")}}
+        w = self.writer
+        fields = {"state": state, "scene": sim.scene.name, "time": sim.time, "t0": sim.t0,
+                  "t_end": self.t_end, "step": sim.steps, "dt": float(s.dt[None]),
+                  "particles": s.n, "run_steps": steps, "run_wall_seconds": wall,
+                  "particle_steps_per_second": steps * s.n / wall if wall > 0 else None,
+                  "eta_seconds": max(0.0, wall * (1 - frac) / frac) if frac > 0 else None,
+                  "snapshots": w.linked if w is not None else None,  # in run.h5
+                  "last_snapshot_time": w.snapshots[w.linked - 1]["time"] if w is not None
+                  and w.linked else None,
+                  "bodies": bodies, "error": error}
+        self.file.update(fields, force=force)

@@ -71,7 +71,7 @@ def _env():
     return env
 
 
-def _wait_for_snapshots(path, n, proc, timeout=150):
+def _wait_for_snapshots(path, n, proc, timeout=600):  # a cold start compiles kernels
     deadline = time.time() + timeout
     while time.time() < deadline and proc.poll() is None:
         if os.path.exists(path):

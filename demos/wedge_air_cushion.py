@@ -392,10 +392,10 @@ def main(argv=None):
         made = {key: scenes.oger2005(dx=args.dx, air=air, gap=GAP, t_end=args.t_end)
                 for key, air in RUNS}
         for sc in made.values():
-            sc.validate()
-            if args.t_end <= sc.info["t0"]:
+            if args.t_end <= sc.info["t0"]:  # named as the demo's flag, before the scene's check
                 raise ts.SceneError("--t-end", args.t_end, f"a time after the start "
                                     f"t0 = {sc.info['t0']:.4f} s")
+            sc.validate()
         prepare_folder(args.out, "--out")
     except ts.SceneError as e:
         print(f"wedge_air_cushion: error: {e}", file=sys.stderr)

@@ -142,7 +142,7 @@ def test_atomic_files_take_the_umask_mode(tmp_path, umask):
         scene = ts.dam_break(dx=0.1)
         scene.t_end, scene.output_interval = 0.02, 0.01
         out = str(tmp_path / "run")
-        ts.Simulation(scene).run(out=out, frames={"interval": 0.01, "size": (160, 90)})
+        ts.Simulation(scene).run(out=out, frames={"interval": 0.01, "size": (320, 180)})
         direct = str(tmp_path / "direct.txt")
         open(direct, "w").close()
     finally:

@@ -33,6 +33,7 @@ import pytest
 
 import taichi_sph as ts
 from taichi_sph.scenes import library as scenes
+from taichi_sph.scenes import model
 from taichi_sph.analysis import metrics
 from taichi_sph.lab import study
 from taichi_sph.analysis.checks import PeakSpeed, PhaseBound, all_of
@@ -168,7 +169,7 @@ def test_pc_above_stable_cfl_refused(monkeypatch):
     sc.cfl, sc.integrator = 0.5, "predictor_corrector"
     with pytest.raises(ts.SceneError, match="cfl"):
         sc.validate()
-    monkeypatch.setattr(scenes, "PC_CFL_STABLE", 1.0)
+    monkeypatch.setattr(model, "PC_CFL_STABLE", 1.0)  # the limit lives with the Scene
     out = {}
     for cfl in (0.25, 0.5):
         scene, metric, msgs = study.build_case(

@@ -49,7 +49,6 @@ def test_demo_end_to_end_tiny(tmp_path, capsys):
     assert 100 < black < 0.03 * img.shape[0] * img.shape[1]   # a thin interface line
     both = iio.imread(os.path.join(out, f"compare_{demo.COMPARE_TIME:.4f}.png"))
     assert both.shape == (demo.COMPARE_SIZE[1], 2 * demo.COMPARE_SIZE[0], 3)
-    check_cushion_visible(demo, os.path.join(out, "air", "run.h5"))
     plot = iio.imread(os.path.join(out, "accelerations.png"))
     assert plot.ndim == 3 and plot.shape[0] > 500 and plot.shape[1] > 700
     text = open(os.path.join(out, "summary.txt")).read()

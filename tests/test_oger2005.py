@@ -15,7 +15,7 @@ from taichi_sph.analysis import impact
 from taichi_sph.io.hdf5 import open_run
 from taichi_sph.scenes import library as scenes
 
-from test_body import fluid_inside  # tests/test_body.py: fluid inside any body's outline
+from test_body import _check_oger_peak, fluid_inside  # tests/test_body.py's checks
 
 KEEL = 0  # sensor index of the keel (oger2005 places it first)
 
@@ -61,15 +61,7 @@ def test_oger2005_medium_with_air_runs_to_0_40_s():
     sim.advance_to(0.40)  # a SimulationError (fault) fails the test
     assert fluid_inside(sim, scene) == 0
     h = sim.bodies()["wedge"]
-    m = impact.impact_metrics(h, scene.bodies[0], scene.info)
-    th = impact.section_theory(scene.info, 0.4)
-    (a_lo, a_hi), (t_lo, t_hi) = impact.peak_bounds(th)
     print(f"oger2005 medium with air: {sim.solver.n} particles, {sim.steps} steps, "
-          f"{sim.wall_seconds:.0f} s; put back {sim.corrections['kept_out']}; peak "
-          f"{m['peak']:.1f} m/s^2 ({a_lo:.1f} .. {a_hi:.1f}) "
-          f"{m['peak_after_contact'] * 1e3:.2f} ms after contact "
-          f"({t_lo * 1e3:.2f} .. {t_hi * 1e3:.2f})")
-    assert a_lo <= m["peak"] <= a_hi
-    assert t_lo <= m["peak_after_contact"] <= t_hi
-    assert m["rights"]
+          f"{sim.wall_seconds:.0f} s; put back {sim.corrections['kept_out']}")
+    m = _check_oger_peak(scene, h, "oger2005 medium with air")  # band, time, righting
     assert math.isfinite(m["load_at_contact"])

@@ -13,7 +13,8 @@ once through air (biphasic, the paper's run) and once without air (monophasic). 
     frames/movie.mp4              Fig. 3): pressure of the air and of the water, each with its
                                   own colour bar, symmetric about the atmosphere's (red /
                                   purple above it, blue / green below) and ranged on the
-                                  frame (1 % of the particles in view may saturate); the
+                                  frame (1 % of each phase's visible pixels may saturate;
+                                  the air the hull covers is not counted); the
                                   interface as a thin black line, the body filled inside its
                                   outline; movie.gif where imageio-ffmpeg is missing
     compare_0.3500.png            the same instant (t = 0.35 s, before contact, or the last

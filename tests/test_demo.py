@@ -47,6 +47,7 @@ def test_demo_end_to_end_tiny(tmp_path, capsys):
     assert img.shape == (demo.FRAME_SIZE[1], demo.FRAME_SIZE[0], 3)
     black = (img == 0).all(axis=2).sum()
     assert 100 < black < 0.03 * img.shape[0] * img.shape[1]   # a thin interface line
+    check_cushion_visible(demo, os.path.join(out, "air", "run.h5"))
     both = iio.imread(os.path.join(out, f"compare_{demo.COMPARE_TIME:.4f}.png"))
     assert both.shape == (demo.COMPARE_SIZE[1], 2 * demo.COMPARE_SIZE[0], 3)
     plot = iio.imread(os.path.join(out, "accelerations.png"))
@@ -96,12 +97,13 @@ def test_demo_without_matplotlib_says_how_to_install(monkeypatch):
 
 
 def check_cushion_visible(demo, h5_path):
-    """The snapshot nearest 3.8 ms before keel contact (t = 0.349 s; at dx = 0.04 m the air
-    film is one particle thick and leaves within the last 2 ms, while the demo's default
-    dx = 0.02 m shows it at 0.35 s), drawn as the demo's frames are: the median of the air
-    under the hull (within 0.3 m of the keel across, up to 5 cm above it) is over the far air
-    (0.45 m or more across, 10 cm or more above the water) by more than 200 Pa and by more
-    than a tenth of the air's colour bar."""
+    """The snapshot nearest 3.8 ms before keel contact (t = 0.3489 s), drawn as the demo's
+    frames are (the Canvas defaults): the air squeezed under the hull's low side (the 5 deg
+    heel puts one chine lower: from the keel 0.3 m towards it, within 2 cm below the hull,
+    the pixels one sees) is over the far air (0.45 m or more across, 10 cm or more above the
+    water) by more than 200 Pa, and its colour lies more than a quarter of the air's bar
+    above the far air's: over half-way from the bar's grey centre towards its purple end.
+    Returns (t, overpressure [Pa], fraction of the bar)."""
     from taichi_sph.render import Canvas, h5_body_polygons, open_run
     from taichi_sph.scenes import library
     scene = library.oger2005(dx=0.04)
@@ -121,15 +123,21 @@ def check_cushion_visible(demo, h5_path):
     rows, cols = np.mgrid[j0:j1, i0:i1]
     x = view["roi"][0] + (cols + 0.5 - ox) / sc
     y = view["roi"][3] - (rows + 0.5 - oy) / sc
-    keel_x, keel_y = polys[0][np.argmin(polys[0][:, 1])]
-    air = cv.last_categories == 1
-    under = air & (np.abs(x - keel_x) < 0.3) & (y < keel_y + 0.05)
-    sides = air & (np.abs(x - keel_x) > 0.45) & (y > scene.info["water_level"] + 0.1)
-    assert under.sum() > 1000 and sides.sum() > 1000
-    dp = np.median(cv.last_values[under]) - np.median(cv.last_values[sides])
+    hull = polys[0][:-1] if np.allclose(polys[0][0], polys[0][-1]) else polys[0]  # open ring
+    k = int(np.argmin(hull[:, 1]))                      # the keel and its lower neighbour
+    (kx, ky), chine = hull[k], min(hull[k - 1], hull[(k + 1) % len(hull)], key=lambda v: v[1])
+    side = np.sign(chine[0] - kx)
+    y_hull = ky + (x - kx) * (chine[1] - ky) / (chine[0] - kx)
+    air = cv.last_categories == 1                       # (pixels the hull covers are not air)
+    gap = air & ((x - kx) * side > 0) & ((x - kx) * side < 0.3) & (y < y_hull) \
+        & (y > y_hull - 0.02)
+    sides = air & (np.abs(x - kx) > 0.45) & (y > scene.info["water_level"] + 0.1)
+    assert gap.sum() > 1000 and sides.sum() > 1000, (gap.sum(), sides.sum())
+    p_gap, p_far = np.median(cv.last_values[gap]), np.median(cv.last_values[sides])
     scale = dict(cv.last_scales)["air"]
-    dt = scale.t(np.median(cv.last_values[under])) - scale.t(np.median(cv.last_values[sides]))
-    assert dp > 200.0 and dt > 0.1, (t, dp, dt)
+    dt = float(scale.t(p_gap) - scale.t(p_far))
+    assert p_gap - p_far > 200.0 and dt > 0.25, (t, p_gap - p_far, dt, scale.hi)
+    return t, p_gap - p_far, dt
 
 
 def test_sensor_plot_from_a_synthetic_run(tmp_path):

@@ -300,6 +300,34 @@ def test_separate_phase_scales_show_each_phase():
     assert len(cv.bar_boxes()) == 2
 
 
+def test_automatic_range_ignores_the_fluid_a_body_hides():
+    """A body's outline covers air at 20 kPa (and 2.5 spacings around it, beyond the splats'
+    reach) in a tank whose visible air is at 300 Pa: the air's automatic bar follows the
+    visible 300 Pa, and the covered pixels are the body's in last_categories.  Counting the
+    hidden air (as before) set the bar at ~20 kPa: in the demo, 40 % of the air's pixels lay
+    inside the hull just before contact, holding the most squeezed air's values."""
+    from taichi_sph.render.kernels import BODY_CAT
+    p = tank(nx=20, ny=8, air_rows=8, lid=True)
+    x, ph = p["position"], p["phase"]
+    spike = (ph == 1) & (np.abs(x[:, 0] - 10 * DX) < 1.1 * DX) & (x[:, 1] > 13 * DX)
+    p["pressure"] = np.where(ph == 0, 1e4, np.where(spike, 2e4, np.where(ph == 1, 300.0, 0.0)))
+    poly = np.array([[6.0, 10.0], [14.0, 10.0], [14.0, 19.0], [6.0, 19.0]]) * DX
+    roi = (0.0, 0.0, 20 * DX, 16 * DX)
+    cv = R.Canvas((640, 400), "pressure", roi=roi, phase_names=["water", "air"])
+    img = cv.render(p, polygons=[poly])
+    air = dict(cv.last_scales)["air"]
+    assert air.hi == pytest.approx(300.0, rel=0.02), air.hi
+    sc, _, _, (i0, j0, i1, j1) = cv.viewport(roi)
+    wx, wy = pixel_world(cv, roi, *np.mgrid[j0:j1, i0:i1])
+    inside = inside_polygon(wx, wy, poly)
+    deep = inside & (edge_distance(wx, wy, poly) > 1.0 / sc)
+    assert (cv.last_categories[deep] == BODY_CAT).all()
+    assert (cv.last_categories[~inside & (edge_distance(wx, wy, poly) > 1.0 / sc)]
+            != BODY_CAT).all()                              # nothing else is the body's
+    assert (img[j0:j1, i0:i1][deep] == R.BODY_COLOUR).all()
+    assert np.nanmax(cv.last_values[cv.last_categories == 1]) < 1e3   # no 20 kPa in sight
+
+
 def test_synthetic_frame_walls_body_background_and_text():
     body = np.array([[0.2, 0.32], [0.22, 0.32], [0.2, 0.34]])
     p = tank(body=body)

@@ -13,7 +13,9 @@ What a frame shows (issue 14; the paper's Fig. 3):
     a fraction of a spacing), on the heavier phase's side; interface="particles" draws the
     particles `detect_interface` finds as black points of their own size instead;
   * walls grey; bodies filled exactly inside their outline polygons (world coordinates),
-    outlined in black (body particles are drawn only when no polygon is given);
+    outlined in black (body particles are drawn only when no polygon is given); the pixels
+    an outline covers are the body's (last_categories), and an automatic colour range is
+    set by the fluid one sees, not by the splats that reach into a hull;
   * a colour bar per colour scale (colour.py): one per fluid phase (phases="separate",
     the default for pressure with several phases: the air's few hundred Pa and the water's
     hundreds of kPa each get the full map) or one for all; linear, symmetric about the
@@ -73,8 +75,9 @@ class Canvas:
     interface line (None: 1 per 360 image rows); dx, h: spacing and smoothing length of
     particles whose snapshot holds no volume / smoothing_length; coverage: Shepard sum at
     which a pixel is fluid (1/2: the edge half a spacing beyond the last particle); clip:
-    the fraction of a phase's drawn area that an automatic range leaves outside (default
-    1 %: the range follows the bulk of a slamming pressure or a cushion, not a spike).
+    the fraction of a phase's visible area that an automatic range leaves outside (default
+    1 %: the range follows the bulk of a slamming pressure or a cushion, not a spike; the
+    fluid that the bodies' outlines cover is not counted, see _covered).
     """
 
     def __init__(self, size=(1280, 720), field="pressure", roi=None, vrange=None, dx=None,
@@ -211,7 +214,7 @@ class Canvas:
         return Scale(kind, vr[0], vr[1], centre, self.linthresh), auto
 
     def _pixel_scale(self, scale, v):
-        """An automatic range from the drawn pixels' values v: the fraction `clip` of the
+        """An automatic range from the visible pixels' values v: the fraction `clip` of the
         phase's area may lie outside it (not of its particles: a spike at a keel covers few
         pixels, and must not wash out the cushion around it)."""
         v = v[np.isfinite(v)]
@@ -285,6 +288,9 @@ class Canvas:
             K.splat_rows(px, py, hpx, (s * sc) ** 2, chan, norm, start, items, wsum, fsum,
                          n_ph, bw)
             K.classify(wsum, fsum, n_ph, self.coverage, draw_bodies, cat, val)
+        segments = self._segments(polygons, roi, box) if polygons else []
+        if segments and bw > 0 and bh > 0:     # what a body hides is the body's
+            cat[self._covered(segments, box)] = K.BODY_CAT
         view = img[j0:j1, i0:i1]
         real = np.full(cat.shape, np.nan)
         for p in ids:
@@ -292,7 +298,7 @@ class Canvas:
             real[m] = val[m] * spans[p] + centres[p]
         for k, (_, g) in enumerate(groups):
             mine = np.isin(cat, g)
-            if made[k][1]:  # automatic: ranged on the pixels drawn
+            if made[k][1]:  # automatic: ranged on the pixels seen (not under a body)
                 scales[k] = self._pixel_scale(scales[k], real[mine])
             view[mine] = colormap(scales[k].t(real[mine]), map_for(scales[k].kind, k))
         self.last_scales = list(zip([lab for lab, _ in groups], scales))
@@ -310,8 +316,8 @@ class Canvas:
         img[min(j1, H - 1), max(i0 - 1, 0):i1 + 1] = FRAME_GREY
         img[max(j0 - 1, 0):j1 + 1, max(i0 - 1, 0)] = FRAME_GREY
         img[max(j0 - 1, 0):j1 + 1, min(i1, W - 1)] = FRAME_GREY
-        if polygons:
-            self._outline(img, polygons, roi, box)
+        if segments:
+            self._outline(img, segments)
         self._axes(img, roi, sc, ox, oy, box)
         self._annotate(img, time, self.last_scales)
         return img
@@ -340,9 +346,12 @@ class Canvas:
             rad = np.maximum(0.5 * s[mask] * sc, 0.5)
             K.dots(img, px[mask] + i0, py[mask] + j0, rad, *box)
 
-    def _outline(self, img, polygons, roi, box):
+    def _segments(self, polygons, roi, box):
+        """[(edges (E, 4) f32 in pixels, line half-width, pixel bbox)] of the body outlines
+        (world coordinates), as kernels.polygon draws them; SceneError for a bad outline."""
         half = float(max(1.0, 0.75 * self.text_scale))
         i0, j0, i1, j1 = box
+        out = []
         for k, poly in enumerate(polygons):
             p = np.asarray(poly, dtype=float)
             if p.ndim != 2 or p.shape[1] != 2 or len(p) < 2 or not np.isfinite(p).all():
@@ -355,8 +364,24 @@ class Canvas:
             bi1 = min(i1, int(math.ceil(q[:, 0].max() + half + 1)))
             bj1 = min(j1, int(math.ceil(q[:, 1].max() + half + 1)))
             if bi1 > bi0 and bj1 > bj0:
-                K.polygon(img, seg, half, int(bool(self.fill_bodies)), *BODY_COLOUR,
-                          bi0, bj0, bi1, bj1)
+                out.append((seg, half, (bi0, bj0, bi1, bj1)))
+        return out
+
+    def _covered(self, segments, box):
+        """Boolean mask of the view box's pixels that the bodies' outline and fill will cover
+        (exactly those kernels.polygon paints): the fluid there is never seen.  Without it a
+        phase's splats reaching into a hull (up to 2h, 5 cm for the far field's air) would
+        count in its automatic range: before keel contact these were 40 % of the air's
+        pixels, holding the values of the most squeezed air, which set the air's bar."""
+        i0, j0, i1, j1 = box
+        cover = np.zeros((j1 - j0, i1 - i0), np.int32)
+        for seg, half, bb in segments:
+            K.polygon_cover(cover, seg, half, int(bool(self.fill_bodies)), *bb, i0, j0)
+        return cover.astype(bool)
+
+    def _outline(self, img, segments):
+        for seg, half, bb in segments:
+            K.polygon(img, seg, half, int(bool(self.fill_bodies)), *BODY_COLOUR, *bb)
 
     def _axes(self, img, roi, sc, ox, oy, box):
         """Tick marks and labels in metres along the bottom and the left of the view."""

@@ -134,39 +134,60 @@ def dots(img: ti.types.ndarray(dtype=ti.u8, ndim=3),
                         img[j, i, c] = ti.cast(0, ti.u8)
 
 
+@ti.func
+def _polygon_hit(seg: ti.types.ndarray(dtype=ti.f32, ndim=2), h2: ti.f32, qx: ti.f32,
+                 qy: ti.f32) -> ti.i32:
+    """For the pixel centre (qx, qy): 2 if it lies within sqrt(h2) of an edge of the polygon
+    `seg` (edges ax, ay, bx, by in pixels), else 1 if inside it (even-odd rule), else 0."""
+    edge = 0
+    inside = 0
+    for s in range(seg.shape[0]):
+        ax, ay, bx, by = seg[s, 0], seg[s, 1], seg[s, 2], seg[s, 3]
+        ux, uy = bx - ax, by - ay
+        l2 = ux * ux + uy * uy
+        t = 0.0
+        if l2 > 0:
+            t = ti.min(ti.max(((qx - ax) * ux + (qy - ay) * uy) / l2, 0.0), 1.0)
+        ex, ey = qx - ax - t * ux, qy - ay - t * uy
+        if ex * ex + ey * ey <= h2:
+            edge = 1
+        if (ay > qy) != (by > qy):
+            if qx < ax + (qy - ay) / (by - ay) * ux:
+                inside = 1 - inside
+    out = inside
+    if edge == 1:
+        out = 2
+    return out
+
+
 @ti.kernel
 def polygon(img: ti.types.ndarray(dtype=ti.u8, ndim=3),
-             seg: ti.types.ndarray(dtype=ti.f32, ndim=2), half: ti.f32, fill: ti.i32,
-             fr: ti.i32, fg: ti.i32, fb: ti.i32,
-             x0: ti.i32, y0: ti.i32, x1: ti.i32, y1: ti.i32):
+            seg: ti.types.ndarray(dtype=ti.f32, ndim=2), half: ti.f32, fill: ti.i32,
+            fr: ti.i32, fg: ti.i32, fb: ti.i32,
+            x0: ti.i32, y0: ti.i32, x1: ti.i32, y1: ti.i32):
     """One closed polygon given by its edges (ax, ay, bx, by) in pixels: pixels whose centre
     lies within `half` of an edge turn black; with fill, those inside (even-odd rule) take
     the fill colour."""
     h2 = half * half
     for j, i in ti.ndrange((y0, y1), (x0, x1)):
-        qx = ti.cast(i, ti.f32) + 0.5
-        qy = ti.cast(j, ti.f32) + 0.5
-        edge = 0
-        inside = 0
-        for s in range(seg.shape[0]):
-            ax, ay, bx, by = seg[s, 0], seg[s, 1], seg[s, 2], seg[s, 3]
-            ux, uy = bx - ax, by - ay
-            l2 = ux * ux + uy * uy
-            t = 0.0
-            if l2 > 0:
-                t = ti.min(ti.max(((qx - ax) * ux + (qy - ay) * uy) / l2, 0.0), 1.0)
-            ex, ey = qx - ax - t * ux, qy - ay - t * uy
-            if ex * ex + ey * ey <= h2:
-                edge = 1
-            if (ay > qy) != (by > qy):
-                if qx < ax + (qy - ay) / (by - ay) * ux:
-                    inside = 1 - inside
-        if edge == 1:
+        hit = _polygon_hit(seg, h2, ti.cast(i, ti.f32) + 0.5, ti.cast(j, ti.f32) + 0.5)
+        if hit == 2:
             for c in ti.static(range(3)):
                 img[j, i, c] = ti.cast(0, ti.u8)
-        elif fill == 1 and inside == 1:
+        elif fill == 1 and hit == 1:
             img[j, i, 0] = ti.cast(fr, ti.u8)
             img[j, i, 1] = ti.cast(fg, ti.u8)
             img[j, i, 2] = ti.cast(fb, ti.u8)
 
 
+@ti.kernel
+def polygon_cover(cover: ti.types.ndarray(dtype=ti.i32, ndim=2),
+                  seg: ti.types.ndarray(dtype=ti.f32, ndim=2), half: ti.f32, fill: ti.i32,
+                  x0: ti.i32, y0: ti.i32, x1: ti.i32, y1: ti.i32, i0: ti.i32, j0: ti.i32):
+    """cover[j - j0, i - i0] = 1 at the pixels `polygon` (same arguments) turns black or
+    fills: what a body hides of the fluid, so that a colour range is not set by it."""
+    h2 = half * half
+    for j, i in ti.ndrange((y0, y1), (x0, x1)):
+        hit = _polygon_hit(seg, h2, ti.cast(i, ti.f32) + 0.5, ti.cast(j, ti.f32) + 0.5)
+        if hit == 2 or (fill == 1 and hit == 1):
+            cover[j - j0, i - i0] = 1

@@ -28,9 +28,9 @@ once through air (biphasic, the paper's run) and once without air (monophasic). 
                                   section (the paper's Fig. 2)
     summary.txt                   the summary printed at the end
 
-The default (dx = 0.02 m zoned, to t = 0.40 s: 4771 particles and 2294 steps with air, 2765
-and 701 without; air's sound speed sets the step) took 386 s on one CPU thread of a loaded
-machine, the 60 frames about 1 s each of it.  Plotting needs matplotlib: pip install -e
+The default (dx = 0.02 m zoned, to t = 0.40 s: 4771 particles and 2390 steps with air, 2765
+and 701 without; air's sound speed sets the step; 61 frames) took 84 s on 2 CPU cores (201 s
+with three other jobs on them).  Plotting needs matplotlib: pip install -e
 '.[plot]'.  Exit code 0; 2 for bad input; 3 if a run went
 unstable (what it produced up to then is still plotted and summarised).
 """

@@ -304,7 +304,7 @@ def test_automatic_range_ignores_the_fluid_a_body_hides():
     """A body's outline covers air at 20 kPa (and 2.5 spacings around it, beyond the splats'
     reach) in a tank whose visible air is at 300 Pa: the air's automatic bar follows the
     visible 300 Pa, and the covered pixels are the body's in last_categories.  Counting the
-    hidden air (as before) set the bar at ~20 kPa: in the demo, 40 % of the air's pixels lay
+    hidden air (as before) set the bar at ~20 kPa: in the demo, 36-43 % of the air's pixels lay
     inside the hull just before contact, holding the most squeezed air's values."""
     from taichi_sph.render.kernels import BODY_CAT
     p = tank(nx=20, ny=8, air_rows=8, lid=True)

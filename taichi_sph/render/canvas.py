@@ -370,8 +370,8 @@ class Canvas:
     def _covered(self, segments, box):
         """Boolean mask of the view box's pixels that the bodies' outline and fill will cover
         (exactly those kernels.polygon paints): the fluid there is never seen.  Without it a
-        phase's splats reaching into a hull (up to 2h, 5 cm for the far field's air) would
-        count in its automatic range: before keel contact these were 40 % of the air's
+        phase's splats reaching into a hull (up to 2h: 6 cm at the demo's keel) would
+        count in its automatic range: before keel contact these were 36-43 % of the air's
         pixels, holding the values of the most squeezed air, which set the air's bar."""
         i0, j0, i1, j1 = box
         cover = np.zeros((j1 - j0, i1 - i0), np.int32)

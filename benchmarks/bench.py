@@ -2,12 +2,16 @@
 
     python benchmarks/bench.py [--sizes 10000 50000 230000] [--steps 40] [--precisions f32 f64]
                                [--integrators symplectic predictor_corrector] [--arch cpu]
-                               [--scene dam_break|air_water_tank]
+                               [--scene dam_break|air_water_tank] [--threads N]
+                               [--neighbour-skin S] [--warm 5]
 
 For each case: particles, steps, wall seconds, particle-steps/s and neighbour interactions/s
 (pairs within the kernel support evaluated per step: two fluid passes for the symplectic
 scheme (density, forces), one for the predictor-corrector, plus the wall extrapolation),
-excluding the first steps (compilation and warm-up).  Figures, not tests.
+excluding the first steps (compilation and warm-up), the neighbour-list builds among the
+timed steps (with the scene's neighbour skin, or --neighbour-skin), and the cost per
+particle-step in ns; at the end, per integrator and precision, the spread of that cost over
+the sizes (largest / smallest - 1: the scaling).  Figures, not tests.
 """
 import argparse
 import math
@@ -44,23 +48,29 @@ def pairs_per_step(sim):
     return passes * int(fluid_pairs) + int(bnd_pairs), int(fluid_pairs), int(cand)
 
 
-def run_case(scene_name, n_target, precision, integrator, steps, arch, warm=5):
+def run_case(scene_name, n_target, precision, integrator, steps, arch, warm=5, skin=None):
     scene = build(scene_name, n_target)
     scene.precision = precision
     scene.integrator = integrator
+    if skin is not None:
+        scene.neighbour_skin = skin
     scene.t_end = 1e9
     sim = ts.Simulation(scene, arch=arch)
     for _ in range(warm):
         sim.step()
     pairs, fluid_pairs, cand = pairs_per_step(sim)
+    sim.solver.dt.to_numpy()
+    b0 = sim.solver.list_builds
     t = time.perf_counter()
     for _ in range(steps):
         sim.step()
+    sim.solver.dt.to_numpy()  # wait for the last kernel
     el = time.perf_counter() - t
     n = sim.solver.n
     return {"scene": scene_name, "precision": precision, "integrator": integrator,
             "particles": n, "fluid": sim.info["n_fluid"], "steps": steps, "wall_s": el,
             "psps": n * steps / el, "nips": pairs * steps / el,
+            "builds": sim.solver.list_builds - b0, "skin": scene.neighbour_skin,
             "neighbours": fluid_pairs / max(sim.info["n_fluid"], 1),
             "candidates_per_neighbour": cand / max(fluid_pairs, 1)}
 
@@ -73,22 +83,34 @@ def main(argv=None):
     ap.add_argument("--precisions", nargs="+", default=["f32", "f64"])
     ap.add_argument("--integrators", nargs="+", default=["symplectic", "predictor_corrector"])
     ap.add_argument("--arch", default="cpu")
+    ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--neighbour-skin", type=float, default=None)
+    ap.add_argument("--warm", type=int, default=5)
     a = ap.parse_args(argv)
-    ts.init(a.arch)
+    ts.init(a.arch, threads=a.threads)
     print(f"# taichi-sph {ts.__version__} benchmark: {a.scene}, arch={a.arch}, "
           f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
-          f"python {platform.python_version()}")
+          f"python {platform.python_version()}, threads {a.threads or os.cpu_count()}")
     print(f"{'particles':>9} {'fluid':>7} {'prec':>4} {'integrator':>19} {'steps':>5} "
-          f"{'wall s':>7} {'M p-steps/s':>11} {'M nbr-int/s':>11} {'nbrs':>5} {'cand/nbr':>8}")
+          f"{'wall s':>7} {'M p-steps/s':>11} {'M nbr-int/s':>11} {'nbrs':>5} {'cand/nbr':>8} "
+          f"{'builds':>6} {'ns/p-step':>9}")
+    cost = {}
     for n_target in a.sizes:
         for prec in a.precisions:
             for integ in a.integrators:
-                r = run_case(a.scene, n_target, prec, integ, a.steps, a.arch)
+                r = run_case(a.scene, n_target, prec, integ, a.steps, a.arch, a.warm,
+                             a.neighbour_skin)
+                ns = 1e9 / r["psps"]
+                cost.setdefault((prec, integ), []).append(ns)
                 print(f"{r['particles']:>9} {r['fluid']:>7} {prec:>4} {integ:>19} "
                       f"{r['steps']:>5} {r['wall_s']:>7.2f} {r['psps'] / 1e6:>11.2f} "
                       f"{r['nips'] / 1e6:>11.1f} {r['neighbours']:>5.1f} "
-                      f"{r['candidates_per_neighbour']:>8.2f}")
+                      f"{r['candidates_per_neighbour']:>8.2f} {r['builds']:>6} {ns:>9.1f}")
                 sys.stdout.flush()
+    for (prec, integ), c in cost.items():
+        if len(c) > 1:
+            print(f"# {prec} {integ}: cost per particle-step {min(c):.1f}-{max(c):.1f} ns over "
+                  f"the sizes, spread {max(c) / min(c) - 1:+.0%}")
 
 
 if __name__ == "__main__":

@@ -1,16 +1,20 @@
-"""Benchmark: the `oger2005` step at a resolution preset, and the wall time to simulate from
-keel contact to t = 0.40 s (issue 4).
+"""Benchmark: time to solution of the paper's case, `oger2005` from release to t = 0.40 s
+(issue 17), at each resolution preset, with and without air.
 
-    python benchmarks/oger2005.py [--resolution coarse] [--no-air] [--threads N] [--arch cpu]
-                                  [--t-end 0.40]
+    python benchmarks/oger2005.py [--resolution coarse,medium,fine,paper] [--air both|yes|no]
+                                  [--threads N] [--arch cpu] [--t-end 0.40]
+                                  [--cfl C] [--neighbour-skin S]
 
-The scene starts at its default gap above the water; the run goes to the keel contact time
-(scene.info['contact_time']), then is timed to --t-end.  Printed: particles (fluid, of which
-air, boundary), steps from contact to t_end, wall seconds, particle-steps/s, the peak
-vertical acceleration of the wedge and its time, and neighbour interactions/s (pairs
-within the kernel support per step, bench.pairs_per_step, the mean of the counts at contact
-and at the end).  Figures, not tests.  A run that stops (SimulationError) prints where and
-when it stopped, and the figures up to there.
+For each case, one line: particles (fluid, of which air, boundary), steps from the scene's
+start (the wedge released in free fall, scene.info['t0']) to t_end, the wall time of those
+steps (setup and the first compilation excluded, reported apart), particle-steps/s, neighbour
+interactions/s (pairs within the kernel support evaluated per step, bench.pairs_per_step,
+the mean of the counts at the start and at the end), the neighbour-list builds, the particles
+put back out of the hull, and the peak vertical acceleration of the wedge (1 ms mean,
+analysis.impact.impact_metrics, as the tests judge it).
+--cfl and --neighbour-skin override the scene's values: the levers of issue 17, measured
+one at a time.  Figures, not tests.  A run that stops (SimulationError) prints where and when
+it stopped, and the figures up to there.
 """
 import argparse
 import os
@@ -20,58 +24,86 @@ import time
 import numpy as np
 
 import taichi_sph as ts
+from taichi_sph.analysis import impact
 from taichi_sph.core import runtime
 from taichi_sph.scenes import library as scenes
 
 from bench import pairs_per_step  # benchmarks/bench.py (this script's folder is on sys.path)
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--resolution", default="coarse")
-    ap.add_argument("--no-air", action="store_true")
-    ap.add_argument("--threads", type=int, default=None)
-    ap.add_argument("--arch", default="cpu")
-    ap.add_argument("--t-end", type=float, default=0.40)
-    a = ap.parse_args(argv)
-    runtime.init(a.arch, threads=a.threads)
-    sc = scenes.oger2005(resolution=a.resolution, air=not a.no_air)
-    sc.t_end = a.t_end
+def run_case(resolution, air, t_end, cfl=None, skin=None):
+    sc = scenes.oger2005(resolution=resolution, air=air)
+    sc.t_end = t_end
+    if cfl is not None:
+        sc.cfl = cfl
+    if skin is not None:
+        sc.neighbour_skin = skin
     t0 = time.perf_counter()
     sim = ts.Simulation(sc)
+    sim.step()  # the first step compiles the step kernels: setup, not stepping
     setup = time.perf_counter() - t0
-    tc = sc.info["contact_time"]
-    print(f"# oger2005 resolution={a.resolution} air={not a.no_air}, arch={a.arch}, "
-          f"threads={a.threads or os.cpu_count()}, {platform.machine()}, "
-          f"{os.cpu_count()} CPUs; setup (seeding, first kernels) {setup:.1f} s")
+    pairs = [pairs_per_step(sim)[0]]
+    s0, w0, b0 = sim.steps, sim.wall_seconds, sim.solver.list_builds
     stopped = None
-    pairs = []
+    t_wall = time.perf_counter()
     try:
-        sim.advance_to(tc)
-        s0, w0 = sim.steps, sim.wall_seconds
-        pairs.append(pairs_per_step(sim)[0])
-        sim.advance_to(a.t_end)
+        sim.advance_to(t_end)
     except ts.SimulationError as e:
         stopped = e
-        s0, w0 = locals().get("s0", 0), locals().get("w0", 0.0)
-    steps, wall = sim.steps - s0, sim.wall_seconds - w0
+    wall = time.perf_counter() - t_wall
     pairs.append(pairs_per_step(sim)[0])
+    steps = sim.steps - s0
     n = sim.solver.n
     info = sim.info
     h = sim.bodies()["wedge"]
-    ay = h["acceleration"][:, 1]
-    k = int(np.argmax(ay)) if len(ay) else 0
-    print(f"particles {n} (fluid {info['n_fluid']}, air {info['per_phase'].get('air', 0)}, "
-          f"boundary {n - info['n_fluid']}); contact {tc:.4f} s -> {sim.time:.4f} s: "
-          f"{steps} steps, {wall:.1f} s wall, {n * steps / max(wall, 1e-9) / 1e6:.2f} M "
-          f"particle-steps/s, {np.mean(pairs) * steps / max(wall, 1e-9) / 1e6:.1f} M neighbour "
-          f"interactions/s")
-    if len(ay):
-        print(f"peak vertical acceleration {ay[k]:.1f} m/s^2 at t = {h['time'][k]:.4f} s")
-    if stopped is not None:
-        print(f"STOPPED: {stopped}")
-        return 1
-    return 0
+    m = impact.impact_metrics(h, sc.bodies[0], sc.info)  # as tests/test_body.py judges it
+    peak, t_peak = m["peak"], m["peak_time"]
+    kept = sim.corrections["kept_out"]
+    return dict(resolution=resolution, air=air, n=n, n_fluid=info["n_fluid"],
+                n_air=info["per_phase"].get("air", 0), cfl=sc.cfl, skin=sc.neighbour_skin,
+                t_start=float(sc.info.get("t0", 0.0)), t_reached=sim.time, steps=steps,
+                wall=wall, setup=setup, builds=sim.solver.list_builds - b0,
+                pairs=float(np.mean(pairs)), kept=kept, peak=peak, t_peak=t_peak,
+                stopped=None if stopped is None else str(stopped))
+
+
+def line(r):
+    ps = r["n"] * r["steps"] / max(r["wall"], 1e-9)
+    ni = r["pairs"] * r["steps"] / max(r["wall"], 1e-9)
+    kept = "/".join(str(v) for v in r["kept"].values())
+    return (f"{r['resolution']:>6} air={'yes' if r['air'] else 'no ':3} particles {r['n']:>7} "
+            f"(fluid {r['n_fluid']}, air {r['n_air']}, boundary {r['n'] - r['n_fluid']}) "
+            f"cfl {r['cfl']:.2f} skin {r['skin']:.2f}: {r['t_start']:.4f} -> "
+            f"{r['t_reached']:.4f} s in {r['steps']} steps, {r['wall']:.1f} s wall "
+            f"({r['wall'] / 60:.1f} min; setup {r['setup']:.1f} s), {ps / 1e6:.2f} M "
+            f"particle-steps/s, {ni / 1e6:.1f} M neighbour interactions/s, "
+            f"{r['builds']} list builds, put back {kept}, peak a_y {r['peak']:.1f} m/s^2 "
+            f"at {r['t_peak']:.4f} s" + (f"  STOPPED: {r['stopped']}" if r["stopped"] else ""))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--resolution", default="coarse,medium,fine,paper",
+                    help="comma-separated presets (default: all four)")
+    ap.add_argument("--air", choices=("both", "yes", "no"), default="both")
+    ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--arch", default="cpu")
+    ap.add_argument("--t-end", type=float, default=0.40)
+    ap.add_argument("--cfl", type=float, default=None)
+    ap.add_argument("--neighbour-skin", type=float, default=None)
+    a = ap.parse_args(argv)
+    runtime.init(a.arch, threads=a.threads)
+    print(f"# oger2005 release -> {a.t_end} s; arch={a.arch}, threads="
+          f"{a.threads or os.cpu_count()}, {platform.machine()}, {os.cpu_count()} CPUs, "
+          f"{platform.processor() or platform.platform()}", flush=True)
+    airs = {"both": (True, False), "yes": (True,), "no": (False,)}[a.air]
+    failed = 0
+    for res in a.resolution.split(","):
+        for air in airs:
+            r = run_case(res.strip(), air, a.t_end, a.cfl, a.neighbour_skin)
+            print(line(r), flush=True)
+            failed += r["stopped"] is not None
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":

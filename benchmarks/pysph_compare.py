@@ -1,13 +1,13 @@
 """taichi-sph against PySPH, side by side: the 2D dam break at matched particle counts.
 
     python benchmarks/pysph_compare.py [--dx 0.02 0.01] [--steps 200] [--repeats 3]
-                                       [--threads 1] [--pysph-venv /tmp/pysph-venv]
+                                       [--threads 2] [--pysph-venv /tmp/pysph-venv]
 
 Not part of the test suite.  Installs PySPH into its own virtual environment the first time
 (`python3 -m venv /tmp/pysph-venv && /tmp/pysph-venv/bin/pip install pysph`, a build from
-source of ~2 min; reused when present), then, for each dx, runs alternately (PySPH, ours,
-PySPH, ours, ...; each run a fresh process) and prints particle-steps per second of both and
-their ratio.
+source of ~2 min; reused when present), then, for each dx, runs alternately (PySPH, ours
+with predictor_corrector, ours with symplectic, PySPH, ...; each run a fresh process) and
+prints particle-steps per second of each and the ratios.
 
 The two runs:
   PySPH 1.0b2  pysph.examples.dam_break_2d, scheme wcsph (Tait EOS, Monaghan viscosity
@@ -16,13 +16,21 @@ The two runs:
                boundary particles.  The example's --dx changes the spacing but keeps the
                module-level h and mass of dx = 0.03 for the particles; here a subclass sets
                h = hdx dx and m = rho0 dx^2 for the run's dx (the scheme's h0 already follows).
-  taichi-sph   scenes.dam_break (the same column and tank), integrator predictor_corrector
-               (PEC, one fused neighbour pass per step), cubic spline h = 1.33 dx, f32,
-               delta-SPH 0.1, ceil(2 h / dx) = 3 wall layers.
-Both: --threads CPU threads (1: PySPH's serial Cython code; more: its OpenMP code); the first `--warm` steps (compilation,
-start-up) are not timed; wall time of the next --steps steps.  Reported: total particles
-(fluid + boundary), fluid particles, particle-steps/s counted both ways; the ratio uses
-fluid particle-steps/s (the boundary treatments differ: 4 layers against 3).
+  taichi-sph   scenes.dam_break (the same column and tank), both integrators:
+               predictor_corrector (PEC, one fused neighbour pass per step, as PySPH's) and
+               symplectic (the default: a density and a force pass per step), cubic spline
+               h = 1.33 dx, f32, delta-SPH 0.1, ceil(2 h / dx) = 3 wall layers, the
+               scene's default neighbour skin.
+Both: --threads CPU threads.  PySPH runs its OpenMP code when --threads > 1: its
+Application.setup resets compyle's use_openmp unless `--openmp` is among its arguments, so
+the driver passes `--openmp` (and OMP_NUM_THREADS).  Each run reports the process CPU time
+of the timed steps against their wall time: a code on T threads should show CPU / wall near
+T; the table prints it, and a PySPH run with CPU / wall below 0.75 T is flagged as not
+running as configured.  The first `--warm` steps (compilation, start-up) are not timed; wall
+time of the next --steps steps.  Reported: total particles (fluid + boundary), fluid
+particles, particle-steps/s counted both ways, our neighbour interactions/s (pairs within
+the kernel support evaluated per step, bench.pairs_per_step); the ratios use fluid
+particle-steps/s (the boundary treatments differ: 4 layers against 3).
 """
 import argparse
 import json
@@ -41,7 +49,8 @@ PYSPH_DRIVER = textwrap.dedent(r'''
     dx, steps, warm, out = float(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
     from compyle.config import get_config
     # one thread: PySPH's serial Cython code; more: its OpenMP code on OMP_NUM_THREADS
-    get_config().use_openmp = int(os.environ.get("OMP_NUM_THREADS", "1")) > 1
+    openmp = int(os.environ.get("OMP_NUM_THREADS", "1")) > 1
+    get_config().use_openmp = openmp
     import pysph.examples.dam_break_2d as db
 
     class Matched(db.DamBreak2D):
@@ -54,16 +63,19 @@ PYSPH_DRIVER = textwrap.dedent(r'''
 
     app = Matched(fname="db", output_dir=out)
     app.setup(["--dx", str(dx), "--tf", "100", "--max-steps", str(warm + steps),
-               "--disable-output", "--quiet", "--pfreq", "1000000000"])
+               "--disable-output", "--quiet", "--pfreq", "1000000000"]
+              + (["--openmp"] if openmp else []))
     mark = {}
 
     def pre(solver):
         if solver.count == warm:
             mark["t0"] = time.perf_counter()
+            mark["c0"] = time.process_time()
 
     def post(solver):
         if solver.count + 1 == warm + steps:
             mark["t1"] = time.perf_counter()
+            mark["c1"] = time.process_time()
     app.solver.add_pre_step_callback(pre)
     app.solver.add_post_step_callback(post)
     app.solve()
@@ -72,28 +84,38 @@ PYSPH_DRIVER = textwrap.dedent(r'''
     print("RESULT " + json.dumps({"code": "pysph", "dx": dx, "particles": total,
                                   "fluid": fluid, "steps": steps,
                                   "seconds": mark["t1"] - mark["t0"],
+                                  "cpu": mark["c1"] - mark["c0"],
+                                  "openmp": get_config().use_openmp,
                                   "h": db.h, "mass": db.m}))
 ''')
 
 OURS_DRIVER = textwrap.dedent(r'''
     import json, sys, time
     dx, steps, warm, threads = float(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
+    integrator, here = sys.argv[5], sys.argv[6]
+    sys.path.insert(0, here)
     import taichi_sph as ts
+    from bench import pairs_per_step
     ts.init("cpu", threads=threads)
     sc = ts.dam_break(dx=dx)
-    sc.integrator = "predictor_corrector"
+    sc.integrator = integrator
     sc.t_end = 1e9
     sim = ts.Simulation(sc)
     for _ in range(warm):
         sim.step()
+    pairs = pairs_per_step(sim)[0]
     sim.solver.dt.to_numpy()
-    t0 = time.perf_counter()
+    b0 = sim.solver.list_builds
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(steps):
         sim.step()
-    t1 = time.perf_counter()
-    print("RESULT " + json.dumps({"code": "taichi-sph", "dx": dx, "particles": sim.solver.n,
-                                  "fluid": sim.info["n_fluid"], "steps": steps,
-                                  "seconds": t1 - t0}))
+    sim.solver.dt.to_numpy()
+    t1, c1 = time.perf_counter(), time.process_time()
+    print("RESULT " + json.dumps({"code": "taichi-sph " + integrator, "dx": dx,
+                                  "particles": sim.solver.n, "fluid": sim.info["n_fluid"],
+                                  "steps": steps, "seconds": t1 - t0, "cpu": c1 - c0,
+                                  "pairs": pairs, "skin": sc.neighbour_skin,
+                                  "builds": sim.solver.list_builds - b0}))
 ''')
 
 
@@ -118,16 +140,21 @@ def _run(cmd, env):
                        f"{p.stderr[-3000:]}")
 
 
-def run_pair(pysph_py, dx, steps, warm, threads, workdir):
+OURS = ("taichi-sph predictor_corrector", "taichi-sph symplectic")
+
+
+def run_round(pysph_py, dx, steps, warm, threads, workdir):
+    """One PySPH run and one of each of our integrators, in that order (fresh processes)."""
     env = dict(os.environ, OMP_NUM_THREADS=str(threads))
     with tempfile.NamedTemporaryFile("w", suffix=".py", delete=False, dir=workdir) as f:
         f.write(PYSPH_DRIVER)
         pysph_script = f.name
-    a = _run([pysph_py, pysph_script, str(dx), str(steps), str(warm),
-              os.path.join(workdir, f"pysph_{dx}")], env)
-    b = _run([sys.executable, "-c", OURS_DRIVER, str(dx), str(steps), str(warm),
-              str(threads)], env)
-    return a, b
+    out = [_run([pysph_py, pysph_script, str(dx), str(steps), str(warm),
+                 os.path.join(workdir, f"pysph_{dx}")], env)]
+    for code in OURS:
+        out.append(_run([sys.executable, "-c", OURS_DRIVER, str(dx), str(steps), str(warm),
+                         str(threads), code.split()[1], HERE], env))
+    return out
 
 
 def main(argv=None):
@@ -136,7 +163,7 @@ def main(argv=None):
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--warm", type=int, default=10)
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--pysph-venv", default="/tmp/pysph-venv")
     ap.add_argument("--json", metavar="FILE", help="also write the results as JSON")
     a = ap.parse_args(argv)
@@ -147,15 +174,16 @@ def main(argv=None):
           f"{load[0]:.2f}, threads {a.threads}, {a.steps} timed steps after {a.warm}, "
           f"{a.repeats} alternating repeats")
     results = []
+    codes = ("pysph",) + OURS
     with tempfile.TemporaryDirectory() as work:
-        # compile both once (PySPH's Cython, Taichi's kernels) before anything is timed
-        run_pair(pysph_py, max(a.dx), 2, 1, a.threads, work)
+        # compile all once (PySPH's Cython, Taichi's kernels) before anything is timed
+        run_round(pysph_py, max(a.dx), 2, 1, a.threads, work)
         for dx in a.dx:
-            runs = {"pysph": [], "taichi-sph": []}
+            runs = {c: [] for c in codes}
             for _ in range(a.repeats):
-                p, o = run_pair(pysph_py, dx, a.steps, a.warm, a.threads, work)
-                runs["pysph"].append(p)
-                runs["taichi-sph"].append(o)
+                for code, r in zip(codes, run_round(pysph_py, dx, a.steps, a.warm, a.threads,
+                                                    work)):
+                    runs[code].append(r)
             row = {"dx": dx}
             for code, rs in runs.items():
                 row[code] = {
@@ -164,20 +192,29 @@ def main(argv=None):
                                               for r in rs),
                     "fluid_psps": statistics.median(r["fluid"] * r["steps"] / r["seconds"]
                                                     for r in rs),
+                    "cpu_per_wall": statistics.median(r["cpu"] / r["seconds"] for r in rs),
+                    "interactions": statistics.median(r["pairs"] * r["steps"] / r["seconds"]
+                                                      for r in rs) if "pairs" in rs[0] else None,
                     "seconds": [round(r["seconds"], 3) for r in rs]}
-            row["ratio_fluid"] = row["taichi-sph"]["fluid_psps"] / row["pysph"]["fluid_psps"]
-            row["ratio_total"] = row["taichi-sph"]["psps"] / row["pysph"]["psps"]
+            for code in OURS:
+                row["ratio " + code] = row[code]["fluid_psps"] / row["pysph"]["fluid_psps"]
             results.append(row)
-    print(f"{'dx':>6} {'code':>10} {'particles':>9} {'fluid':>7} {'M p-steps/s':>11} "
-          f"{'M fluid p-steps/s':>17} {'seconds per run':>24}")
+    print(f"{'dx':>6} {'code':>33} {'particles':>9} {'fluid':>7} {'M p-steps/s':>11} "
+          f"{'M fluid p-steps/s':>17} {'M interactions/s':>16} {'CPU/wall':>8} "
+          f"{'seconds per run':>24}")
     for r in results:
-        for code in ("pysph", "taichi-sph"):
+        for code in codes:
             c = r[code]
-            print(f"{r['dx']:>6} {code:>10} {c['particles']:>9} {c['fluid']:>7} "
-                  f"{c['psps'] / 1e6:>11.3f} {c['fluid_psps'] / 1e6:>17.3f} "
-                  f"{str(c['seconds']):>24}")
-        print(f"{'':>6} {'ratio':>10} taichi-sph / PySPH: {r['ratio_fluid']:.2f} (fluid "
-              f"particle-steps/s), {r['ratio_total']:.2f} (all particles)")
+            inter = f"{c['interactions'] / 1e6:.1f}" if c["interactions"] else "-"
+            flag = ""
+            if code == "pysph" and a.threads > 1 and c["cpu_per_wall"] < 0.75 * a.threads:
+                flag = "  <- PySPH did not run on its threads"
+            print(f"{r['dx']:>6} {code:>33} {c['particles']:>9} {c['fluid']:>7} "
+                  f"{c['psps'] / 1e6:>11.3f} {c['fluid_psps'] / 1e6:>17.3f} {inter:>16} "
+                  f"{c['cpu_per_wall']:>8.2f} {str(c['seconds']):>24}{flag}")
+        for code in OURS:
+            print(f"{'':>6} {'ratio':>33} {code} / PySPH: {r['ratio ' + code]:.2f} (fluid "
+                  f"particle-steps/s)")
     if a.json:
         with open(a.json, "w") as f:
             json.dump(results, f, indent=1)

@@ -36,15 +36,16 @@ def _bucket(n, lo=1024):
     return max(lo, 1 << int(math.ceil(math.log2(max(n, 1)))))
 
 
-def neighbour_slots(arrays):
+def neighbour_slots(arrays, skin=0.0):
     """Neighbour-list slots K per fluid particle: 1.6 times the most neighbours a particle
     can have on the finest lattice, pi (h_max + h_min)^2 / dx_min^2 (variable h: a coarse
     particle at a fine zone), rounded up to 48, 96, 192 or 384 (few distinct solvers).
-    A uniform lattice at h = 1.33 dx has 21 neighbours: 48 slots."""
+    A uniform lattice at h = 1.33 dx has 21 neighbours: 48 slots.  skin: the lists' extra
+    reach S (neighbours.py), which adds to the radius h_max + h_min."""
     fluid = arrays["phase"] >= 0
     h = arrays["h"][fluid]
     dx_min = math.sqrt(float((arrays["mass"][fluid] / arrays["rho"][fluid]).min()))
-    need = 1.6 * math.pi * (float(h.max()) + float(h.min())) ** 2 / dx_min ** 2
+    need = 1.6 * math.pi * (float(h.max()) + float(h.min()) + skin) ** 2 / dx_min ** 2
     for k in (48, 96, 192, 384):
         if need <= k:
             return k
@@ -89,13 +90,18 @@ class Simulation:
         L = wall_layers(scene)
         dx = scene.dx
         hmax = float(self.arrays["h"].max())
+        hmin = float(self.arrays["h"].min())
+        skin = scene.neighbour_skin * 2.0 * hmin  # S, the lists' extra reach (neighbours.py)
         # a continued run takes the run's own cell size (its h was float64, the saved h may
         # be float32: another cell size would sort the particles differently)
-        cell = 2.0 * hmax / GRID_REACH if state is None else state["grid_cell"]
+        cell = (2.0 * hmax + skin) / GRID_REACH if state is None else state["grid_cell"]
         if state is None and np.ptp(self.arrays["h"]) > 0:
             # variable h (zones): cells on the finest support, each particle its own reach
             # (grid.py); the 1e-5 keeps a fine particle's reach at R despite rounding
-            cell = 2.0 * float(self.arrays["h"].min()) / GRID_REACH * (1.0 + 1e-5)
+            cell = (2.0 * hmin + skin) / GRID_REACH * (1.0 + 1e-5)
+        elif state is not None and np.ptp(self.arrays["h"]) == 0:
+            # uniform h scans R cells: a continued run's cells bound the skin it can have
+            skin = max(0.0, min(skin, GRID_REACH * cell - 2.0 * hmax))
         pad = (L + 1) * dx
         lo = (-pad, -pad)
         hi = (scene.tank.width + pad, scene.tank.height + pad)
@@ -108,7 +114,7 @@ class Simulation:
                        (2 if scene.delta_hydrostatic else 1) if scene.delta > 0 else 0,
                        scene.integrator == "predictor_corrector", len(scene.bodies),
                        kernel=scene.kernel, n_phases=len(scene.phases),
-                       max_neighbours=neighbour_slots(self.arrays))
+                       max_neighbours=neighbour_slots(self.arrays, skin))
         self.solver = s
         bodies = [b.initial_state(scene) for b in scene.bodies]
         self.t0 = float(scene.info.get("t0", 0.0))
@@ -119,7 +125,8 @@ class Simulation:
                     background_pressure=scene.background_pressure, t0=self.t0,
                     body_tolerance=0.5 * dx_min,
                     repulsion_radius=1.0 / scene.h_factor,
-                    contact_release_time=contact_release_time(scene, dx_min)))
+                    contact_release_time=contact_release_time(scene, dx_min),
+                    skin_length=skin))
         self.step_fn = integrator.STEPS[scene.integrator]
         self.steps = 0
         self.time = self.t0
@@ -165,6 +172,7 @@ class Simulation:
                 "smoothing_length": s.h.to_numpy()[:n][slot],
                 "body_id": s.body_id.to_numpy()[:n][slot],
                 "body_offset": s.local.to_numpy()[:n][slot],
+                "neighbour_reference": s.x_ref.to_numpy()[:n][slot],
                 "slot": slot.astype(np.int32)}
         nb = len(self.scene.bodies)
         attrs = {"dt": float(s.dt[None]), "grid_cell": float(s.grid.cell),
@@ -196,6 +204,7 @@ class Simulation:
                                 (s.kind, "kind", np.int32), (s.body_id, "body_id", np.int32),
                                 (s.local, "body_offset", real)):
             put(fld, st["data"][key], dtype)
+        put(s.x_ref, st["data"].get("neighbour_reference", st["data"]["position"]), real)
         put(s.pid, np.arange(n), np.int32)
         for b in range(len(self.scene.bodies)):
             for key, fld in _BODY_FIELDS:
@@ -205,6 +214,9 @@ class Simulation:
         s.dt[None] = st["dt"]
         self.time = float(st["time"])
         self.steps = int(st["step"])
+        # the cell list and neighbour lists of the run's last build, from where it was made
+        # (the fields are in that build's order): the next step is the one the run would take
+        s.rebuild_grid(from_reference=True)
 
     # -------------------------------------------------------------------- corrections
     @property
@@ -493,7 +505,10 @@ def restart(run_dir, arch="cpu", progress=None, t_end=None, output_interval=None
 
 
 # ------------------------------------------------------------------------ restart data
-RESTART_VERSION = 2
+RESTART_VERSION = 3
+# neighbour_reference: where the neighbour lists were last built (neighbours.py x_ref); a
+# file without it (version 2) restarts from lists rebuilt at the saved positions
+OPTIONAL_RESTART = ("neighbour_reference",)
 RESTART_DATASETS = ("position", "velocity", "density", "pressure", "mass", "phase", "kind",
                     "acceleration", "density_rate", "volume", "smoothing_length", "body_id",
                     "body_offset", "slot")
@@ -564,7 +579,7 @@ def read_snapshot(path, snapshot=None):
                 raise SceneError("snapshot", snapshot, f"one of the snapshots with restart "
                                  f"data: {ready[0]} .. {ready[-1]}")
         g = parts[key]
-        data = {k: g[k][()] for k in RESTART_DATASETS}
+        data = {k: g[k][()] for k in RESTART_DATASETS + OPTIONAL_RESTART if k in g}
         bodies = {k: np.asarray(g.attrs["body_" + k]) for k, _ in _BODY_FIELDS} if nb else {}
         time, step, dt = float(g.attrs["time"]), int(g.attrs["step"]), float(g.attrs["dt"])
         grid_cell = float(g.attrs["grid_cell"])

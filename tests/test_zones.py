@@ -126,21 +126,30 @@ def test_relaxation_makes_the_zone_edges_consistent():
 
 
 # ------------------------------------------------------------------------------ neighbour grid
+def _brute_pairs(p, h, scale=1.0):
+    """Per particle, the particles closer than scale (h_i + h_j): fluid and boundary for a
+    fluid particle, fluid only for a boundary one (what its neighbour list holds)."""
+    x = p["position"].astype(np.float64)
+    d = np.hypot(x[:, None, 0] - x[None, :, 0], x[:, None, 1] - x[None, :, 1])
+    np.fill_diagonal(d, np.inf)
+    near = d < scale * (h[:, None] + h[None, :])
+    fluid = p["kind"] == FLUID
+    near[~fluid] &= fluid[None, :]
+    return near.sum(axis=1)
+
+
 def test_every_pair_found_with_few_candidates():
     """With variable h the grid has cells on the finest support and each particle its own
     reach (grid.py): every pair closer than h_i + h_j is scanned (brute force), and in the
     finest zone the candidates per neighbour stay at the uniform grid's ~2, where cells on
-    the largest support would scan 4^2 = 16 times too many (2:1:... with a 4:1 range)."""
-    scene = _tank(zone_list=NESTED)
+    the largest support would scan 4^2 = 16 times too many (2:1:... with a 4:1 range).
+    Without a skin: the reach bound itself (a skin adds its own candidates, the next test)."""
+    scene = _tank(zone_list=NESTED, neighbour_skin=0.0)
     sim = ts.Simulation(scene)
     cand, pairs, big_cells = zones.neighbour_stats(sim)
     p = sim.particles()
-    x = p["position"].astype(np.float64)
     h = sim.arrays["h"]
-    d = np.hypot(x[:, None, 0] - x[None, :, 0], x[:, None, 1] - x[None, :, 1])
-    np.fill_diagonal(d, np.inf)
-    brute = (d < h[:, None] + h[None, :]).sum(axis=1)
-    np.testing.assert_array_equal(pairs, brute)
+    np.testing.assert_array_equal(pairs, _brute_pairs(p, h))
     dx = h / scene.h_factor
     fine = np.isclose(dx, 0.0125) & (p["kind"] == FLUID)
     ratio = cand[fine].sum() / pairs[fine].sum()
@@ -151,6 +160,32 @@ def test_every_pair_found_with_few_candidates():
           f"({big_cells[coarse].sum() / pairs[coarse].sum():.2f})")
     assert ratio < 3.5
     assert old > 4 * ratio
+
+
+@pytest.mark.parametrize("zoned", [False, True])
+def test_lists_kept_over_steps_still_hold_every_pair(zoned):
+    """Neighbour skin (core/neighbours.py): lists kept over several steps, rebuilt only when
+    a particle has moved half the skin, still hold every pair inside the support at the
+    current positions (brute force), in a tank driven sideways at 3 g (uniform h, and the
+    4:1 zones); and they were both kept and rebuilt, or the test would not test the skin.
+    The lattice puts pairs exactly at the support's edge, where float32 and float64 part:
+    the count must lie between the brute counts at (1 -+ 1e-5) of the support."""
+    scene = _tank(zone_list=NESTED if zoned else (), neighbour_skin=0.1,
+                  gravity=(30.0, -9.81), gravity_ramp=0.0)
+    sim = ts.Simulation(scene)
+    builds, checked = [0], 0
+    for k in range(240):
+        sim.step()
+        builds.append(sim.solver.list_builds)
+        if k % 20 == 19 and builds[-1] == builds[-2]:  # this step kept the lists
+            _, pairs, _ = zones.neighbour_stats(sim)
+            p, h = sim.particles(), sim.arrays["h"]
+            assert np.all(pairs >= _brute_pairs(p, h, 1.0 - 1e-5))
+            assert np.all(pairs <= _brute_pairs(p, h, 1.0 + 1e-5))
+            checked += 1
+    kept = sum(b1 == b0 for b0, b1 in zip(builds, builds[1:]))
+    print(f"zoned={zoned}: {builds[-1]} list builds in 240 steps, {checked} checks")
+    assert kept >= 120 and builds[-1] >= 2 and checked >= 5
 
 
 # ------------------------------------------------------------------------------ conservation

@@ -28,19 +28,15 @@ class BodyPasses:
             if b >= 0:
                 xw = self.x[w]
                 f = ti.Vector.zero(ti.f64, 2)
-                cx, cy = self.grid.cell_xy(xw)
-                kr = self.grid.reach(cx, cy, self.h[w])  # R; variable h: its own (grid.py)
-                for dy in range(-kr, kr + 1):
-                    begin, end = self.grid.row_range_k(cx, cy + dy, kr)
-                    for kk in range(begin, end):
-                        j = self.grid.perm[kk]  # sorted slot -> particle
-                        phj = self.phase[j]
-                        if phj >= 0:
-                            da, _ = formulation.pair(self, w, self.x[j], self.v[j], self.rho[j],
-                                                     self.p[j], self.h[j], phj,
-                                                     self.ph_c0[phj], alpha, delta, rep, gr, 0.0,
-                                                     True, False, formulation.BOUNDARY_NEIGHBOUR)
-                            f -= ti.cast(self.mass[j] * da, ti.f64)
+                base = w * ti.static(self.K)
+                for k in range(self.ncount[w]):  # w's fluid neighbours (f_build_neighbours)
+                    j = self.nbr[base + k]
+                    phj = self.phase[j]
+                    da, _ = formulation.pair(self, w, self.x[j], self.v[j], self.rho[j],
+                                             self.p[j], self.h[j], phj, self.ph_c0[phj],
+                                             alpha, delta, rep, gr, 0.0, True, False,
+                                             formulation.BOUNDARY_NEIGHBOUR)
+                    f -= ti.cast(self.mass[j] * da, ti.f64)
                 r = ti.cast(xw, ti.f64) - self.bpos[b]
                 self.bforce[b] += f
                 self.btorque[b] += r[0] * f[1] - r[1] * f[0]
@@ -179,7 +175,8 @@ class BodyPasses:
         xs = self.bpos[b] + ti.Vector([c * q[0] - sn * q[1], sn * q[0] + c * q[1]])
         xr = ti.cast(xs, self.real)
         cx, cy = self.grid.cell_xy(xr)
-        kr = self.grid.reach(cx, cy, self.sens_h[b])
+        # the cells hold the particles at x_ref, up to S/2 from x (neighbours.py)
+        kr = self.grid.reach(cx, cy, self.sens_h[b] + 0.5 * self.prm.skin_length[None])
         sw = ti.cast(0.0, ti.f64)
         sp = ti.cast(0.0, ti.f64)
         for dy in range(-kr, kr + 1):

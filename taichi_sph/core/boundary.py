@@ -33,28 +33,25 @@ def extrapolate(s: ti.template(), w, g):
     """Adami pressure of boundary particle w; g is the current gravity vector."""
     xw = s.x[w]
     hw = s.h[w]
-    cx, cy = s.grid.cell_xy(xw)
     mp = ti.static(s.max_phases)
     sw = ti.Vector.zero(s.real, mp)   # the sums, per phase of the fluid neighbour
     sp = ti.Vector.zero(s.real, mp)
     srx = ti.Vector.zero(s.real, mp)
     sry = ti.Vector.zero(s.real, mp)
-    kr = s.grid.reach(cx, cy, hw)  # R; variable h: the particle's own (grid.py)
-    for dy in range(-kr, kr + 1):
-        begin, end = s.grid.row_range_k(cx, cy + dy, kr)
-        for kk in range(begin, end):
-            j = s.grid.perm[kk]  # sorted slot -> particle
-            r = xw - s.x[j]
-            hij = s.pair_h(hw, j)
-            phj = s.phase[j]
-            wt = ti.select(phj >= 0, kernel.w_of(s, r.norm(), hij), 0.0)
-            wr = (wt * s.rho[j]) * r
-            for k in ti.static(range(mp)):
-                on = phj == k
-                sw[k] += ti.select(on, wt, 0.0)
-                sp[k] += ti.select(on, wt * s.p[j], 0.0)
-                srx[k] += ti.select(on, wr[0], 0.0)
-                sry[k] += ti.select(on, wr[1], 0.0)
+    base = w * ti.static(s.K)
+    for k in range(s.ncount[w]):  # w's fluid neighbours (neighbours.f_build_neighbours)
+        j = s.nbr[base + k]
+        r = xw - s.x[j]
+        hij = s.pair_h(hw, j)
+        phj = s.phase[j]
+        wt = kernel.w_of(s, r.norm(), hij)  # zero beyond the support (a skin's extra pairs)
+        wr = (wt * s.rho[j]) * r
+        for k2 in ti.static(range(mp)):
+            on = phj == k2
+            sw[k2] += ti.select(on, wt, 0.0)
+            sp[k2] += ti.select(on, wt * s.p[j], 0.0)
+            srx[k2] += ti.select(on, wr[0], 0.0)
+            sry[k2] += ti.select(on, wr[1], 0.0)
     aw = ti.Vector.zero(s.real, 2)
     if ti.static(s.max_bodies > 0):
         b = s.body_id[w]

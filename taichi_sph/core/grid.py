@@ -128,7 +128,9 @@ class NeighbourGrid:
 
     @ti.func
     def f__count(self, x: ti.template(), n):
-        ncell = self.gdim[0] * self.gdim[1]
+        """Per cell, the particles whose x falls in it (n = 0: nothing is touched, the cell
+        list stays as it was -- a step that keeps its neighbour lists)."""
+        ncell = self.gdim[0] * self.gdim[1] * ti.select(n > 0, 1, 0)
         for c in range(ncell):
             self.count[c] = 0
         for i in range(n):
@@ -139,13 +141,14 @@ class NeighbourGrid:
 
     @ti.func
     def f__scan_scatter(self, n):
-        ncell = self.gdim[0] * self.gdim[1]
+        ncell = self.gdim[0] * self.gdim[1] * ti.select(n > 0, 1, 0)  # n = 0: untouched
         acc = 0
         ti.loop_config(serialize=True)
         for c in range(ncell):
             self.start[c] = acc
             acc += self.count[c]
-        self.start[ncell] = acc
+        if n > 0:
+            self.start[ncell] = acc
         for i in range(n):
             self.perm[self.start[self.cell_of[i]] + self.rank[i]] = i
         if ti.static(self.variable):
@@ -154,7 +157,7 @@ class NeighbourGrid:
                 for k in range(self.start[c], self.start[c + 1]):
                     m = ti.max(m, ti.cast(self.h_of[self.perm[k]], ti.f64))
                 self.hcell[c] = m
-            self.f__dilate()
+            self.f__dilate(ncell)
 
     def set_h_range(self, hmin, hmax):
         """The smallest and largest h of the run (h is fixed per particle; Solver.load)."""
@@ -163,14 +166,14 @@ class NeighbourGrid:
             self.hmax[None] = float(hmax)
 
     @ti.func
-    def f__dilate(self):
+    def f__dilate(self, ncell):
         """hnear (module docstring): per band of h, a running max over the band's radius in
-        x, then in y, max-ed over the bands."""
+        x, then in y, max-ed over the bands (ncell = 0: untouched)."""
         nx, ny = self.gdim[0], self.gdim[1]
         for b in ti.static(range(N_BANDS)):  # serial, once per rebuild
             low, top, kd = self.band(b)
             self.bands[b] = ti.Vector([low, top, ti.cast(kd, ti.f64)])
-        for c in range(nx * ny):  # along x, every band
+        for c in range(ncell):  # along x, every band
             cx, cy = c % nx, c // nx
             for b in ti.static(range(N_BANDS)):
                 bd = self.bands[b]
@@ -182,7 +185,7 @@ class NeighbourGrid:
                         if v > low and v <= top:
                             m = ti.max(m, v)
                 self.hrow[b, c] = m
-        for c in range(nx * ny):  # along y, max over the bands
+        for c in range(ncell):  # along y, max over the bands
             cx, cy = c % nx, c // nx
             m = ti.cast(0.0, ti.f64)
             for b in ti.static(range(N_BANDS)):

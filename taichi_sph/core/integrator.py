@@ -36,6 +36,15 @@ previous step's rates):
     cell list, neighbour lists, EOS, wall pressure, fluid rates, body loads  (predicted state)
     v_{n+1} = v_n + dt a*,  rho_{n+1} = rho_n + dt drho*,  x_{n+1} = x_n + dt (v_n + v_{n+1})/2
     dt_{n+1}; fault checks
+
+Neighbour skin (Scene.neighbour_skin > 0, neighbours.py): the lists are rebuilt only when a
+particle has moved more than half the skin since the last build.  The step is then two
+launches, the motion (up to the contact put-back) and the rates, with the decision read in
+between from the positions the rates will use (f_measure_moved); every build re-orders the
+fields.  Without a skin the step is the one launch above, its lists rebuilt every step.
+
+The phases of each scheme are written out once (the ti.funcs below) and launched either as
+one kernel or as the two halves.
 """
 
 INTEGRATORS = ("symplectic", "predictor_corrector")
@@ -44,17 +53,21 @@ INTEGRATORS = ("symplectic", "predictor_corrector")
 import taichi as ti
 
 
-REORDER_EVERY = 8  # steps between re-orderings of the particle fields (solver.f_rebuild_grid)
+REORDER_EVERY = 8  # steps between re-orderings of the particle fields without a skin
 
 
-@ti.kernel
-def _step_symplectic(s: ti.template(), n: ti.i32, reorder: ti.i32):
+@ti.func
+def _symplectic_motion(s: ti.template(), n):
     s.f_kick(n, 0.5)                    # v_{n+1/2}                      (bodies: V, omega)
     s.f_drift(n)                        # x_{n+1}                        (bodies: pose, placed)
     if ti.static(s.max_bodies > 0):
         s.f_keep_out_of_bodies(n)       # contact: nothing closer than dx/4 to a body's outline
     s.f_advance_clock()
-    s.f_rebuild_grid(n, reorder)        # counting sort (+ re-order), neighbour lists
+
+
+@ti.func
+def _symplectic_rates(s: ti.template(), n, rebuild, reorder):
+    s.f_rebuild_grid(n * rebuild, reorder, 1)  # counting sort (+ re-order), neighbour lists
     s.f_fluid_rates(n, False, True, 0.5 * s.dt[None])  # drho/dt at x_{n+1/2}, eq. 12 or 17
     s.f_advance_density(n)              # rho_{n+1}; P = Tait(rho), eq. 3
     s.f_wall_pressure(n)                # Adami extrapolation onto wall and body particles
@@ -65,10 +78,14 @@ def _step_symplectic(s: ti.template(), n: ti.i32, reorder: ti.i32):
     s.f_time_step_and_checks(n)         # dt_{n+1}; NaN / escape / speed / in-body checks
 
 
-@ti.kernel
-def _step_predictor_corrector(s: ti.template(), n: ti.i32, reorder: ti.i32):
+@ti.func
+def _pc_motion(s: ti.template(), n):
     s.f_predict(n)                      # (x, v, rho)* from the previous rates, bodies too
-    s.f_rebuild_grid(n, reorder)
+
+
+@ti.func
+def _pc_rates(s: ti.template(), n, rebuild, reorder):
+    s.f_rebuild_grid(n * rebuild, reorder, 1)
     s.f_equation_of_state(n)            # P* = Tait(rho*)
     s.f_wall_pressure(n)
     s.f_fluid_rates(n, True, True, 0.0)  # a*, drho* in one neighbour pass
@@ -79,6 +96,35 @@ def _step_predictor_corrector(s: ti.template(), n: ti.i32, reorder: ti.i32):
         s.f_keep_out_of_bodies(n)
     s.f_advance_clock()
     s.f_time_step_and_checks(n)
+
+
+@ti.kernel
+def _step_symplectic(s: ti.template(), n: ti.i32, reorder: ti.i32):
+    _symplectic_motion(s, n)
+    _symplectic_rates(s, n, 1, reorder)
+
+
+@ti.kernel
+def _step_predictor_corrector(s: ti.template(), n: ti.i32, reorder: ti.i32):
+    _pc_motion(s, n)
+    _pc_rates(s, n, 1, reorder)
+
+
+@ti.kernel
+def _motion(s: ti.template(), n: ti.i32, pc: ti.template()):
+    if ti.static(pc):
+        _pc_motion(s, n)
+    else:
+        _symplectic_motion(s, n)
+    s.f_measure_moved(n)
+
+
+@ti.kernel
+def _rates(s: ti.template(), n: ti.i32, rebuild: ti.i32, pc: ti.template()):
+    if ti.static(pc):
+        _pc_rates(s, n, rebuild, rebuild)
+    else:
+        _symplectic_rates(s, n, rebuild, rebuild)
 
 
 def initialise(s):
@@ -93,15 +139,33 @@ def initialise(s):
     s.time_step_and_checks(n)
 
 
+def _skin_step(s, pc):
+    """Motion, then the rates on lists rebuilt only if a particle has moved more than half
+    the skin from where they were built."""
+    _motion(s, s.n, pc)
+    rebuild = int(s.moved[None] > 0.5 * s.skin_length)
+    _rates(s, s.n, rebuild, pc)
+    s.list_builds += rebuild
+
+
 def step_symplectic(s, step):
     """Step number `step` (from 1), symplectic: a single kernel launch (the sequence above).
-    The particle fields are re-ordered on every REORDER_EVERY-th step: a function of the
-    step number, so that a continued run repeats an uninterrupted one exactly."""
-    _step_symplectic(s, s.n, int(step % REORDER_EVERY == 0))
+    Without a skin the particle fields are re-ordered on every REORDER_EVERY-th step: a
+    function of the step number, so that a continued run repeats an uninterrupted one
+    exactly (with a skin, the saved x_ref does: Simulation)."""
+    if s.skin_length > 0.0:
+        _skin_step(s, False)
+    else:
+        _step_symplectic(s, s.n, int(step % REORDER_EVERY == 0))
+        s.list_builds += 1
 
 
 def step_predictor_corrector(s, step):
-    _step_predictor_corrector(s, s.n, int(step % REORDER_EVERY == 0))
+    if s.skin_length > 0.0:
+        _skin_step(s, True)
+    else:
+        _step_predictor_corrector(s, s.n, int(step % REORDER_EVERY == 0))
+        s.list_builds += 1
 
 
 STEPS = {"symplectic": step_symplectic, "predictor_corrector": step_predictor_corrector}

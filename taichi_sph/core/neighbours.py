@@ -1,7 +1,20 @@
 """The cell list and the neighbour lists of the solver (a mixin of core.solver.Solver,
-over its fields): counting sort into cells, periodic re-ordering of the particle fields,
-one scan of the cells per step building every fluid particle's neighbour list, which the
-density and force passes share."""
+over its fields): counting sort into cells, re-ordering of the particle fields, and the one
+scan of the cells that builds every particle's neighbour list, which every pass then reads:
+the density and force passes (fluid particles), the wall and hull pressure and the body loads
+(boundary particles), and the pair counts.
+
+Neighbour skin (Verlet lists; Scene.neighbour_skin, a runtime parameter).  A list holds the
+particles within 2 h_ij + S of its owner, S = neighbour_skin x 2 h_min, at the positions of
+the build (x_ref).  While no particle has moved more than S/2 from its x_ref, every pair now
+closer than 2 h_ij was closer than 2 h_ij + S then, so the lists still hold every pair inside
+the kernel support and the pair terms (zero beyond it: kernel.py) are unchanged; the cell
+sort, the reach bound and the lists are rebuilt only when some particle has moved further
+(integrator.py decides before each step's rates, from f_measure_moved).  This is the neighbour
+skin of molecular dynamics (Verlet 1967) that SPH codes keep over several acoustic steps (the
+dual time stepping of SPHinXsys rebuilds its relations once per advection step).  S = 0:
+the lists are rebuilt every step, exactly as without a skin.
+"""
 import taichi as ti
 
 from .kinds import ERR_NEIGHBOURS
@@ -15,6 +28,7 @@ class NeighbourPasses:
             self._tv[0][k] = self.x[i]
             self._tv[1][k] = self.v[i]
             self._tv[2][k] = self.local[i]
+            self._tv[3][k] = self.x_ref[i]
             self._ts[0][k] = self.rho[i]
             self._ts[1][k] = self.mass[i]
             self._ts[2][k] = self.vol[i]
@@ -24,8 +38,8 @@ class NeighbourPasses:
             self._ti[2][k] = self.pid[i]
             self._ti[3][k] = self.body_id[i]
             if ti.static(self.keep_saved):
-                self._tv[3][k] = self.xn[i]
-                self._tv[4][k] = self.vn[i]
+                self._tv[4][k] = self.xn[i]
+                self._tv[5][k] = self.vn[i]
                 self._ts[4][k] = self.rhon[i]
 
     @ti.func
@@ -35,6 +49,7 @@ class NeighbourPasses:
             self.x[k] = self._tv[0][k]
             self.v[k] = self._tv[1][k]
             self.local[k] = self._tv[2][k]
+            self.x_ref[k] = self._tv[3][k]
             self.rho[k] = self._ts[0][k]
             self.mass[k] = self._ts[1][k]
             self.vol[k] = self._ts[2][k]
@@ -44,74 +59,96 @@ class NeighbourPasses:
             self.pid[k] = self._ti[2][k]
             self.body_id[k] = self._ti[3][k]
             if ti.static(self.keep_saved):
-                self.xn[k] = self._tv[3][k]
-                self.vn[k] = self._tv[4][k]
+                self.xn[k] = self._tv[4][k]
+                self.vn[k] = self._tv[5][k]
                 self.rhon[k] = self._ts[4][k]
 
     @ti.func
-    def f_rebuild_grid(self, n, reorder):
-        """Counting sort into cells (grid.perm: sorted slot -> particle), then, if reorder,
-        every particle field permuted into that order (which makes perm the identity), then
-        the neighbour lists.  Scans read particle perm[k] for slot k, so the fields need not
-        be re-ordered every step: particles move ~0.03 h per step, and re-ordering every
-        REORDER_EVERY steps (integrator.py) keeps neighbours close in memory for half the
-        copying.  The rates acc and drho are not carried: both schemes recompute them after
-        the rebuild before reading them."""
-        self.grid.f__count(self.x, n)
+    def f_rebuild_grid(self, n, reorder, set_ref):
+        """Counting sort into cells of the reference positions x_ref (grid.perm: sorted slot
+        -> particle), then, if reorder, every particle field permuted into that order (which
+        makes perm the identity), then the neighbour lists.  set_ref: x_ref = x first (a
+        continued run builds from the x_ref it saved instead, which gives the lists of the
+        uninterrupted run).  Scans read particle perm[k] for slot k, so the fields need not
+        be re-ordered at every build: without a skin the lists are built every step, the
+        particles move ~0.03 h per step, and re-ordering every REORDER_EVERY steps
+        (integrator.py) keeps neighbours close in memory for half the copying.  The rates
+        acc and drho are not carried: both schemes recompute them after the rebuild before
+        reading them."""
+        for i in range(n * set_ref):
+            self.x_ref[i] = self.x[i]
+        self.grid.f__count(self.x_ref, n)
         self.grid.f__scan_scatter(n)
         self.f__gather(n * reorder)
         self.f__scatter_back(n * reorder)
         self.f_build_neighbours(n)
 
-    def rebuild_grid(self):
+    def rebuild_grid(self, from_reference=False):
         """Counting-sort the particles into cells, re-order every particle field, and build
-        the neighbour lists (f_rebuild_grid, from the host)."""
-        self._rebuild_grid(self.n)
+        the neighbour lists (f_rebuild_grid, from the host).  from_reference: from the saved
+        x_ref of a continued run, not re-ordered (its fields are in the order of that
+        build already)."""
+        self._rebuild_grid(self.n, 0 if from_reference else 1, 0 if from_reference else 1)
 
     @ti.kernel
-    def _rebuild_grid(self, n: ti.i32):
-        self.f_rebuild_grid(n, 1)
+    def _rebuild_grid(self, n: ti.i32, reorder: ti.i32, set_ref: ti.i32):
+        self.f_rebuild_grid(n, reorder, set_ref)
+
+    @ti.func
+    def f_measure_moved(self, n):
+        """moved = the largest distance of a particle from its x_ref (the lists hold every
+        pair within the support while moved <= S/2: module docstring)."""
+        self.moved[None] = 0.0
+        for i in range(n):
+            ti.atomic_max(self.moved[None], (self.x[i] - self.x_ref[i]).norm())
 
     @ti.func
     def f_build_neighbours(self, n):
-        """For every fluid particle i, the particles j within the support |x_i - x_j| < 2 h_ij
-        (boundary particles included), in cell order, into nbr[i K ...]: one scan of the
-        cells per step, which the density and force passes then share instead of each
-        evaluating the pair terms on every candidate (~2 candidates per neighbour).  The
-        compaction is branch-free (every candidate is written, the count advances only for
-        a neighbour): 2x faster here than storing neighbours only.  More than K neighbours is a fault (ERR_NEIGHBOURS): K is 1.6 times the
-        lattice count of the finest spacing (Simulation), so only a clump of particles --
-        itself an instability -- overflows."""
+        """For every particle i, the particles j within |x_i - x_j| < 2 h_ij + S (S: the
+        skin, module docstring) at the reference positions x_ref, in cell order, into
+        nbr[i K ...]: the one scan of the cells, which every pass then shares instead of
+        each evaluating the pair terms on every candidate (~2 candidates per neighbour).
+        A fluid particle lists fluid neighbours from the front (ncount) and boundary ones
+        from the back (nbcount); a boundary particle lists its fluid neighbours only (the
+        wall pressure and body loads read them).  The compaction is branch-free (every
+        candidate is written, the count advances only for a neighbour): 2x faster here than
+        storing neighbours only.  More than K neighbours is a fault (ERR_NEIGHBOURS): K is
+        1.6 times the lattice count of the finest spacing (Simulation), so only a clump of
+        particles -- itself an instability -- overflows.  ncand: candidates scanned."""
         K = ti.static(self.K)
+        skin = ti.cast(self.prm.skin_length[None], self.real)
         for i in range(n):
-            if self.phase[i] >= 0:
-                xi, hi = self.x[i], self.h[i]
-                base = i * K
-                nf, nb = 0, 0  # fluid neighbours from the front, boundary ones from the back
-                cx, cy = self.grid.cell_xy(xi)
-                kr = self.grid.reach(cx, cy, hi)
-                for dy in range(-kr, kr + 1):
-                    begin, end = self.grid.row_range_k(cx, cy + dy, kr)
-                    for kk in range(begin, end):
-                        j = self.grid.perm[kk]  # sorted slot -> particle
-                        r = xi - self.x[j]
-                        s2 = 2.0 * hi
-                        if ti.static(self.variable_h):
-                            s2 = hi + self.h[j]
-                        near = ti.select((r.dot(r) < s2 * s2) & (j != i), 1, 0)
-                        if self.phase[j] < 0:  # rare, so well predicted
-                            self.nbr[base + K - 1 - ti.min(nb, K - 1)] = j
-                            nb += near
-                        else:
-                            self.nbr[base + ti.min(nf, K - 1)] = j
-                            nf += near
-                if nf + nb > K:
-                    self.err[ERR_NEIGHBOURS] = 1
-                    self.err_pid[ERR_NEIGHBOURS] = self.pid[i]
-                    nf = ti.min(nf, K)
-                    nb = ti.min(nb, K - nf)
-                self.ncount[i] = nf
-                self.nbcount[i] = nb
+            xi, hi = self.x_ref[i], self.h[i]
+            fluid_i = self.phase[i] >= 0
+            base = i * K
+            nf, nb, nc = 0, 0, 0  # fluid neighbours from the front, boundary from the back
+            cx, cy = self.grid.cell_xy(xi)
+            kr = self.grid.reach(cx, cy, hi + skin)
+            for dy in range(-kr, kr + 1):
+                begin, end = self.grid.row_range_k(cx, cy + dy, kr)
+                nc += end - begin
+                for kk in range(begin, end):
+                    j = self.grid.perm[kk]  # sorted slot -> particle
+                    r = xi - self.x_ref[j]
+                    s2 = 2.0 * hi
+                    if ti.static(self.variable_h):
+                        s2 = hi + self.h[j]
+                    s2 += skin
+                    near = ti.select((r.dot(r) < s2 * s2) & (j != i), 1, 0)
+                    if self.phase[j] < 0:  # rare, so well predicted
+                        self.nbr[base + K - 1 - ti.min(nb, K - 1)] = j
+                        nb += near * ti.select(fluid_i, 1, 0)
+                    else:
+                        self.nbr[base + ti.min(nf, K - 1)] = j
+                        nf += near
+            if nf + nb > K:
+                self.err[ERR_NEIGHBOURS] = 1
+                self.err_pid[ERR_NEIGHBOURS] = self.pid[i]
+                nf = ti.min(nf, K)
+                nb = ti.min(nb, K - nf)
+            self.ncount[i] = nf
+            self.nbcount[i] = nb
+            self.ncand[i] = nc
 
     @ti.func
     def pair_h(self, hi, j):
@@ -124,25 +161,26 @@ class NeighbourPasses:
 
     @ti.kernel
     def count_pairs(self, n: ti.i32) -> ti.types.vector(3, ti.i64):
-        """Diagnostics: (fluid-particle neighbour pairs within the support, boundary-particle
-        pairs with fluid within the support, candidates scanned by fluid particles)."""
+        """Diagnostics, from the neighbour lists: (fluid-particle neighbour pairs within the
+        support, boundary-particle pairs with fluid within the support, candidates scanned
+        by fluid particles at the last build)."""
         fluid = ti.cast(0, ti.i64)
         bnd = ti.cast(0, ti.i64)
         cand = ti.cast(0, ti.i64)
         for i in range(n):
             xi = self.x[i]
             hi = self.h[i]
-            cx, cy = self.grid.cell_xy(xi)
-            kr = self.grid.reach(cx, cy, hi)  # R; variable h: the particle's own (grid.py)
-            for dy in range(-kr, kr + 1):
-                begin, end = self.grid.row_range_k(cx, cy + dy, kr)
-                for kk in range(begin, end):
-                    j = self.grid.perm[kk]  # sorted slot -> particle
-                    inside = (xi - self.x[j]).norm() < 2.0 * self.pair_h(hi, j)
-                    if self.phase[i] >= 0:
-                        cand += 1
-                        if inside:
-                            fluid += 1
-                    elif inside and self.phase[j] >= 0:
-                        bnd += 1
+            base = i * ti.static(self.K)
+            inside = 0
+            for k in range(self.ncount[i]):
+                j = self.nbr[base + k]
+                inside += ti.select((xi - self.x[j]).norm() < 2.0 * self.pair_h(hi, j), 1, 0)
+            for k in range(self.nbcount[i]):
+                j = self.nbr[base + ti.static(self.K - 1) - k]
+                inside += ti.select((xi - self.x[j]).norm() < 2.0 * self.pair_h(hi, j), 1, 0)
+            if self.phase[i] >= 0:
+                cand += self.ncand[i]
+                fluid += inside
+            else:
+                bnd += inside
         return ti.Vector([fluid, bnd, cand])

@@ -39,6 +39,7 @@ RUNTIME_PARAMETERS = {
     "body_tolerance": (1, "d = dx/2: contact with a body's outline, and the fault depth [m]"),
     "repulsion_radius": (1, "penetration guard radius r0 over h (0: off)"),
     "contact_release_time": (1, "a contact impulse reaches the body over this time [s]"),
+    "skin_length": (1, "S: the neighbour lists reach 2 h_ij + S (neighbours.py) [m]"),
 }
 
 
@@ -83,6 +84,9 @@ class Solver(NeighbourPasses, FluidPasses, BodyPasses):
         self.nbr = ti.field(ti.i32, N * max_neighbours)  # neighbour list, K slots per particle
         self.ncount = ti.field(ti.i32, N)   # fluid neighbours, nbr[i K + 0 ...]
         self.nbcount = ti.field(ti.i32, N)  # boundary neighbours, nbr[i K + K - 1 ...] down
+        self.ncand = ti.field(ti.i32, N)    # candidates scanned at the last build
+        self.x_ref = ti.Vector.field(2, real, N)  # positions at the last list build
+        self.moved = ti.field(real, ())     # largest |x - x_ref| (neighbours.f_measure_moved)
         self.rho_w = ti.field(real, (N, max_phases))
         self.p_w = ti.field(real, (N, max_phases))  # boundary pressure seen by each phase
         if self.keep_saved:
@@ -90,7 +94,7 @@ class Solver(NeighbourPasses, FluidPasses, BodyPasses):
             self.vn = ti.Vector.field(2, real, N)
             self.rhon = ti.field(real, N)
         # permutation scratch
-        self._tv = [ti.Vector.field(2, real, N) for _ in range(5 if self.keep_saved else 3)]
+        self._tv = [ti.Vector.field(2, real, N) for _ in range(6 if self.keep_saved else 4)]
         self._ts = [ti.field(real, N) for _ in range(5 if self.keep_saved else 4)]
         self._ti = [ti.field(ti.i32, N) for _ in range(4)]
         # phases
@@ -207,6 +211,9 @@ class Solver(NeighbourPasses, FluidPasses, BodyPasses):
         self.prm.body_tolerance[None] = params.get("body_tolerance", 0.0)
         self.prm.repulsion_radius[None] = params.get("repulsion_radius", 0.0)  # r0 / h
         self.prm.contact_release_time[None] = params.get("contact_release_time", 0.0)
+        self.prm.skin_length[None] = params.get("skin_length", 0.0)
+        self.skin_length = float(params.get("skin_length", 0.0))  # host copy (integrator)
+        self.list_builds = 0  # neighbour-list builds since the load (integrator.py)
         self.n_kept_out.fill(0)
         self.bimp.fill(0.0)
         self.bimp_t.fill(0.0)

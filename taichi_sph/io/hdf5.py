@@ -65,13 +65,14 @@ BODY_SERIES = (("time", ()), ("position", (2,)), ("angle", ()), ("velocity", (2,
 UNITS = {"time": "s", "position": "m", "velocity": "m/s", "acceleration": "m/s^2",
          "density": "kg/m^3", "pressure": "Pa", "mass": "kg/m", "phase": "1", "kind": "1",
          "density_rate": "kg/(m^3 s)", "volume": "m^2", "smoothing_length": "m",
-         "body_id": "1", "body_offset": "m", "slot": "1", "vertices": "1"}
+         "body_id": "1", "body_offset": "m", "slot": "1", "vertices": "1",
+         "neighbour_reference": "m"}
 BODY_UNITS = {"time": "s", "position": "m", "angle": "rad", "velocity": "m/s",
               "angular_velocity": "rad/s", "acceleration": "m/s^2",
               "angular_acceleration": "rad/s^2", "force": "N/m", "torque": "N"}
 SENSOR_UNITS = {"position": "m", "pressure": "Pa"}
 # arrays only a restart needs: kept out of run.xdmf's field list (the viewer's)
-RESTART_ONLY = ("density_rate", "body_id", "body_offset", "slot")
+RESTART_ONLY = ("density_rate", "body_id", "body_offset", "slot", "neighbour_reference")
 KIND_NAMES = tuple(_KINDS[k] for k in range(len(_KINDS)))  # kind 0, 1, 2: fluid, wall, body
 COMPRESSIONS = ("gzip", "none")
 # HDF5 1.10 file format, both bounds: its chunk indexes (no v1 B-tree node per chunked

@@ -148,6 +148,10 @@ class Scene:
                                   low=0.0)
     kernel: str = spec("cubic_spline", "-", "smoothing kernel: cubic_spline (eq. 4) or "
                        "wendland_c2", kind="choice", choices=KERNELS)
+    neighbour_skin: float = spec(0.1, "-", "extra reach of the neighbour lists, as a fraction "
+                                 "of the smallest kernel support 2 h_min: the lists are "
+                                 "rebuilt only when a particle has moved half of it (0: "
+                                 "every step)", low=0.0, high=1.0)
     bodies: list = field(default_factory=list)
     zones: list = field(default_factory=list)  # refinement zones (zones.Zone); dx: far field
     regions: list = field(default_factory=list)  # FluidRegion: any shape, initial v and p

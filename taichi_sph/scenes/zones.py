@@ -525,29 +525,27 @@ import taichi as ti  # noqa: E402
 @ti.kernel
 def _count_neighbours(s: ti.template(), n: ti.i32, cand: ti.types.ndarray(),
                       pairs: ti.types.ndarray()):
-    """Per particle: candidates scanned and pairs within the support 2 h_ij, through the
-    grid as the physics kernels scan it."""
+    """Per particle: the candidates its last list build scanned (Solver.ncand) and the pairs
+    of its neighbour list within the support 2 h_ij now (the lists hold a skin more)."""
     for i in range(n):
         xi = s.x[i]
         hi = s.h[i]
-        cx, cy = s.grid.cell_xy(xi)
-        kr = s.grid.reach(cx, cy, hi)
-        c = 0
+        base = i * ti.static(s.K)
         p = 0
-        for dy in range(-kr, kr + 1):
-            begin, end = s.grid.row_range_k(cx, cy + dy, kr)
-            for kk in range(begin, end):
-                j = s.grid.perm[kk]  # sorted slot -> particle
-                c += 1
-                if j != i and (xi - s.x[j]).norm() < hi + s.h[j]:
-                    p += 1
-        cand[s.pid[i]] = c
+        for k in range(s.ncount[i]):
+            j = s.nbr[base + k]
+            p += ti.select((xi - s.x[j]).norm() < hi + s.h[j], 1, 0)
+        for k in range(s.nbcount[i]):
+            j = s.nbr[base + ti.static(s.K - 1) - k]
+            p += ti.select((xi - s.x[j]).norm() < hi + s.h[j], 1, 0)
+        cand[s.pid[i]] = s.ncand[i]
         pairs[s.pid[i]] = p
 
 
 def neighbour_stats(sim):
     """(candidates, neighbours, candidates of a grid with cells on the largest support) per
-    particle in creation order, for the particles as they are now (sim: a Simulation).  The
+    particle in creation order, for the particles as they are now (sim: a Simulation;
+    neighbours of a fluid particle: fluid and boundary, of a boundary particle: fluid).  The
     last is what the uniform-h grid (cell = 2 h_max / R, (2R+1)^2 cells) would scan."""
     s = sim.solver
     cand = np.zeros(s.n, np.int32)

@@ -1,7 +1,7 @@
 """The time step, written out in order (the one place to read the algorithm).
 
-Both schemes rebuild the cell list and the neighbour lists once per step (the particle fields
-are re-ordered by cell every REORDER_EVERY steps).  Each step is one Taichi kernel whose body
+Both schemes rebuild the cell list and the neighbour lists when a step needs it (every step
+without a neighbour skin; see below).  Each step is one Taichi kernel whose body
 calls the solver's phases (ti.func) in order: one launch per step instead of a dozen, which
 is what small and medium runs pay for on a CPU (~0.3 ms per launch here).
 
@@ -38,13 +38,10 @@ previous step's rates):
     dt_{n+1}; fault checks
 
 Neighbour skin (Scene.neighbour_skin > 0, neighbours.py): the lists are rebuilt only when a
-particle has moved more than half the skin since the last build.  The step is then two
-launches, the motion (up to the contact put-back) and the rates, with the decision read in
-between from the positions the rates will use (f_measure_moved); every build re-orders the
-fields.  Without a skin the step is the one launch above, its lists rebuilt every step.
-
-The phases of each scheme are written out once (the ti.funcs below) and launched either as
-one kernel or as the two halves.
+particle has moved more than half the skin since the last build.  The kernel decides it
+itself after the motion (f_decide_rebuild: from the positions the rates will use, after the
+contact put-back), so the step stays one launch; every build then re-orders the fields.
+Without a skin every step rebuilds, and the fields are re-ordered every REORDER_EVERY steps.
 """
 
 INTEGRATORS = ("symplectic", "predictor_corrector")
@@ -101,30 +98,15 @@ def _pc_rates(s: ti.template(), n, rebuild, reorder):
 @ti.kernel
 def _step_symplectic(s: ti.template(), n: ti.i32, reorder: ti.i32):
     _symplectic_motion(s, n)
-    _symplectic_rates(s, n, 1, reorder)
+    s.f_decide_rebuild(n, reorder)      # skin: rebuild only if a particle moved S/2
+    _symplectic_rates(s, n, s.rebuild_now[None], s.reorder_now[None])
 
 
 @ti.kernel
 def _step_predictor_corrector(s: ti.template(), n: ti.i32, reorder: ti.i32):
     _pc_motion(s, n)
-    _pc_rates(s, n, 1, reorder)
-
-
-@ti.kernel
-def _motion(s: ti.template(), n: ti.i32, pc: ti.template()):
-    if ti.static(pc):
-        _pc_motion(s, n)
-    else:
-        _symplectic_motion(s, n)
-    s.f_measure_moved(n)
-
-
-@ti.kernel
-def _rates(s: ti.template(), n: ti.i32, rebuild: ti.i32, pc: ti.template()):
-    if ti.static(pc):
-        _pc_rates(s, n, rebuild, rebuild)
-    else:
-        _symplectic_rates(s, n, rebuild, rebuild)
+    s.f_decide_rebuild(n, reorder)
+    _pc_rates(s, n, s.rebuild_now[None], s.reorder_now[None])
 
 
 def initialise(s):
@@ -139,33 +121,17 @@ def initialise(s):
     s.time_step_and_checks(n)
 
 
-def _skin_step(s, pc):
-    """Motion, then the rates on lists rebuilt only if a particle has moved more than half
-    the skin from where they were built."""
-    _motion(s, s.n, pc)
-    rebuild = int(s.moved[None] > 0.5 * s.skin_length)
-    _rates(s, s.n, rebuild, pc)
-    s.list_builds += rebuild
-
-
 def step_symplectic(s, step):
     """Step number `step` (from 1), symplectic: a single kernel launch (the sequence above).
     Without a skin the particle fields are re-ordered on every REORDER_EVERY-th step: a
     function of the step number, so that a continued run repeats an uninterrupted one
-    exactly (with a skin, the saved x_ref does: Simulation)."""
-    if s.skin_length > 0.0:
-        _skin_step(s, False)
-    else:
-        _step_symplectic(s, s.n, int(step % REORDER_EVERY == 0))
-        s.list_builds += 1
+    exactly (with a skin, every build re-orders, and the saved x_ref makes it so:
+    Simulation)."""
+    _step_symplectic(s, s.n, int(step % REORDER_EVERY == 0))
 
 
 def step_predictor_corrector(s, step):
-    if s.skin_length > 0.0:
-        _skin_step(s, True)
-    else:
-        _step_predictor_corrector(s, s.n, int(step % REORDER_EVERY == 0))
-        s.list_builds += 1
+    _step_predictor_corrector(s, s.n, int(step % REORDER_EVERY == 0))
 
 
 STEPS = {"symplectic": step_symplectic, "predictor_corrector": step_predictor_corrector}

@@ -10,9 +10,9 @@ the build (x_ref).  While no particle has moved more than S/2 from its x_ref, ev
 closer than 2 h_ij was closer than 2 h_ij + S then, so the lists still hold every pair inside
 the kernel support and the pair terms (zero beyond it: kernel.py) are unchanged; the cell
 sort, the reach bound and the lists are rebuilt only when some particle has moved further
-(integrator.py decides before each step's rates, from f_measure_moved).  This is the neighbour
-skin of molecular dynamics (Verlet 1967) that SPH codes keep over several acoustic steps (the
-dual time stepping of SPHinXsys rebuilds its relations once per advection step).  S = 0:
+(f_decide_rebuild, in each step between the motion and the rates: integrator.py).  This is
+the neighbour skin of molecular dynamics (Verlet 1967); SPHinXsys's dual time stepping
+likewise keeps its cell-linked relations over the acoustic sub-steps of an advection step.  S = 0:
 the lists are rebuilt every step, exactly as without a skin.
 """
 import taichi as ti
@@ -95,12 +95,20 @@ class NeighbourPasses:
         self.f_rebuild_grid(n, reorder, set_ref)
 
     @ti.func
-    def f_measure_moved(self, n):
-        """moved = the largest distance of a particle from its x_ref (the lists hold every
-        pair within the support while moved <= S/2: module docstring)."""
+    def f_decide_rebuild(self, n, reorder):
+        """rebuild_now: 1 unless a skin S > 0 is set and no particle is further than S/2
+        from its x_ref (moved: the largest distance; module docstring); reorder_now: with
+        a skin every build re-orders, without one `reorder` (the step schedule) does.
+        builds counts the builds (Solver.list_builds)."""
+        skin = self.prm.skin_length[None]
+        on = ti.select(skin > 0.0, 1, 0)
         self.moved[None] = 0.0
-        for i in range(n):
+        for i in range(n * on):
             ti.atomic_max(self.moved[None], (self.x[i] - self.x_ref[i]).norm())
+        rebuild = ti.select(on == 0 or self.moved[None] > 0.5 * skin, 1, 0)
+        self.rebuild_now[None] = rebuild
+        self.reorder_now[None] = ti.select(on == 1, rebuild, reorder)
+        self.builds[None] += rebuild
 
     @ti.func
     def f_build_neighbours(self, n):

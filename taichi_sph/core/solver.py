@@ -86,7 +86,10 @@ class Solver(NeighbourPasses, FluidPasses, BodyPasses):
         self.nbcount = ti.field(ti.i32, N)  # boundary neighbours, nbr[i K + K - 1 ...] down
         self.ncand = ti.field(ti.i32, N)    # candidates scanned at the last build
         self.x_ref = ti.Vector.field(2, real, N)  # positions at the last list build
-        self.moved = ti.field(real, ())     # largest |x - x_ref| (neighbours.f_measure_moved)
+        self.moved = ti.field(real, ())     # largest |x - x_ref| (neighbours.f_decide_rebuild)
+        self.rebuild_now = ti.field(ti.i32, ())  # this step rebuilds the lists (1) or not
+        self.reorder_now = ti.field(ti.i32, ())  # ... and re-orders the fields
+        self.builds = ti.field(ti.i64, ())  # list builds by the steps since the load
         self.rho_w = ti.field(real, (N, max_phases))
         self.p_w = ti.field(real, (N, max_phases))  # boundary pressure seen by each phase
         if self.keep_saved:
@@ -212,14 +215,18 @@ class Solver(NeighbourPasses, FluidPasses, BodyPasses):
         self.prm.repulsion_radius[None] = params.get("repulsion_radius", 0.0)  # r0 / h
         self.prm.contact_release_time[None] = params.get("contact_release_time", 0.0)
         self.prm.skin_length[None] = params.get("skin_length", 0.0)
-        self.skin_length = float(params.get("skin_length", 0.0))  # host copy (integrator)
-        self.list_builds = 0  # neighbour-list builds since the load (integrator.py)
+        self.builds[None] = 0
         self.n_kept_out.fill(0)
         self.bimp.fill(0.0)
         self.bimp_t.fill(0.0)
         self.t[None] = params.get("t0", 0.0)
         self.dt[None] = 0.0
         self.clear_errors()
+
+    @property
+    def list_builds(self):
+        """Neighbour-list builds by the steps since the load (neighbours.f_decide_rebuild)."""
+        return int(self.builds[None])
 
     def set_phases(self, phases):
         self.n_phases[None] = len(phases)

@@ -1,5 +1,7 @@
 """Cubic spline kernel (paper eq. 4, docs/theory.md section 4): normalisation, compact support,
-gradient antisymmetry and consistency with a finite difference of W.
+gradient antisymmetry and consistency with a finite difference of W; for both kernels (cubic
+spline and Wendland C2), the NumPy and Taichi versions of W and (1/r) dW/dr against each
+other (one formula each, kernel.py) and the gradient against a finite difference of W.
 
 The Taichi functions `kernel.w` and `kernel.grad_factor` are evaluated through the small
 kernels below (float64 arguments); `kernel.w_np` directly.
@@ -35,6 +37,20 @@ def _eval_grad(xi: ti.types.ndarray(dtype=ti.f64, ndim=2),
         fji = kernel.grad_factor(rji.norm(), h)
         gij[k, 0], gij[k, 1] = fij * rij[0], fij * rij[1]
         gji[k, 0], gji[k, 1] = fji * rji[0], fji * rji[1]
+
+
+@ti.kernel
+def _eval_all(r: ti.types.ndarray(dtype=ti.f64, ndim=1), h: ti.f64,
+              out: ti.types.ndarray(dtype=ti.f64, ndim=2)):
+    """Columns: w, grad_factor, grad_factor_fast, w_wendland, grad_factor_wendland_fast."""
+    for i in range(r.shape[0]):
+        ri = r[i]
+        inv_r = 1.0 / ti.max(ri, 1e-300)
+        out[i, 0] = kernel.w(ri, h)
+        out[i, 1] = kernel.grad_factor(ri, h)
+        out[i, 2] = kernel.grad_factor_fast(ri, inv_r, h, 1.0 / h)
+        out[i, 3] = kernel.w_wendland(ri, h)
+        out[i, 4] = kernel.grad_factor_wendland_fast(ri, inv_r, h, 1.0 / h)
 
 
 def w_ti(r, h):
@@ -166,3 +182,46 @@ def test_gradient_first_moment_is_identity():
     rji = xj - xi
     M = (rji[:, :, None] * gij[:, None, :]).sum(axis=0) * spacing**2
     np.testing.assert_allclose(M, np.eye(2), atol=1e-3)
+
+
+# ------------------------------------------------ both kernels: NumPy and Taichi, W and dW/dr
+KERNEL_COLUMNS = {"cubic_spline": (0, (1, 2)), "wendland_c2": (3, (4,))}
+
+
+@pytest.mark.parametrize("name", kernel.KERNELS)
+@pytest.mark.parametrize("h", [0.0187, 1.0])
+def test_numpy_and_taichi_agree(name, h):
+    """The NumPy wrappers (np.where, np.maximum) and the ti.funcs (ti.select, ti.max) of the
+    one formula give the same W and (1/r) dW/dr over [0, 2.5h]: to the float32 rounding of
+    the formula's constants in Taichi (default_fp = f32 makes Python floats f32 constants)."""
+    r = np.linspace(0.0, 2.5 * h, 1001)
+    out = np.zeros((r.size, 5))
+    _eval_all(r, float(h), out)
+    w_np, grad_np = kernel.NUMPY[name]
+    iw, igrads = KERNEL_COLUMNS[name]
+    np.testing.assert_allclose(out[:, iw], w_np(r, h), rtol=1e-6, atol=1e-12 / h**2)
+    for ig in igrads:
+        np.testing.assert_allclose(out[:, ig], grad_np(r, h), rtol=1e-6, atol=1e-12 / h**4)
+    assert np.all(w_np(r[r >= 2 * h], h) == 0.0) and np.all(grad_np(r[r >= 2 * h], h) == 0.0)
+    assert np.all(w_np(r[r < 2 * h], h) > 0.0) and np.all(grad_np(r[r < 2 * h], h) < 0.0)
+
+
+@pytest.mark.parametrize("name", kernel.KERNELS)
+@pytest.mark.parametrize("offset", [0.0, 0.37])
+def test_numpy_integral_is_one(name, offset):
+    """sum_lattice W(|x|) dA = 1 within 1e-3 on a fine lattice, for either kernel."""
+    h = 1.0
+    spacing = h / 40.0
+    w_np, _ = kernel.NUMPY[name]
+    assert abs(w_np(_lattice(h, spacing, offset), h).sum() * spacing**2 - 1.0) < 1e-3
+
+
+@pytest.mark.parametrize("name", kernel.KERNELS)
+@pytest.mark.parametrize("h", [0.0187, 1.0])
+def test_numpy_gradient_is_derivative_of_w(name, h):
+    """r (1/r) dW/dr against a central difference of W in r, off r = 0 and r = 2h."""
+    w_np, grad_np = kernel.NUMPY[name]
+    r = np.linspace(0.05 * h, 1.95 * h, 500)
+    eps = 1e-6 * h
+    fd = (w_np(r + eps, h) - w_np(r - eps, h)) / (2 * eps)
+    np.testing.assert_allclose(r * grad_np(r, h), fd, rtol=0, atol=1e-6 / h**3)

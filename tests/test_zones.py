@@ -17,7 +17,7 @@ import taichi_sph as ts
 from taichi_sph.scenes import library as scenes
 from taichi_sph.scenes import zones
 from taichi_sph.core.eos import Phase, water
-from taichi_sph.core.kernel import WENDLAND
+from taichi_sph.core.kernel import grad_np_wendland
 from taichi_sph.scenes.seeding import build_particles
 from taichi_sph.core.solver import BODY, FLUID, WALL, Solver
 from taichi_sph.scenes.zones import Zone
@@ -111,8 +111,7 @@ def test_relaxation_makes_the_zone_edges_consistent():
         r = x[:, None, :] - x[None, :, :]
         d = np.hypot(r[..., 0], r[..., 1])
         hij = 0.5 * (h[:, None] + h[None, :])
-        t = np.clip(1.0 - 0.5 * d / hij, 0.0, None)
-        g = ((-5.0 * WENDLAND / hij ** 4 * t ** 3 * vol[None, :])[..., None] * r).sum(axis=1)
+        g = ((grad_np_wendland(d, hij) * vol[None, :])[..., None] * r).sum(axis=1)
         deep = fl & (x[:, 1] < 0.9 - 2.0 * scene.h)
         return np.hypot(*g[deep].T) * h[deep], x[fl], a["h"][fl] / scene.h_factor
     e0, x0, d0 = consistency(False)

@@ -12,35 +12,23 @@ import pytest
 
 import taichi_sph as ts
 from taichi_sph.core.eos import Phase, water
-from taichi_sph.core.solver import FLUID, Solver
+from taichi_sph.core.solver import FLUID
+
+from helpers import perturbed_lattice, random_fluid, rates_once
 
 BOX = 1.0
 DX = 0.04
 
 
 def _fluid_set(rng, variable_h, two_phases):
-    n1 = int(round(BOX / DX))
-    ax = (np.arange(n1) + 0.5) * DX
-    X, Y = np.meshgrid(ax, ax)
-    x = np.stack([X.ravel(), Y.ravel()], axis=1)
-    x += rng.uniform(-0.2 * DX, 0.2 * DX, x.shape)
-    n = len(x)
-    phase = np.zeros(n, np.int32)
+    x = perturbed_lattice(rng, BOX, DX)
+    phase = np.zeros(len(x), np.int32)
     phases = [water(40.0)]
     if two_phases:
         phases.append(Phase("oil", 800.0, 30.0, 7.0))
         phase[x[:, 1] > 0.5 * BOX] = 1
-    rho0 = np.array([phases[k].rho0 for k in phase])
-    rho = rho0 * (1.0 + rng.uniform(-0.01, 0.01, n))
-    h = np.full(n, 1.33 * DX)
-    if variable_h:
-        h = rng.uniform(1.2, 1.5, n) * DX
-    arrays = {
-        "x": x, "v": rng.normal(0.0, 0.5, (n, 2)), "rho": rho, "mass": rho0 * DX * DX,
-        "vol": np.zeros(n), "h": h, "phase": phase, "kind": np.full(n, FLUID, np.int32),
-        "body_id": np.full(n, -1, np.int32), "local": np.zeros((n, 2)),
-    }
-    return arrays, phases
+    h = rng.uniform(1.2, 1.5, len(x)) * DX if variable_h else np.full(len(x), 1.33 * DX)
+    return random_fluid(rng, x, DX, phases, phase, h), phases
 
 
 @pytest.mark.parametrize("formulation", ["standard", "multiphase"])
@@ -49,15 +37,9 @@ def test_pair_forces_sum_to_zero(formulation, variable_h, two_phases):
     rng = np.random.default_rng(3)
     arrays, phases = _fluid_set(rng, variable_h, two_phases)
     n = len(arrays["x"])
-    cell = 2.0 * arrays["h"].max()
-    lo, hi = (-0.1, -0.1), (BOX + 0.1, BOX + 0.1)
-    s = Solver(1024, 1024, precision="f64", formulation=formulation, variable_h=variable_h,
-               delta_on=True)
-    s.load(arrays, phases, [], lo, hi, cell, (lo, hi),
-           dict(gravity=(0.0, 0.0), alpha=0.1, delta=0.1, background_pressure=500.0))
-    s.rebuild_grid()
-    s.equation_of_state(n)
-    s.fluid_rates(n, True, True)
+    s = rates_once(arrays, phases, formulation, 2.0 * arrays["h"].max(),
+                   dict(alpha=0.1, delta=0.1, background_pressure=500.0),
+                   variable_h=variable_h, delta_on=True)
     a = s.acc.to_numpy()[:n]
     m = s.mass.to_numpy()[:n]
     p = s.p.to_numpy()[:n]

@@ -20,39 +20,24 @@ import pytest
 
 import taichi_sph as ts
 from taichi_sph.core.eos import air, water
-from taichi_sph.core.solver import FLUID, Solver
+
+from helpers import fluid_arrays, perturbed_lattice, random_fluid, rates_once
 
 BOX, DX = 1.0, 0.04
 
 
 def _air_water_set(rng):
-    n1 = int(round(BOX / DX))
-    ax = (np.arange(n1) + 0.5) * DX
-    X, Y = np.meshgrid(ax, ax)
-    x = np.stack([X.ravel(), Y.ravel()], axis=1)
-    x += rng.uniform(-0.2 * DX, 0.2 * DX, x.shape)
-    n = len(x)
+    x = perturbed_lattice(rng, BOX, DX)
     phases = [water(80.0), air(150.0)]
     phase = (x[:, 1] > 0.5 * BOX).astype(np.int32)
-    rho0 = np.array([phases[k].rho0 for k in phase])
-    rho = rho0 * (1.0 + rng.uniform(-0.01, 0.01, n))
-    return {
-        "x": x, "v": rng.normal(0.0, 0.5, (n, 2)), "rho": rho, "mass": rho0 * DX * DX,
-        "vol": np.zeros(n), "h": np.full(n, 1.33 * DX), "phase": phase,
-        "kind": np.full(n, FLUID, np.int32), "body_id": np.full(n, -1, np.int32),
-        "local": np.zeros((n, 2)),
-    }, phases
+    return random_fluid(rng, x, DX, phases, phase, np.full(len(x), 1.33 * DX)), phases
 
 
 def _rates(arrays, phases, formulation, alpha=0.1):
+    """Acceleration, density rate, mass and pressure in creation order."""
     n = len(arrays["x"])
-    lo, hi = (-0.1, -0.1), (BOX + 0.1, BOX + 0.1)
-    s = Solver(1024, 1024, precision="f64", formulation=formulation)
-    s.load(arrays, phases, [], lo, hi, 2.0 * arrays["h"].max(), (lo, hi),
-           dict(gravity=(0.0, 0.0), alpha=alpha, delta=0.0, background_pressure=0.0))
-    s.rebuild_grid()
-    s.equation_of_state(n)
-    s.fluid_rates(n, True, True)
+    s = rates_once(arrays, phases, formulation, 2.0 * arrays["h"].max(),
+                   dict(alpha=alpha, delta=0.0, background_pressure=0.0))
     order = np.argsort(s.pid.to_numpy()[:n])  # creation order
     return (s.acc.to_numpy()[:n][order], s.drho.to_numpy()[:n][order],
             s.mass.to_numpy()[:n][order], s.p.to_numpy()[:n][order])
@@ -88,14 +73,10 @@ def test_one_pair_meets_at_the_acoustic_interface_state(p_water, p_air):
     phases = [water(80.0), air(150.0)]
     h = 1.33 * DX
     rho = [phases[0].density(p_water, 0.0), phases[1].density(p_air, 0.0)]
-    arrays = {
-        "x": np.array([[0.5, 0.5], [0.5 + 0.7 * h, 0.52]]),
-        "v": np.array([[0.3, -0.1], [-1.0, 0.4]]), "rho": np.array(rho),
-        "mass": np.array([phases[0].rho0, phases[1].rho0]) * DX * DX, "vol": np.zeros(2),
-        "h": np.full(2, h), "phase": np.array([0, 1], np.int32),
-        "kind": np.full(2, FLUID, np.int32), "body_id": np.full(2, -1, np.int32),
-        "local": np.zeros((2, 2)),
-    }
+    arrays = fluid_arrays(np.array([[0.5, 0.5], [0.5 + 0.7 * h, 0.52]]),
+                          np.array([[0.3, -0.1], [-1.0, 0.4]]), np.array(rho),
+                          np.array([phases[0].rho0, phases[1].rho0]) * DX * DX,
+                          np.full(2, h), [0, 1])
     a, dr, m, p = _rates(arrays, phases, "acoustic_interface", alpha=0.0)
     a_mp, dr_mp, _, _ = _rates(arrays, phases, "multiphase", alpha=0.0)
     np.testing.assert_allclose(p, [p_water, p_air], rtol=1e-9, atol=1e-6)

@@ -7,7 +7,6 @@ pair-force antisymmetry and momentum conservation with variable h, a still tank 
 box (single phase and air-water), the zhao1996 drop zoned vs uniform fine, oger2005's presets,
 and bad input.
 """
-import math
 import time
 
 import numpy as np
@@ -19,8 +18,10 @@ from taichi_sph.scenes import zones
 from taichi_sph.core.eos import Phase, water
 from taichi_sph.core.kernel import grad_np_wendland
 from taichi_sph.scenes.seeding import build_particles
-from taichi_sph.core.solver import BODY, FLUID, WALL, Solver
+from taichi_sph.core.solver import BODY, FLUID, WALL
 from taichi_sph.scenes.zones import Zone
+
+from helpers import fluid_arrays, random_fluid, rates_once
 
 
 def _tank(dx=0.05, zone_list=(), **changes):
@@ -163,30 +164,15 @@ def _fluid_set(rng, spacing):
                      kernel="wendland_c2", info={"relax_zones": False})
     x, ph, d = zones.fluid_lattice(scene)
     x = x + rng.uniform(-0.2, 0.2, x.shape) * d[:, None]
-    n = len(x)
     phases = [water(40.0), Phase("oil", 800.0, 30.0, 7.0)]
-    ph = (x[:, 1] > 0.5).astype(np.int32)
-    rho0 = np.array([p.rho0 for p in phases])[ph]
-    return {"x": x, "v": rng.normal(0.0, 0.5, (n, 2)),
-            "rho": rho0 * (1.0 + rng.uniform(-0.01, 0.01, n)), "mass": rho0 * d * d,
-            "vol": np.zeros(n), "h": 1.5 * d, "phase": ph,
-            "kind": np.full(n, FLUID, np.int32), "body_id": np.full(n, -1, np.int32),
-            "local": np.zeros((n, 2))}, phases
+    return random_fluid(rng, x, d, phases, (x[:, 1] > 0.5).astype(np.int32), 1.5 * d), phases
 
 
 def _loaded(arrays, phases, formulation, kernel, s=None):
-    n = len(arrays["x"])
-    hmin = arrays["h"].min()
-    lo, hi = (-0.1, -0.1), (1.1, 1.1)
-    if s is None:
-        s = Solver(max(1024, 1 << int(math.ceil(math.log2(n)))), 16384, precision="f64",
-                   formulation=formulation, variable_h=True, delta_on=True, kernel=kernel)
-    s.load(arrays, phases, [], lo, hi, hmin * (1 + 1e-5), (lo, hi),
-           dict(gravity=(0.0, 0.0), alpha=0.1, delta=0.1, background_pressure=500.0))
-    s.rebuild_grid()
-    s.equation_of_state(n)
-    s.fluid_rates(n, True, True)
-    return s
+    """The rates once through the zoned grid (cells on the finest support, variable h)."""
+    return rates_once(arrays, phases, formulation, arrays["h"].min() * (1 + 1e-5),
+                      dict(alpha=0.1, delta=0.1, background_pressure=500.0), solver=s,
+                      n_cells=16384, variable_h=True, delta_on=True, kernel=kernel)
 
 
 @pytest.mark.parametrize("kernel", ["wendland_c2", "cubic_spline"])
@@ -217,11 +203,9 @@ def test_pair_force_antisymmetric_with_variable_h(kernel):
         r = rng.uniform(0.05, 1.99) * hs.mean()
         th = rng.uniform(0, 2 * np.pi)
         x = np.array([[0.5, 0.5], [0.5 + r * np.cos(th), 0.5 + r * np.sin(th)]])
-        arrays = {"x": x, "v": rng.normal(0, 1.0, (2, 2)),
-                  "rho": 1000.0 * (1 + rng.uniform(-0.01, 0.01, 2)),
-                  "mass": 1000.0 * (hs / 1.5) ** 2, "vol": np.zeros(2), "h": hs,
-                  "phase": np.zeros(2, np.int32), "kind": np.full(2, FLUID, np.int32),
-                  "body_id": np.full(2, -1, np.int32), "local": np.zeros((2, 2))}
+        v = rng.normal(0, 1.0, (2, 2))
+        rho = 1000.0 * (1 + rng.uniform(-0.01, 0.01, 2))
+        arrays = fluid_arrays(x, v, rho, 1000.0 * (hs / 1.5) ** 2, hs, np.zeros(2))
         s = _loaded(arrays, phases, "multiphase", kernel, s)
         pid = s.pid.to_numpy()[:2]
         f = (s.mass.to_numpy()[:2, None] * s.acc.to_numpy()[:2])[np.argsort(pid)]

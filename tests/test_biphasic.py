@@ -302,13 +302,20 @@ def test_air_escaping_through_a_wall_stops_the_run():
 
 
 def test_water_driven_into_the_air_stops_the_run():
+    """The whole water body thrown up at 4 m/s (its block given that initial velocity, as a
+    FluidRegion over the same lattice): the run-time PhaseBound 2h above the interface
+    stops the run, naming a water particle, before t = 0.05 s."""
     sc = still_tank(t_end=0.05)
+    (x0, y0), (x1, y1) = sc.blocks[0].lo, sc.blocks[0].hi
+    assert sc.blocks[0].phase == "water"
+    sc.regions = [taichi_sph.FluidRegion(
+        "water", taichi_sph.Polygon([(x0, y0), (x1, y0), (x1, y1), (x0, y1)]),
+        velocity=(0.0, 4.0))]
     sim = taichi_sph.Simulation(sc)
-    s = sim.solver
-    ph = s.phase.to_numpy()[:s.n]
-    v = s.v.to_numpy()
-    v[:s.n][ph == 0] = (0.0, 4.0)  # the whole water body driven up at 4 m/s
-    s.v.from_numpy(v)
+    P = sim.particles()
+    water = (P["kind"] == 0) & (P["phase"] == 0)
+    assert water.sum() == round((x1 - x0) / sc.dx) * round((y1 - y0) / sc.dx)
+    np.testing.assert_array_equal(P["velocity"][water], [[0.0, 4.0]] * int(water.sum()))
     Hi, h = sc.info["interface"], sc.h
     bound = PhaseBound(sc, "water", y_max=Hi + 2 * h, every=5, label="2h above the interface")
     with pytest.raises(SimulationError, match=r"water particle \d+ at x = .* is above y = .*"

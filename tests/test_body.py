@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 
 import taichi_sph as ts
-from taichi_sph.scenes import body as B
 from taichi_sph.scenes import library as scenes
 from taichi_sph.analysis import impact, theory
 from taichi_sph.scenes.body import RigidBody
@@ -22,9 +21,9 @@ def pool_scene(bodies, depth=0.2, width=1.0, height=1.2, dx=0.02, t_end=0.3):
                     phases=[ts.water()], dx=dx, t_end=t_end, bodies=bodies)
 
 
-def fluid_inside(sim, scene, depth=0.0):
-    """Fluid particles inside any body's outline (deeper than `depth`) now, from the public
-    API (sim.particles(), the last row of sim.bodies()).  The solver's contact
+def fluid_inside(sim, scene):
+    """Fluid particles inside any body's outline now, from the public API (sim.particles(),
+    the last row of sim.bodies(), the outline as a ts.Polygon).  The solver's contact
     (f_keep_out_of_bodies) leaves every fluid particle at least dx_min / 4 outside after each
     step, and faults only deeper than dx_min / 2 inside (dx_min: the finest spacing, not
     scene.dx, which is the far field's in a zoned scene): any particle inside at all is a
@@ -36,8 +35,7 @@ def fluid_inside(sim, scene, depth=0.0):
     for body in scene.bodies:
         h = series[body.name]
         wv = body.world_vertices(h["position"][-1], h["angle"][-1])
-        inside = B._inside(x, wv) & (B._distance_to_ring(x, wv) > depth)
-        count += int(inside.sum())
+        count += int(ts.Polygon(wv).contains(x[:, 0], x[:, 1]).sum())
     return count
 
 
@@ -138,7 +136,7 @@ def test_zhao1996_peak_deceleration():
     a = h["force"][:, 1] / 241.0
     k = int(np.argmax(a))
     print(f"zhao1996 dx=0.01: peak {a[k]:.1f} m/s^2 at {t[k] * 1e3:.2f} ms after contact, "
-          f"{sim.solver.n} particles, {sim.wall_seconds:.1f} s")
+          f"{sim.info['n_total']} particles, {sim.wall_seconds:.1f} s")
     assert 0.85 * 86.6 <= a[k] <= 1.15 * 136.0
     assert 0.7 * 11.5e-3 <= t[k] <= 1.3 * 18.4e-3
 
@@ -306,5 +304,5 @@ def test_oger2005_default_with_air_runs_to_0_40_s():
     sim.advance_to(0.40, on_step=inside)  # a SimulationError fails the test
     assert inside.worst == 0 and fluid_inside(sim, scene) == 0
     m = _check_oger_peak(scene, sim.bodies()["wedge"], "oger2005 default with air")
-    print(f"oger2005 default: {sim.solver.n} particles, {sim.steps} steps, corrections "
+    print(f"oger2005 default: {sim.info['n_total']} particles, {sim.steps} steps, corrections "
           f"{sim.corrections}; peak at {m['peak_time']:.4f} s (the paper's 0.365 s)")

@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 
 import taichi_sph as ts
-from taichi_sph.scenes import library as scenes
 from taichi_sph.scenes.body import RigidBody
 
 

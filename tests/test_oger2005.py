@@ -61,7 +61,7 @@ def test_oger2005_medium_with_air_runs_to_0_40_s():
     sim.advance_to(0.40)  # a SimulationError (fault) fails the test
     assert fluid_inside(sim, scene) == 0
     h = sim.bodies()["wedge"]
-    print(f"oger2005 medium with air: {sim.solver.n} particles, {sim.steps} steps, "
+    print(f"oger2005 medium with air: {sim.info['n_total']} particles, {sim.steps} steps, "
           f"{sim.wall_seconds:.0f} s; put back {sim.corrections['kept_out']}")
     m = _check_oger_peak(scene, h, "oger2005 medium with air")  # band, time, righting
     assert math.isfinite(m["load_at_contact"])

@@ -44,7 +44,7 @@ def test_file_layout_and_snapshot_times(tmp_path, interval):
     sim = ts.Simulation(scene)
     sim.run(out=str(tmp_path))
     end = sim.particles()
-    n = sim.solver.n
+    n = len(end["position"])
     with h5py.File(tmp_path / "run.h5", "r") as f:
         assert f.attrs["version"] == ts.__version__
         cfg = json.loads(f.attrs["config"])
@@ -145,12 +145,13 @@ def test_nan_stops_the_run_and_the_file_stays_readable(tmp_path):
     assert injected
     assert err.step is not None and err.step > injected["step"]
     assert err.time is not None and err.time > injected["time"]
-    assert err.particle is not None and 0 <= err.particle < s.n
+    n = sim.info["n_total"]
+    assert err.particle is not None and 0 <= err.particle < n
     msg = str(err)
     assert "NaN" in msg and f"step {err.step}" in msg and f"particle {err.particle}" in msg
     assert f"t = {err.time:.6g}" in msg
     # the particle it names is broken
-    p = s.particles()
+    p = sim.particles()
     bad = lambda i: not np.all(np.isfinite(np.r_[p["position"][i], p["velocity"][i],
                                                  p["density"][i]]))
     assert bad(err.particle)
@@ -160,7 +161,7 @@ def test_nan_stops_the_run_and_the_file_stays_readable(tmp_path):
         keys = _complete_snapshots(f)
         assert len(keys) >= 2
         for k in keys:
-            _check_snapshot(f["particles"][k], s.n)
+            _check_snapshot(f["particles"][k], n)
         assert np.all(np.isfinite(f["particles"]["0"]["velocity"][()]))
         assert np.all(np.isfinite(f["particles"]["1"]["velocity"][()]))
 

@@ -2,7 +2,6 @@
 phase's sound speed between runs reuses the same (cached) Solver and compiles no kernel."""
 import taichi_sph as ts
 from taichi_sph import simulation
-from taichi_sph.core.solver import Solver
 
 
 def _run_steps(scene, n=5):

@@ -129,7 +129,7 @@ def child(out):
             restarts = json.loads(f.attrs["restarts"])
         report[name] = {"steps_total": sim_a.steps, "steps_before": steps_b,
                         "steps_after": sim_c.steps - steps_b, "end_steps": sim_c.steps,
-                        "restarts": restarts, "n": sim_a.solver.n,
+                        "restarts": restarts, "n": sim_a.info["n_total"],
                         "diff": _compare(os.path.join(a, "run.h5"), os.path.join(b, "run.h5"))}
     print("REPORT " + json.dumps(report))
 

@@ -362,10 +362,11 @@ def test_zhao1996_zoned_matches_uniform_fine():
             w = max(1, int(round(wms * 1e-3 / np.median(np.diff(t)))))
             sm = np.convolve(a, np.ones(w) / w, mode="same")
             peaks.append(f"{sm.max():.1f} at {t[np.argmax(sm)] * 1e3:.1f} ms ({wms} ms mean)")
-        out[zoned] = (means, sim.solver.n)
+        out[zoned] = (means, sim.info["n_total"])
         print(f"zhao1996 {'zones 0.01/0.02' if zoned else 'uniform 0.01   '}: mean "
               f"{means[0]:.1f} m/s^2 over 0-10 ms, {means[1]:.1f} over 10-20 ms; peak "
-              f"{'; '.join(peaks)}; {sim.solver.n} particles, {sim.steps} steps, {wall:.1f} s")
+              f"{'; '.join(peaks)}; {sim.info['n_total']} particles, {sim.steps} steps, "
+              f"{wall:.1f} s")
     assert out[True][1] < 0.5 * out[False][1]
     for zoned_mean, fine_mean in zip(out[True][0], out[False][0]):
         assert zoned_mean == pytest.approx(fine_mean, rel=0.05)

@@ -50,6 +50,16 @@ class InsideCounter:
             self.worst = max(self.worst, fluid_inside(sim, self.scene))
 
 
+def run_keeping_fluid_out(scene, t_end=None, every=50):
+    """ts.Simulation(scene) advanced to t_end (default scene.t_end), asserting that no fluid
+    particle is inside a body, every `every` steps (InsideCounter) and at the end."""
+    sim = ts.Simulation(scene)
+    inside = InsideCounter(scene, every)
+    sim.advance_to(scene.t_end if t_end is None else t_end, on_step=inside)
+    assert inside.worst == 0 and fluid_inside(sim, scene) == 0
+    return sim
+
+
 def test_free_fall_in_empty_tank():
     """A body above the water, touching nothing, falls as y0 - g t^2 / 2 (within 1 %)."""
     body = RigidBody("box", box(0.2, 0.1), mass=20.0, inertia=0.1, position=(0.5, 1.0))
@@ -105,10 +115,7 @@ def test_constant_velocity_wedge_between_von_karman_and_wagner():
     V = 5.0
     t_knuckle = 0.25 / theory.wetted_half_width(1.0, V, 30.0, "wagner")
     scene = scenes.wedge_entry(dx=dx, velocity=V, t_end=t_knuckle + 0.001)
-    sim = ts.Simulation(scene)
-    inside = InsideCounter(scene)
-    sim.advance_to(scene.t_end, on_step=inside)
-    assert inside.worst == 0 and fluid_inside(sim, scene) == 0
+    sim = run_keeping_fluid_out(scene)
     h = sim.bodies()["wedge"]
     t, F = h["time"], h["force"][:, 1]
     # the theory is the slowly varying load: average out the acoustic noise over 1 ms
@@ -127,10 +134,7 @@ def test_zhao1996_peak_deceleration():
     """Zhao et al. drop: peak deceleration (fluid force / M) between 0.85 x 86.6 and
     1.15 x 136 m/s^2, at a time after contact between 0.7 x 11.5 ms and 1.3 x 18.4 ms."""
     scene = scenes.zhao1996(dx=0.01)
-    sim = ts.Simulation(scene)
-    inside = InsideCounter(scene)
-    sim.advance_to(scene.t_end, on_step=inside)
-    assert inside.worst == 0 and fluid_inside(sim, scene) == 0
+    sim = run_keeping_fluid_out(scene)
     h = sim.bodies()["wedge"]
     t = h["time"] - scene.info["contact_time"]
     a = h["force"][:, 1] / 241.0
@@ -167,10 +171,7 @@ def test_oger2005_monophasic_peak_and_self_righting():
     no fluid in the body, the peak load against theory for the section simulated and the
     wedge righted (_check_oger_peak)."""
     scene = scenes.oger2005(air=False, t_end=0.39)
-    sim = ts.Simulation(scene)
-    inside = InsideCounter(scene)
-    sim.advance_to(scene.t_end, on_step=inside)
-    assert inside.worst == 0 and fluid_inside(sim, scene) == 0
+    sim = run_keeping_fluid_out(scene)
     _check_oger_peak(scene, sim.bodies()["wedge"], "oger2005 coarse, water only")
 
 
@@ -299,10 +300,7 @@ def test_oger2005_default_with_air_runs_to_0_40_s():
     60.7 m/s^2 (bounds 55.2 .. 117.3) 8.42 ms after contact (bounds 4.78 .. 13.94 ms).
     The paper's 0.365 s is printed for reference, not judged: its section is not known."""
     scene = scenes.oger2005()
-    sim = ts.Simulation(scene)
-    inside = InsideCounter(scene, every=100)
-    sim.advance_to(0.40, on_step=inside)  # a SimulationError fails the test
-    assert inside.worst == 0 and fluid_inside(sim, scene) == 0
+    sim = run_keeping_fluid_out(scene, 0.40, every=100)  # a SimulationError fails the test
     m = _check_oger_peak(scene, sim.bodies()["wedge"], "oger2005 default with air")
     print(f"oger2005 default: {sim.info['n_total']} particles, {sim.steps} steps, corrections "
           f"{sim.corrections}; peak at {m['peak_time']:.4f} s (the paper's 0.365 s)")

@@ -93,18 +93,26 @@ class _FakeSim:
         self.solver = types.SimpleNamespace(n=1000, dt={None: 1e-3})
 
 
-def test_eta_excludes_compilation(monkeypatch):
-    """The first step takes 100 s (compilation), each later one 0.01 s for 1 ms of simulated
-    time: at t = 0.011 s of 0.1 s the ETA is 0.89 s -- counting from the run's start it
-    would be 100.1 s / 0.011 * 0.089 = 810 s."""
+def _after_first_step(monkeypatch, mode, first_step_seconds):
+    """A Progress of `mode` over a fake 0.1 s run on a patched clock, updated after a first
+    step of 1 ms of simulated time that took first_step_seconds (the compilation); returns
+    (progress, fake sim, clock ([seconds], settable), the stream it writes to)."""
     clock = [0.0]
     monkeypatch.setattr(progress.time, "perf_counter", lambda: clock[0])
     sim = _FakeSim()
     stream = io.StringIO()
-    rep = progress.Progress(sim, 0.1, "lines", interval=0.0, stream=stream)
-    clock[0] = 100.0
+    rep = progress.Progress(sim, 0.1, mode, interval=0.0, stream=stream)
+    clock[0] = first_step_seconds
     sim.time, sim.steps = 0.001, 1
     rep.update(sim)
+    return rep, sim, clock, stream
+
+
+def test_eta_excludes_compilation(monkeypatch):
+    """The first step takes 100 s (compilation), each later one 0.01 s for 1 ms of simulated
+    time: at t = 0.011 s of 0.1 s the ETA is 0.89 s -- counting from the run's start it
+    would be 100.1 s / 0.011 * 0.089 = 810 s."""
+    rep, sim, clock, stream = _after_first_step(monkeypatch, "lines", 100.0)
     for _ in range(10):
         clock[0] += 0.01
         sim.time += 0.001
@@ -133,14 +141,7 @@ def test_notebook_gets_the_bar(monkeypatch):
 
 
 def test_bar_text(monkeypatch):
-    clock = [0.0]
-    monkeypatch.setattr(progress.time, "perf_counter", lambda: clock[0])
-    sim = _FakeSim()
-    stream = io.StringIO()
-    rep = progress.Progress(sim, 0.1, "bar", interval=0.0, stream=stream)
-    clock[0] = 5.0
-    sim.time, sim.steps = 0.001, 1
-    rep.update(sim)
+    rep, sim, clock, stream = _after_first_step(monkeypatch, "bar", 5.0)
     clock[0] = 6.0
     sim.time, sim.steps = 0.05, 50
     rep.update(sim)

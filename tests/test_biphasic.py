@@ -58,9 +58,10 @@ def still_metrics(sim):
     Hi, H, W = sc.info["interface"], sc.tank.height, sc.tank.width
     rw, ra = sc.phases[0].rho0, sc.phases[1].rho0
     wa, ai = ph == 0, ph == 1
-    cols = np.clip((x[:, 0] / dx).astype(int), 0, int(round(W / dx)) - 1)
+    n_cols = int(round(W / dx))
+    cols = np.clip((x[:, 0] / dx).astype(int), 0, n_cols - 1)
     heights = [0.5 * (x[wa & (cols == c), 1].max() + x[ai & (cols == c), 1].min())
-               for c in range(int(round(W / dx)))
+               for c in range(n_cols)
                if (wa & (cols == c)).any() and (ai & (cols == c)).any()]
     p_hyd = sc.background_pressure + np.where(
         wa, ra * G * (H - Hi) + rw * G * (Hi - x[:, 1]), ra * G * (H - x[:, 1]))
@@ -69,6 +70,7 @@ def still_metrics(sim):
     return {
         "interface_rms_dx": float(np.sqrt(np.mean((np.array(heights) - Hi) ** 2)) / dx)
         if heights else math.inf,
+        "columns_without_both_phases": n_cols - len(heights),  # left out of the rms
         "air_below_h": float((Hi - x[ai, 1]).max() / h),
         "water_above_h": float((x[wa, 1] - Hi).max() / h),
         "p_err_water": float(err[wa].max() / scale),
@@ -81,11 +83,12 @@ def still_metrics(sim):
 _RUNS = {}
 
 
-def run_still(ratio=775, formulation="acoustic_interface"):
-    """(metrics, peak speed, error or None, wall seconds); cached (one run per case)."""
-    key = (ratio, formulation)
+def run_still(ratio=775, formulation="acoustic_interface", t_end=T_STILL):
+    """(metrics, peak speed, error or None, wall seconds, time reached, scene) of the still
+    tank run to t_end under the phase bounds; cached (one run per case)."""
+    key = (ratio, formulation, t_end)
     if key not in _RUNS:
-        sc = still_tank(ratio, formulation)
+        sc = still_tank(ratio, formulation, t_end)
         Hi, h = sc.info["interface"], sc.h
         peak = PeakSpeed()
         watch = all_of(peak,

@@ -4,7 +4,7 @@ warning before any run naming the parameter and the reason) -- never silent garb
 
 Coarse and short on purpose (the whole file is a couple of minutes on 2 loaded cores):
   - density ratio 1 and 1000 (the extremes of test_biphasic's sweep): a still air-water tank,
-    multiphase formulation, 0.2 s: interface rms < 0.5 dx, no phase more than 2 h across the
+    the default formulation, 0.2 s: interface rms < 0.5 dx, no phase more than 2 h across the
     interface, water pressure within 5 % of hydrostatic, peak speed < 1 % of c_water;
   - Mach > 0.1 (a sound speed too low for the scene's speed scale `info['max_speed']`, which
     every scene sets): a UserWarning naming the phase and the Mach number, for every scene
@@ -36,7 +36,8 @@ from taichi_sph.scenes import library as scenes
 from taichi_sph.scenes import model
 from taichi_sph.analysis import metrics
 from taichi_sph.lab import study
-from taichi_sph.analysis.checks import PeakSpeed, PhaseBound, all_of
+
+from test_biphasic import run_still  # the still tank, its phase bounds and metrics
 
 G = 9.81
 
@@ -45,31 +46,14 @@ G = 9.81
 @pytest.mark.slow
 @pytest.mark.parametrize("ratio", [1, 1000])
 def test_density_ratio_extremes(ratio):
-    sc = scenes.air_water_tank(dx=0.025, width=0.25, water_depth=0.5, tank_height=1.0,
-                               air_density=1000.0 / ratio, t_end=0.2)
-    Hi, h, dx = sc.info["interface"], sc.h, sc.dx
-    peak = PeakSpeed()
-    sim = ts.Simulation(sc)
-    sim.advance_to(sc.t_end, on_step=all_of(
-        peak, PhaseBound(sc, "water", y_max=Hi + 2 * h, every=50, label="2h above"),
-        PhaseBound(sc, "air", y_min=Hi - 2 * h, every=50, label="2h below")))
-    P = sim.particles()
-    fl = P["kind"] == 0
-    x, p, ph = P["position"][fl], P["pressure"][fl], P["phase"][fl]
-    H, W = sc.tank.height, sc.tank.width
-    rw, ra = sc.phases[0].rho0, sc.phases[1].rho0
-    wa, ai = ph == 0, ph == 1
-    cols = np.clip((x[:, 0] / dx).astype(int), 0, int(round(W / dx)) - 1)
-    heights = [0.5 * (x[wa & (cols == c), 1].max() + x[ai & (cols == c), 1].min())
-               for c in range(int(round(W / dx)))]
-    rms = float(np.sqrt(np.mean((np.array(heights) - Hi) ** 2)) / dx)
-    phyd = sc.background_pressure + np.where(wa, ra * G * (H - Hi) + rw * G * (Hi - x[:, 1]),
-                                             ra * G * (H - x[:, 1]))
-    perr = float(np.abs(p - phyd)[wa].max() / (rw * G * Hi + ra * G * (H - Hi)))
-    peak(sim)
+    """test_biphasic's still tank and metrics (run_still, still_metrics) at 0.2 s."""
+    metrics, peak, err, wall, t, sc = run_still(ratio, t_end=0.2)
+    assert err is None, f"still tank stopped: {err}"
+    rms, perr = metrics["interface_rms_dx"], metrics["p_err_water"]
     print(f"ratio {ratio}: interface rms {rms:.3f} dx, water pressure error {perr:.4f}, "
-          f"peak speed {peak.peak:.4g} m/s, {sim.steps} steps, {sim.wall_seconds:.1f} s")
-    assert rms < 0.5 and perr < 0.05 and peak.peak < 0.01 * sc.phases[0].c0
+          f"peak speed {peak:.4g} m/s, t = {t:.3f} s, {wall:.1f} s")
+    assert metrics["columns_without_both_phases"] == 0  # every column in the rms
+    assert rms < 0.5 and perr < 0.05 and peak < 0.01 * sc.phases[0].c0
 
 
 # ------------------------------------------------------------------------------ Mach number

@@ -3,8 +3,8 @@ gradient antisymmetry and consistency with a finite difference of W; for both ke
 spline and Wendland C2), the NumPy and Taichi versions of W and (1/r) dW/dr against each
 other (one formula each, kernel.py) and the gradient against a finite difference of W.
 
-The Taichi functions `kernel.w` and `kernel.grad_factor` are evaluated through the small
-kernels below (float64 arguments); `kernel.w_np` directly.
+The Taichi functions (`kernel.w`, `kernel.grad_factor`, ...) are evaluated through the small
+kernels below (float64 arguments); the NumPy ones (`kernel.w_np`, ...) directly.
 """
 import math
 
@@ -15,13 +15,6 @@ import taichi as ti
 from taichi_sph.core import kernel
 
 C2D = 10.0 / (7.0 * math.pi)  # paper eq. 4: C = 10 / (7 pi h^2)
-
-
-@ti.kernel
-def _eval_w(r: ti.types.ndarray(dtype=ti.f64, ndim=1), h: ti.f64,
-            out: ti.types.ndarray(dtype=ti.f64, ndim=1)):
-    for i in range(r.shape[0]):
-        out[i] = kernel.w(r[i], h)
 
 
 @ti.kernel
@@ -53,11 +46,16 @@ def _eval_all(r: ti.types.ndarray(dtype=ti.f64, ndim=1), h: ti.f64,
         out[i, 4] = kernel.grad_factor_wendland_fast(ri, inv_r, h, 1.0 / h)
 
 
-def w_ti(r, h):
+def all_ti(r, h):
+    """The columns of _eval_all at the distances r."""
     r = np.ascontiguousarray(np.asarray(r, dtype=np.float64).ravel())
-    out = np.zeros_like(r)
-    _eval_w(r, float(h), out)
+    out = np.zeros((r.size, 5))
+    _eval_all(r, float(h), out)
     return out
+
+
+def w_ti(r, h):
+    return all_ti(r, h)[:, 0]
 
 
 def grad_ti(xi, xj, h):
@@ -195,8 +193,7 @@ def test_numpy_and_taichi_agree(name, h):
     one formula give the same W and (1/r) dW/dr over [0, 2.5h]: to the float32 rounding of
     the formula's constants in Taichi (default_fp = f32 makes Python floats f32 constants)."""
     r = np.linspace(0.0, 2.5 * h, 1001)
-    out = np.zeros((r.size, 5))
-    _eval_all(r, float(h), out)
+    out = all_ti(r, h)
     w_np, grad_np = kernel.NUMPY[name]
     iw, igrads = KERNEL_COLUMNS[name]
     np.testing.assert_allclose(out[:, iw], w_np(r, h), rtol=1e-6, atol=1e-12 / h**2)

@@ -239,7 +239,7 @@ def cmd_study(args):
             fixed["zones"] = p.split("=", 1)[1]
     res = run_study(args.scene, args.sweep, fixed=fixed, out=args.out, combine=args.combine,
                     arch=args.arch, progress=None if args.quiet else print,
-                    repeat=args.repeat)
+                    repeat=args.repeat, scheduler=args.scheduler, workers=args.workers)
     if not args.quiet:
         print(res.table())
         print("wrote " + ", ".join(res.files.values()))
@@ -338,6 +338,14 @@ def main(argv=None):
                     help="product: every combination; each: one sweep at a time")
     st.add_argument("--repeat", type=int, default=1, metavar="N",
                     help="time every run by the fastest of N runs (default 1)")
+    st.add_argument("--scheduler", default="auto", metavar="auto|local|none|ADDRESS",
+                    help="where the runs go: auto (a local dask cluster when dask is "
+                         "installed and there are 2+ runs on the CPU, else this process), "
+                         "local, none (this process, one run at a time) or a dask "
+                         "scheduler's address tcp://host:port")
+    st.add_argument("--workers", type=int, metavar="N",
+                    help="worker processes of the local cluster (default one per core, "
+                         "each with Taichi on one thread)")
     st.add_argument("--out", metavar="DIR", required=True,
                     help="writes DIR/study.csv, study.png, convergence.csv, study.json")
     st.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "vulkan"])

@@ -11,6 +11,7 @@ tiny validation report (level smoke, two cases) writes its Markdown page and fig
 import csv
 import json
 import math
+import sys
 
 import numpy as np
 import pytest
@@ -188,7 +189,8 @@ def test_tiny_study_writes_csv_plot_and_order(tmp_path):
 def test_cli_study_one_run(tmp_path, capsys):
     out = tmp_path / "s"
     argv = ["study", "hydrostatic_tank", "--sweep", "dx=0.15", "--sweep", "cfl=0.25,0.5",
-            "--set", "t_end=0.45", "--set", "gravity_ramp=0.2", "--out", str(out)]
+            "--set", "t_end=0.45", "--set", "gravity_ramp=0.2", "--out", str(out),
+            "--scheduler", "none"]  # in this process (the local cluster: tests below)
     assert cli.main(argv) == 0
     text = capsys.readouterr().out
     assert "| dx | cfl |" in text
@@ -196,6 +198,105 @@ def test_cli_study_one_run(tmp_path, capsys):
         rows = list(csv.DictReader(f))
     assert [r["cfl"] for r in rows] == ["0.25", "0.5"]
     assert all(r["status"] == "ok" for r in rows)
+
+
+# ------------------------------------------------------------------------------ dask
+TIMINGS = {"setup_s", "first_step_s", "step_s", "wall_s", "psps", "step_s_runs"}
+
+
+def test_study_on_a_local_cluster_equals_in_process(tmp_path, capsys):
+    """`taichi-sph study` (default --scheduler auto, --workers 2) runs its cases on a dask
+    LocalCluster of two one-thread workers, and writes the rows of the in-process study:
+    the same columns, in run order, every number but the timings equal to the bit (one
+    Taichi thread per worker; the in-process run here has one thread under xdist, all cores
+    without it, and this scene's result does not depend on it), the same convergence.csv
+    and JSON; the plot is drawn."""
+    pytest.importorskip("distributed")
+    sweeps = ["dx=0.2,0.15,0.1", "cfl=0.5"]
+    out = tmp_path / "cluster"
+    argv = ["study", "hydrostatic_tank", "--set", "t_end=0.45", "--set", "gravity_ramp=0.2",
+            "--workers", "2", "--out", str(out)]
+    for sw in sweeps:
+        argv += ["--sweep", sw]
+    assert cli.main(argv) == 0
+    text = capsys.readouterr().out
+    assert "3 runs on a local dask cluster of 2 worker processes" in text
+    ref = study.run_study("hydrostatic_tank", sweeps, fixed=TINY, out=str(tmp_path / "here"),
+                          progress=None, scheduler="none")
+    assert [r["status"] for r in ref.rows] == ["ok"] * 3
+
+    def rows(folder):
+        with open(folder / "study.csv") as f:
+            return list(csv.DictReader(f))
+    got, want = rows(out), rows(tmp_path / "here")
+    assert list(got[0]) == list(want[0])
+    assert [r["run"] for r in got] == ["0", "1", "2"]
+    for g, w in zip(got, want):
+        assert {k: v for k, v in g.items() if k not in TIMINGS} == \
+            {k: v for k, v in w.items() if k not in TIMINGS}
+    assert (out / "convergence.csv").read_text() == \
+        (tmp_path / "here" / "convergence.csv").read_text()
+    jg, jw = (json.loads((d / "study.json").read_text()) for d in (out, tmp_path / "here"))
+    for j in (jg, jw):
+        j["rows"] = [{k: v for k, v in r.items() if k not in TIMINGS} for r in j["rows"]]
+    assert jg == jw and len(jg["convergence"]) == 1
+    assert (out / "study.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_scheduler_choice():
+    """auto: a local cluster with dask, two cases or more and the CPU, else in-process;
+    --workers at most one per case; without dask auto is in-process."""
+    from taichi_sph.lab import parallel
+    have = parallel.dask_available()
+    p = parallel.plan("auto", 2, "cpu", 3)
+    assert (p.kind, p.workers) == (("local", 2) if have else ("none", 1))
+    assert parallel.plan("auto", None, "cpu", 1).kind == "none"
+    assert parallel.plan("auto", 4, "cuda", 5).kind == "none"
+    assert parallel.plan("none", None, "cpu", 5).kind == "none"
+    if have:
+        assert parallel.plan("local", 8, "cpu", 3).workers == 3
+        assert parallel.plan("tcp://10.0.0.1:8786").address == "tcp://10.0.0.1:8786"
+    # cases that differ only in run-time settings share a worker (and its compiled solver)
+    g = parallel.solver_group
+    assert g({"dx": 0.1, "cfl": 0.25}) == g({"dx": 0.1, "cfl": 0.5}) != g({"dx": 0.2})
+    assert g({"delta": "on"}) == g({"delta": 0.05}) != g({"delta": "off"})
+
+
+def test_bad_scheduler_exit_code_2(tmp_path, capsys, no_runs, monkeypatch):
+    """A bad --scheduler or --workers, or an ADDRESS (or local) without dask.distributed:
+    exit code 2, one line naming the option, nothing written, no run started."""
+    out = tmp_path / "s"
+    base = ["study", "hydrostatic_tank", "--sweep", "dx=0.15,0.1", "--set", "t_end=0.45",
+            "--set", "gravity_ramp=0.2", "--out", str(out)]
+    cases = [(["--scheduler", "somewhere"], "--scheduler"),
+             (["--scheduler", "tcp://host:port"], "--scheduler"),
+             (["--workers", "0"], "--workers"),
+             (["--scheduler", "none", "--workers", "2"], "--workers")]
+    for extra, word in cases:
+        assert cli.main(base + extra) == 2, extra
+        err = capsys.readouterr().err
+        assert word in err and len(err.strip().splitlines()) == 1, err
+    if parallel_available():  # a scheduler that does not answer
+        from taichi_sph.lab import parallel
+        monkeypatch.setattr(parallel, "CONNECT_TIMEOUT", 1.0)
+        assert cli.main(base + ["--scheduler", "tcp://127.0.0.1:9"]) == 2
+        err = capsys.readouterr().err
+        assert "--scheduler = 'tcp://127.0.0.1:9'" in err and "answered" in err, err
+    # dask not installed: auto is in-process (no_runs: the run is refused by the fixture),
+    # local or an address is bad input
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    for value in ("tcp://127.0.0.1:8786", "local"):
+        assert cli.main(base + ["--scheduler", value]) == 2, value
+        err = capsys.readouterr().err
+        assert "--scheduler" in err and "dask.distributed is not installed" in err, err
+    with pytest.raises(AssertionError, match="a run started"):
+        cli.main(base)
+    assert not out.exists()
+
+
+def parallel_available():
+    from taichi_sph.lab import parallel
+    return parallel.dask_available()
 
 
 def test_plot_without_matplotlib(tmp_path, monkeypatch):

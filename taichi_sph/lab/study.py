@@ -235,16 +235,23 @@ class StudyResult:
 
 
 def run_study(scene_name, sweeps, fixed=None, out=None, combine="product", arch="cpu",
-              progress=print, plot=True, repeat=1):
+              progress=print, plot=True, repeat=1, scheduler="none", workers=None):
     """Run every combination of `sweeps` for scene `scene_name` and score each against the
     scene's reference.  sweeps: {key: [values]} (or 'key=v1,v2' strings); fixed: settings
     applied to every run ({key: value}, as --set).  Writes out/study.csv, out/study.png,
     out/convergence.csv and out/study.json when `out` is given.  Every combination is built
     and validated before the first run (SceneError on bad input).  repeat > 1: every run
     that succeeds is run again (repeat times in all) and timed by its fastest run (the
-    results are those of the first; on a shared machine timings vary by tens of %)."""
+    results are those of the first; on a shared machine timings vary by tens of %).
+    scheduler: where the cases run (lab/parallel.py): "none" (in this process, the default
+    here), "local" (a dask LocalCluster of `workers` processes, one per core by default),
+    "auto" (local where dask.distributed is installed, the arch is cpu and there are two
+    cases or more; the CLI's default) or the ADDRESS of a dask scheduler; the rows are the
+    same, in the same order."""
+    from . import parallel
     if not (isinstance(repeat, int) and repeat >= 1):
         raise SceneError("repeat", repeat, "an integer >= 1")
+    parallel.plan(scheduler, workers, arch)  # a bad value is refused before anything else
     sweeps = parse_sweeps(scene_name, sweeps)
     known = _known_parameters(scene_name)
     fixed_parsed = {}
@@ -263,9 +270,16 @@ def run_study(scene_name, sweeps, fixed=None, out=None, combine="product", arch=
                              f"{e.allowed} (in the sweep combination {_label(c)})") from None
     if out is not None:
         _check_out(out)
+    where = parallel.plan(scheduler, workers, arch, len(cases))
     res = StudyResult(scene_name, sweeps)
     try:
-        _run_cases(res, cases, arch, repeat, progress, out)
+        with parallel.engine(where) as client:  # connected (or refused) before any run
+            if client is None:
+                _run_cases(res, cases, arch, repeat, progress, out)
+            else:
+                if progress:
+                    progress(f"  {len(cases)} runs on {where.describe()}")
+                _run_cases_on(client, res, cases, fixed_parsed, arch, repeat, progress, out)
     finally:  # what ran is kept, also when a run raises something else than SimulationError
         res.band = next((c[2].band for c in cases if c[2].band), None)
         if METRICS[scene_name].converged:
@@ -297,22 +311,46 @@ def judge_against_converged(rows, keys):
     return q_ref, how
 
 
+def run_row(i, c, scene, metric, msgs, arch="cpu", repeat=1):
+    """The row of run i (settings c): the prepared scene run (repeat times where it is ok)
+    and scored; the same in this process and on a dask worker (lab/parallel.py)."""
+    row = {"run": i, **{k: _fmt(v) for k, v in c.items()}}
+    row.update(run_case(copy.deepcopy(scene), metric, arch))
+    if repeat > 1 and row["status"] == "ok":  # timings: the fastest of `repeat` runs
+        times = [row["step_s"]] + [run_case(copy.deepcopy(scene), metric, arch)["step_s"]
+                                   for _ in range(repeat - 1)]
+        row["step_s_runs"] = " ".join(f"{t:.3f}" for t in times)
+        row["step_s"] = min(times)
+        row["psps"] = row["particles"] * max(row["steps"] - 1, 0) / row["step_s"]
+    row["warnings"] = " | ".join(msgs)
+    return row
+
+
 def _run_cases(res, cases, arch, repeat, progress, out):
     for i, (c, scene, metric, msgs) in enumerate(cases):
-        row = {"run": i, **{k: _fmt(v) for k, v in c.items()}}
-        row.update(run_case(copy.deepcopy(scene), metric, arch))
-        if repeat > 1 and row["status"] == "ok":  # timings: the fastest of `repeat` runs
-            times = [row["step_s"]] + [run_case(copy.deepcopy(scene), metric, arch)["step_s"]
-                                       for _ in range(repeat - 1)]
-            row["step_s_runs"] = " ".join(f"{t:.3f}" for t in times)
-            row["step_s"] = min(times)
-            row["psps"] = row["particles"] * max(row["steps"] - 1, 0) / row["step_s"]
-        row["warnings"] = " | ".join(msgs)
+        row = run_row(i, c, scene, metric, msgs, arch, repeat)
         res.rows.append(row)
         if progress:
             progress(_progress_line(row, len(cases), list(res.sweeps)))
         if out is not None and i + 1 < len(cases):  # the CSV so far: a killed study keeps it
             write_outputs(res, out, plot=False)
+
+
+def _run_cases_on(client, res, cases, fixed, arch, repeat, progress, out):
+    """The cases on a dask cluster (lab/parallel.py): the rows kept in run order whatever
+    order they finish in; the CSV so far rewritten after each, as in-process."""
+    from .parallel import run_cases
+
+    def done(i, row, band):
+        if band is not None:
+            cases[i][2].band = band
+        res.rows.append(row)
+        res.rows.sort(key=lambda r: r["run"])
+        if progress:
+            progress(_progress_line(row, len(cases), list(res.sweeps)))
+        if out is not None and len(res.rows) < len(cases):
+            write_outputs(res, out, plot=False)
+    run_cases(client, res.scene, cases, fixed, arch, repeat, done)
 
 
 def run_case(scene, metric, arch="cpu"):

@@ -1,0 +1,297 @@
+"""A study's cases in parallel on dask.distributed (issue 17): each case is a separate
+simulation, so a sweep spreads over worker processes as it is, one case per worker at a time.
+
+    scheduler="auto"     a LocalCluster when dask.distributed is importable, the study runs on
+                         the CPU and has two cases or more; in-process otherwise (the CLI's
+                         default; `pip install taichi-sph[dask]` adds dask)
+    scheduler="local"    a LocalCluster: one worker process per core (`workers` to choose),
+                         one thread each, Taichi on that one thread (cpu_max_num_threads=1)
+    scheduler="none"     in-process, one case after the other (run_study's default in Python)
+    scheduler=ADDRESS    an existing scheduler, `tcp://host:port` (or host:port, tls://...):
+                         its workers need this version of taichi-sph; a worker runs one case
+                         at a time, with Taichi on as many threads as the worker has
+                         (`dask worker ADDRESS --nthreads 1 --nworkers N`: N cases at once)
+
+The rows are those of the in-process study, in the same order (by run number, whatever
+order the cases finish in); each worker builds its case from the scene name and settings
+(lab/study.py, build_case) and runs it as the in-process loop does (study.run_row).  With
+Taichi on one thread per process the numbers are those of an in-process study on one thread
+to the bit; a study on several threads differs from them by round-off.  Timings are each
+case's own (one thread in a LocalCluster): not comparable with a two-thread in-process
+study's.  A bad value, dask missing for `local` or an ADDRESS, a scheduler that does not
+answer or has no worker with taichi-sph: SceneError before any run, nothing written.
+"""
+import concurrent.futures
+import logging
+import os
+import re
+import threading
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+from ..core.errors import SceneError
+
+CHOICES = ("auto", "local", "none")
+CONNECT_TIMEOUT = 20.0   # seconds to reach a scheduler at an ADDRESS (and to see a worker)
+_ADDRESS = re.compile(r"^([a-z][a-z0-9+.-]*://)?(\[[0-9a-fA-F:.]+\]|[A-Za-z0-9_.-]+):\d{1,5}$")
+_LOCK = threading.Lock()
+_TAICHI = {"thread": None}  # per worker process: the one thread that owns its Taichi runtime
+_INSTALL = "pip install 'taichi-sph[dask]'"
+
+
+def dask_available():
+    """Whether dask.distributed can be imported here."""
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def cores():
+    """The cores this process may run on (its affinity; os.cpu_count() elsewhere)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+@dataclass
+class Plan:
+    kind: str            # "none" | "local" | "address"
+    workers: int = 1     # LocalCluster workers (kind "local")
+    address: str = None  # kind "address"
+
+    def describe(self):
+        if self.kind == "local":
+            return (f"a local dask cluster of {self.workers} worker process"
+                    f"{'es' if self.workers > 1 else ''}, Taichi on one thread each")
+        if self.kind == "address":
+            return f"the dask scheduler at {self.address}"
+        return "this process"
+
+
+def plan(scheduler="none", workers=None, arch="cpu", n_cases=1):
+    """Where the study's cases run (a Plan), from `scheduler` (CHOICES or an ADDRESS) and
+    `workers` (a LocalCluster's worker count; default one per core, at most one per case).
+    SceneError for a bad value, or for `local` or an ADDRESS without dask.distributed."""
+    name = "--scheduler"
+    if scheduler is None:
+        scheduler = "none"
+    if not isinstance(scheduler, str) or not (scheduler in CHOICES
+                                              or _ADDRESS.match(scheduler)):
+        raise SceneError(name, scheduler, "auto, local, none or the address of a dask "
+                         "scheduler, [tcp://]host:port")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or workers < 1):
+        raise SceneError("--workers", workers, "an integer >= 1")
+    if workers is not None and scheduler not in ("auto", "local"):
+        raise SceneError("--workers", workers, f"only with --scheduler local or auto (here "
+                         f"{scheduler}: " + ("in-process, one case at a time)"
+                                             if scheduler == "none" else
+                                             "that cluster has its own workers)"))
+    if scheduler == "none":
+        return Plan("none")
+    if scheduler == "auto":
+        n = min(workers or cores(), n_cases)
+        if not dask_available() or arch != "cpu" or n < 2:
+            return Plan("none")
+        return Plan("local", n)
+    if not dask_available():
+        raise SceneError(name, scheduler, f"none (dask.distributed is not installed: "
+                         f"{_INSTALL} for a local cluster or a scheduler's address)")
+    if scheduler == "local":
+        return Plan("local", max(1, min(workers or cores(), n_cases)))
+    return Plan("address", address=scheduler)
+
+
+def worker_info():
+    """(taichi-sph version, package folder) on a worker: it must import the package."""
+    import taichi_sph
+    return taichi_sph.__version__, os.path.dirname(taichi_sph.__file__)
+
+
+@contextmanager
+def engine(p):
+    """A dask Client for Plan p (None for in-process), closed (and its LocalCluster with it)
+    on leaving.  SceneError where the scheduler does not answer or no worker can run a case."""
+    if p.kind == "none":
+        yield None
+        return
+    from distributed import Client, LocalCluster
+    cluster = None
+    try:
+        if p.kind == "local":
+            # processes, not threads: one Taichi runtime per process; memory_limit 0: no
+            # worker is killed for using more than its share (a case needs what it needs)
+            cluster = LocalCluster(n_workers=p.workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, memory_limit=0,
+                                   silence_logs=logging.ERROR)
+            client = Client(cluster)
+        else:
+            try:
+                client = Client(p.address, timeout=CONNECT_TIMEOUT)
+            except (OSError, TimeoutError) as e:
+                raise SceneError("--scheduler", p.address, f"the address of a running dask "
+                                 f"scheduler (none answered within {CONNECT_TIMEOUT:g} s: "
+                                 f"{e})") from None
+    except BaseException:
+        if cluster is not None:
+            cluster.close()
+        raise
+    try:
+        if p.kind == "address":
+            _check_workers(client, p.address)
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _check_workers(client, address):
+    from .. import __version__
+    try:
+        client.wait_for_workers(1, timeout=CONNECT_TIMEOUT)
+    except (OSError, TimeoutError):
+        raise SceneError("--scheduler", address, f"a scheduler with at least one worker (none "
+                         f"joined within {CONNECT_TIMEOUT:g} s)") from None
+    try:
+        info = client.run(worker_info)
+    except Exception as e:  # noqa: BLE001 -- the worker's import error, whatever it is
+        raise SceneError("--scheduler", address, f"a cluster whose workers import taichi-sph "
+                         f"({type(e).__name__}: {e})") from None
+    bad = {w: v for w, (v, _) in info.items() if v != __version__}
+    if bad:
+        w, v = next(iter(bad.items()))
+        raise SceneError("--scheduler", address, f"a cluster whose workers run taichi-sph "
+                         f"{__version__} (worker {w} has {v})")
+
+
+def _worker_threads():
+    try:
+        from distributed import get_worker
+        w = get_worker()
+    except (ImportError, ValueError):
+        return 1
+    state = getattr(w, "state", None)
+    return int(getattr(state, "nthreads", None) or getattr(w, "nthreads", 1) or 1)
+
+
+def _taichi_thread():
+    """The worker process's Taichi thread (created once): Taichi creates fields and kernels
+    only on the thread that initialised it, and a dask worker may run tasks on several."""
+    with _LOCK:
+        if _TAICHI["thread"] is None:
+            _TAICHI["thread"] = concurrent.futures.ThreadPoolExecutor(
+                1, thread_name_prefix="taichi-sph")
+        return _TAICHI["thread"]
+
+
+def _run_here(i, scene_name, settings, fixed, arch, repeat, threads):
+    from ..core import runtime
+    from . import study
+    if runtime.initialised_arch() is not None and not _TAICHI.get("ours"):
+        raise RuntimeError("Taichi was initialised in this dask worker before its first "
+                           "study case, on another thread (a script that calls ts.init when "
+                           "imported: a spawned worker imports it again; guard it with "
+                           "if __name__ == '__main__')")
+    runtime.init(arch, threads=threads if arch == "cpu" else None)
+    _TAICHI["ours"] = True
+    scene, metric, msgs = study.build_case(scene_name, settings, fixed)
+    row = study.run_row(i, settings, scene, metric, msgs, arch, repeat)
+    return row, metric.band
+
+
+def run_remote(i, scene_name, settings, fixed, arch, repeat):
+    """On a worker: case i of a study, built from its settings and run as in-process
+    (study.run_row); returns (row, the metric's band).  The cases of one worker process run
+    one at a time on its Taichi thread, Taichi initialised once there on as many threads as
+    the worker has (one in a LocalCluster)."""
+    return _taichi_thread().submit(_run_here, i, scene_name, settings, fixed, arch, repeat,
+                                   _worker_threads()).result()
+
+
+# settings a compiled solver does not depend on (simulation.get_solver's key): cases that
+# differ only in these (and in phase constants, water.c0 ...) share one worker's solver
+RUNTIME_KEYS = frozenset({"cfl", "viscosity", "gravity", "gravity_ramp",
+                          "background_pressure", "t_end", "output_interval"})
+
+
+def solver_group(settings):
+    """The settings of a case that its compiled solver depends on (delta: on or off)."""
+    out = []
+    for k, v in sorted(settings.items()):
+        if k in RUNTIME_KEYS or "." in k:
+            continue
+        if k == "delta":
+            v = v == "on" or (not isinstance(v, str) and v > 0)
+        out.append((k, repr(v)))
+    return tuple(out)
+
+
+def estimated_cost(scene):
+    """About particles x steps of a run (for the order the cases go out in): the particle
+    estimate of the memory check times (t_end - t0) c0 / (cfl h_min)."""
+    try:
+        from ..scenes.seeding import estimate_particles
+        from ..scenes.zones import finest
+        c = max(ph.c0 for ph in scene.phases)
+        steps = (scene.t_end - scene.start_time) * c / (scene.cfl * scene.h_factor
+                                                         * finest(scene))
+        return float(max(estimate_particles(scene), 1)) * max(steps, 1.0)
+    except Exception:  # noqa: BLE001 -- an estimate only: equal costs then
+        return 1.0
+
+
+def placement(cases, n_slots):
+    """Case indices for each of n_slots workers, in the order each runs them: the cases
+    that share a solver (solver_group) kept together, a group split in halves while there
+    are fewer groups than workers, the costliest first to the least loaded worker."""
+    groups = {}
+    for i, (c, scene, *_rest) in enumerate(cases):
+        groups.setdefault(solver_group(c), []).append(i)
+    cost = [estimated_cost(scene) for _c, scene, *_rest in cases]
+    pieces = list(groups.values())
+
+    def weight(p):
+        return sum(cost[i] for i in p)
+    while len(pieces) < n_slots:
+        split = [p for p in pieces if len(p) > 1]
+        if not split:
+            break
+        big = max(split, key=lambda p: (weight(p), -p[0]))
+        pieces.remove(big)
+        pieces += [big[:len(big) // 2], big[len(big) // 2:]]
+    pieces.sort(key=lambda p: (-weight(p), p[0]))
+    load, out = [0.0] * n_slots, [[] for _ in range(n_slots)]
+    for p in pieces:
+        w = min(range(n_slots), key=lambda k: (load[k], k))
+        out[w] += p
+        load[w] += weight(p)
+    return out
+
+
+def run_cases(client, scene_name, cases, fixed, arch, repeat, done):
+    """Every case on the cluster; done(i, row, band) in the order they finish.  Each case
+    goes to the worker placement() gives it, loosely (an idle worker may take it over).
+    The first failure other than an unstable run (recorded in its row) cancels the rest
+    and raises."""
+    import uuid
+    from distributed import as_completed
+    workers = sorted(client.scheduler_info()["workers"])
+    token = uuid.uuid4().hex[:8]
+    futures = {}
+    for w, idx in zip(workers, placement(cases, len(workers))):
+        for i in idx:
+            fut = client.submit(run_remote, i, scene_name, cases[i][0], fixed, arch, repeat,
+                                key=f"taichi-sph-study-{token}-{i}", workers=[w],
+                                allow_other_workers=True)
+            futures[fut] = i
+    try:
+        for fut in as_completed(futures):
+            row, band = fut.result()
+            done(futures[fut], row, band)
+    except BaseException:
+        client.cancel(list(futures))
+        raise

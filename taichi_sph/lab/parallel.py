@@ -139,14 +139,48 @@ def engine(p):
         if cluster is not None:
             cluster.close()
         raise
+    ok = False
     try:
         if p.kind == "address":
             _check_workers(client, p.address)
         yield client
+        ok = True
     finally:
+        if cluster is not None:  # our workers: Taichi's kernel cache written before closing
+            _finish_workers(client, wait=None if ok else 10.0)
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+def _finish_workers(client, wait):
+    """Finalise Taichi on each of our LocalCluster's workers in turn, so each writes its
+    offline cache of compiled kernels while alive and alone: a worker terminated while
+    writing it at exit leaves the cache's lock file behind, and every later Taichi process
+    on the machine then compiles everything again (measured: setup 44 s against 1.3 s)."""
+    try:
+        for w in sorted(client.scheduler_info()["workers"]):
+            client.run(_finish_taichi, wait, workers=[w])
+    except Exception:  # noqa: BLE001 -- closing anyway
+        pass
+
+
+def _finish_taichi(wait=None):
+    """On a worker: ti.reset() on its Taichi thread (Program.finalize writes the offline
+    cache); `wait` seconds at most for a case still running there (then nothing)."""
+    ex = _TAICHI["thread"]
+    if ex is None or not _TAICHI.get("ours"):
+        return False
+
+    def finish():
+        import taichi as ti
+        ti.reset()
+        _TAICHI["ours"] = False
+    try:
+        ex.submit(finish).result(timeout=wait)
+    except concurrent.futures.TimeoutError:
+        return False
+    return True
 
 
 def _check_workers(client, address):

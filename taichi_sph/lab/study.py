@@ -40,6 +40,11 @@ so the resolution where it matters is that of `dx`; scenes without a body: Scene
 
 Bad input (SceneError before any run starts): an unknown parameter, an empty range, a value
 of the wrong type or out of range for any combination, a scene without a reference.
+
+Where the runs go (`scheduler`, lab/parallel.py): in this process one after the other
+("none", the default in Python), or side by side on dask.distributed ("local": a
+LocalCluster of one-thread workers; "auto": local where dask is installed, the CLI's
+default; or a scheduler's ADDRESS), with the same rows in the same order.
 """
 import copy
 import csv

@@ -50,6 +50,7 @@ def test_particle_driven_into_a_body_is_put_back_and_momentum_kept():
     total0 = sum(_momentum(sim))
     dt0 = s.dt[None]
     sim.step()
+    i = int(np.nonzero(s.phase.to_numpy()[:s.n] >= 0)[0][0])  # a list build re-orders
     x, v = np.array(s.x[i]), np.array(s.v[i])
     assert x[1] == pytest.approx(top + 0.5 * dx, abs=1e-9)
     assert x[0] == pytest.approx(0.52 + 0.3 * dt0, abs=1e-9)  # moved along the normal only

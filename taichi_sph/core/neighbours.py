@@ -167,6 +167,21 @@ class NeighbourPasses:
             hij = 0.5 * (hi + self.h[j])
         return hij
 
+    @ti.func
+    def pairs_inside(self, i):
+        """Entries of particle i's neighbour list within the support 2 h_ij now (a list
+        holds a skin more)."""
+        xi, hi = self.x[i], self.h[i]
+        base = i * ti.static(self.K)
+        inside = 0
+        for k in range(self.ncount[i]):
+            j = self.nbr[base + k]
+            inside += ti.select((xi - self.x[j]).norm() < 2.0 * self.pair_h(hi, j), 1, 0)
+        for k in range(self.nbcount[i]):
+            j = self.nbr[base + ti.static(self.K - 1) - k]
+            inside += ti.select((xi - self.x[j]).norm() < 2.0 * self.pair_h(hi, j), 1, 0)
+        return inside
+
     @ti.kernel
     def count_pairs(self, n: ti.i32) -> ti.types.vector(3, ti.i64):
         """Diagnostics, from the neighbour lists: (fluid-particle neighbour pairs within the
@@ -176,16 +191,7 @@ class NeighbourPasses:
         bnd = ti.cast(0, ti.i64)
         cand = ti.cast(0, ti.i64)
         for i in range(n):
-            xi = self.x[i]
-            hi = self.h[i]
-            base = i * ti.static(self.K)
-            inside = 0
-            for k in range(self.ncount[i]):
-                j = self.nbr[base + k]
-                inside += ti.select((xi - self.x[j]).norm() < 2.0 * self.pair_h(hi, j), 1, 0)
-            for k in range(self.nbcount[i]):
-                j = self.nbr[base + ti.static(self.K - 1) - k]
-                inside += ti.select((xi - self.x[j]).norm() < 2.0 * self.pair_h(hi, j), 1, 0)
+            inside = self.pairs_inside(i)
             if self.phase[i] >= 0:
                 cand += self.ncand[i]
                 fluid += inside

@@ -528,16 +528,7 @@ def _count_neighbours(s: ti.template(), n: ti.i32, cand: ti.types.ndarray(),
     """Per particle: the candidates its last list build scanned (Solver.ncand) and the pairs
     of its neighbour list within the support 2 h_ij now (the lists hold a skin more)."""
     for i in range(n):
-        xi = s.x[i]
-        hi = s.h[i]
-        base = i * ti.static(s.K)
-        p = 0
-        for k in range(s.ncount[i]):
-            j = s.nbr[base + k]
-            p += ti.select((xi - s.x[j]).norm() < hi + s.h[j], 1, 0)
-        for k in range(s.nbcount[i]):
-            j = s.nbr[base + ti.static(s.K - 1) - k]
-            p += ti.select((xi - s.x[j]).norm() < hi + s.h[j], 1, 0)
+        p = s.pairs_inside(i)
         cand[s.pid[i]] = s.ncand[i]
         pairs[s.pid[i]] = p
 

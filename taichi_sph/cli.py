@@ -361,23 +361,12 @@ def main(argv=None):
     add_convergence_parser(sub)
     add_io_commands(sub)
     args = ap.parse_args(argv)
+    commands = {"scenes": cmd_scenes, "run": cmd_run, "render": cmd_render,
+                "study": cmd_study, "validate": cmd_validate,
+                "convergence": cmd_convergence, "status": cmd_status, "export": cmd_export}
     try:
-        if args.cmd == "scenes":
-            return cmd_scenes(args)
-        if args.cmd == "run":
-            return cmd_run(args)
-        if args.cmd == "render":
-            return cmd_render(args)
-        if args.cmd == "study":
-            return cmd_study(args)
-        if args.cmd == "validate":
-            return cmd_validate(args)
-        if args.cmd == "convergence":
-            return cmd_convergence(args)
-        if args.cmd == "status":
-            return cmd_status(args)
-        if args.cmd == "export":
-            return cmd_export(args)
+        if args.cmd in commands:
+            return commands[args.cmd](args)
     except SceneError as e:
         print(f"taichi-sph: error: {e}", file=sys.stderr)
         return 2

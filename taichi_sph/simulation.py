@@ -176,7 +176,7 @@ class Simulation:
                 "slot": slot.astype(np.int32)}
         nb = len(self.scene.bodies)
         attrs = {"dt": float(s.dt[None]), "grid_cell": float(s.grid.cell),
-                 "restart_version": RESTART_VERSION}
+                 "list_builds": s.list_builds, "restart_version": RESTART_VERSION}
         for key, fld in _BODY_FIELDS:
             attrs["body_" + key] = fld(s).to_numpy()[:nb].astype(np.float64)
         c = self.corrections
@@ -214,6 +214,9 @@ class Simulation:
         s.dt[None] = st["dt"]
         self.time = float(st["time"])
         self.steps = int(st["step"])
+        # the builds so far, which time the re-orderings (neighbours.REORDER_EVERY); a file
+        # without the count (version 3) was re-ordered by step number or at every build
+        s.builds[None] = int(st.get("list_builds", st["step"]))
         # the cell list and neighbour lists of the run's last build, from where it was made
         # (the fields are in that build's order): the next step is the one the run would take
         s.rebuild_grid(from_reference=True)
@@ -284,7 +287,7 @@ class Simulation:
 
     def step(self):
         dt = self.solver.dt[None]
-        self.step_fn(self.solver, self.steps + 1)
+        self.step_fn(self.solver, self.solver.n)
         self.steps += 1
         self.time += dt
         self._check()
@@ -505,9 +508,10 @@ def restart(run_dir, arch="cpu", progress=None, t_end=None, output_interval=None
 
 
 # ------------------------------------------------------------------------ restart data
-RESTART_VERSION = 3
+RESTART_VERSION = 4
 # neighbour_reference: where the neighbour lists were last built (neighbours.py x_ref); a
-# file without it (version 2) restarts from lists rebuilt at the saved positions
+# file without it (version 2) restarts from lists rebuilt at the saved positions.  The
+# attribute list_builds (version 4): the builds so far, which time the re-orderings
 OPTIONAL_RESTART = ("neighbour_reference",)
 RESTART_DATASETS = ("position", "velocity", "density", "pressure", "mass", "phase", "kind",
                     "acceleration", "density_rate", "volume", "smoothing_length", "body_id",
@@ -583,6 +587,7 @@ def read_snapshot(path, snapshot=None):
         bodies = {k: np.asarray(g.attrs["body_" + k]) for k, _ in _BODY_FIELDS} if nb else {}
         time, step, dt = float(g.attrs["time"]), int(g.attrs["step"]), float(g.attrs["dt"])
         grid_cell = float(g.attrs["grid_cell"])
+        builds = int(g.attrs.get("list_builds", step))
         later = [k for k in keys if int(k) > int(key)]
         info = cfg.get("particles")
     slot = data["slot"].astype(np.int64)
@@ -597,5 +602,5 @@ def read_snapshot(path, snapshot=None):
               "local": data["body_offset"]}
     return {"scene": scene, "arrays": arrays, "info": info, "data": data, "bodies": bodies,
             "slot": slot, "time": time, "step": step, "dt": dt, "grid_cell": grid_cell,
-            "index": int(key),
+            "list_builds": builds, "index": int(key),
             "last": key == ready[-1], "later": len(later), "path": os.path.abspath(h5)}

@@ -22,6 +22,7 @@ import taichi_sph as ts
 from taichi_sph import cli
 from taichi_sph.scenes import library as scenes
 from taichi_sph.io.hdf5 import RunWriter
+from taichi_sph.core.neighbours import REORDER_EVERY
 
 HERE = os.path.abspath(__file__)
 
@@ -119,7 +120,7 @@ def child(out):
         sc = build()
         sc.output_interval, sc.t_end = interval, t0 + span
         sim_b = ts.Simulation(sc).run(out=b, t_end=_schedule(t0, interval, k), progress=False)
-        steps_b = sim_b.steps
+        steps_b, builds_b = sim_b.steps, sim_b.solver.list_builds
         _spoil_tail(os.path.join(b, "run.h5"), sim_b.time)
         if name.startswith("oger"):
             sim_c = ts.restart(b)
@@ -127,7 +128,9 @@ def child(out):
             sim_c = ts.Simulation.from_snapshot(b).run(out=b, progress=False)
         with h5py.File(os.path.join(b, "run.h5"), "r") as f:
             restarts = json.loads(f.attrs["restarts"])
-        report[name] = {"steps_total": sim_a.steps, "steps_before": steps_b,
+        report[name] = {"builds_total": sim_a.solver.list_builds, "builds_before": builds_b,
+                        "builds_end": sim_c.solver.list_builds,
+                        "steps_total": sim_a.steps, "steps_before": steps_b,
                         "steps_after": sim_c.steps - steps_b, "end_steps": sim_c.steps,
                         "restarts": restarts, "n": sim_a.info["n_total"],
                         "diff": _compare(os.path.join(a, "run.h5"), os.path.join(b, "run.h5"))}
@@ -147,6 +150,10 @@ def test_continued_run_is_bit_identical_single_thread(tmp_path):
         assert rep["diff"] == [], (name, rep["diff"][:10])
         assert rep["steps_after"] >= 100, (name, rep)
         assert rep["end_steps"] == rep["steps_total"]
+        # the build count carries on, and a re-ordering (every REORDER_EVERY-th build, timed
+        # by that count) falls after the restart
+        assert rep["builds_end"] == rep["builds_total"]
+        assert rep["builds_end"] - rep["builds_before"] >= REORDER_EVERY, (name, rep)
         assert len(rep["restarts"]) == 1 and rep["restarts"][0]["step"] == rep["steps_before"]
 
 

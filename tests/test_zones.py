@@ -141,8 +141,9 @@ def _brute_pairs(p, h, scale=1.0):
 def test_every_pair_found_with_few_candidates():
     """With variable h the grid has cells on the finest support and each particle its own
     reach (grid.py): every pair closer than h_i + h_j is scanned (brute force), and in the
-    finest zone the candidates per neighbour stay at the uniform grid's ~2, where cells on
-    the largest support would scan 4^2 = 16 times too many (2:1:... with a 4:1 range).
+    finest zone the candidates per neighbour stay within 1.75 times the uniform grid's ~2
+    (3.4: the bound is kept per 2 x 2 cells, and this finest zone is small), where cells
+    on the largest support would scan 4^2 = 16 times too many (2:1:... with a 4:1 range).
     Without a skin: the reach bound itself (a skin adds its own candidates, the next test)."""
     scene = _tank(zone_list=NESTED, neighbour_skin=0.0)
     sim = ts.Simulation(scene)
@@ -160,6 +161,32 @@ def test_every_pair_found_with_few_candidates():
           f"({big_cells[coarse].sum() / pairs[coarse].sum():.2f})")
     assert ratio < 3.5
     assert old > 4 * ratio
+
+
+@pytest.mark.parametrize("skin", [0.1, 0.5])
+def test_lists_hold_every_pair_within_the_skin(skin):
+    """A list built with a skin S holds every particle within h_i + h_j + S (brute force),
+    4:1 zones: the reach and the band radii of the bound (grid.py) carry S, or the pairs
+    between a fine and a coarse particle in the outer S would be missed.  Lattice pairs sit
+    exactly on that radius, so the list length lies between the brute counts at (1 -+ 1e-5)
+    of it."""
+    scene = _tank(zone_list=NESTED, neighbour_skin=skin)
+    sim = ts.Simulation(scene)
+    s, p, h = sim.solver, sim.particles(), sim.arrays["h"]
+    n = s.n
+    order = np.argsort(s.pid.to_numpy()[:n])
+    listed = (s.ncount.to_numpy()[:n] + s.nbcount.to_numpy()[:n])[order]
+    S = skin * 2.0 * h.min()
+    x = p["position"].astype(np.float64)
+    d = np.hypot(x[:, None, 0] - x[None, :, 0], x[:, None, 1] - x[None, :, 1])
+    np.fill_diagonal(d, np.inf)
+    fluid = p["kind"] == FLUID
+    counts = []
+    for scale in (1.0 - 1e-5, 1.0 + 1e-5):
+        near = d < scale * (h[:, None] + h[None, :] + S)
+        near[~fluid] &= fluid[None, :]
+        counts.append(near.sum(axis=1))
+    assert np.all(listed >= counts[0]) and np.all(listed <= counts[1])
 
 
 @pytest.mark.parametrize("zoned", [False, True])

@@ -175,8 +175,9 @@ class BodyPasses:
         xs = self.bpos[b] + ti.Vector([c * q[0] - sn * q[1], sn * q[0] + c * q[1]])
         xr = ti.cast(xs, self.real)
         cx, cy = self.grid.cell_xy(xr)
-        # the cells hold the particles at x_ref, up to S/2 from x (neighbours.py)
-        kr = self.grid.reach(cx, cy, self.sens_h[b] + 0.5 * self.prm.skin_length[None])
+        # the cells hold the particles at x_ref, up to S/2 from x (neighbours.py): the reach
+        # of h + h_j + S covers them
+        kr = self.grid.reach(cx, cy, self.sens_h[b])
         sw = ti.cast(0.0, ti.f64)
         sp = ti.cast(0.0, ti.f64)
         for dy in range(-kr, kr + 1):

@@ -72,8 +72,9 @@ def pair(s: ti.template(), j, xi, vi, rhoi, pi, hi, phi, ci, alpha, delta, rep, 
     flags drop the parts a pass does not need, and nb (FLUID_NEIGHBOUR or
     BOUNDARY_NEIGHBOUR: the neighbour lists keep the two apart) the parts that do not
     apply to j: viscosity and delta-SPH for a boundary particle, the wall pressure and the
-    penetration guard for a fluid one.  One rsqrt and two divisions per pair; V_j = m_j /
-    rho_j is kept per particle (s.vol).
+    penetration guard for a fluid one.  One rsqrt per pair and the divisions 1/h_ij,
+    1/(r^2 + eta^2) and, for viscosity, 1/(rho_i + rho_j); the interface weights come from
+    a table of the phases (Solver.ph_zw); V_j = m_j / rho_j is kept per particle (s.vol).
     back: the terms are taken at r_ij - back v_ij, the separation `back` seconds earlier
     along the drift (the symplectic density pass: dt/2, its midpoint; see integrator.py);
     ignored (statically) by the passes that compute accelerations.  The neighbour list is
@@ -98,11 +99,10 @@ def pair(s: ti.template(), j, xi, vi, rhoi, pi, hi, phi, ci, alpha, delta, rep, 
     rhoj = s.rho[j]
     inv_rhoi = 1.0 / rhoi  # loop-invariant in the caller's j loop: hoisted
     cross_phase = ti.static(s.acoustic and not bnd and s.max_phases > 1)
-    same, zi, zj = True, ti.cast(1.0, s.real), ti.cast(1.0, s.real)
-    if ti.static(cross_phase):
+    wi, wj = ti.cast(1.0, s.real), ti.cast(1.0, s.real)
+    if ti.static(cross_phase):  # 2 Z_j / (Z_i + Z_j), 2 Z_i / (Z_i + Z_j): 1, 1 in one phase
         phj = s.phase[j]
-        same = phj == phi
-        zi, zj = s.ph_z[phi], s.ph_z[phj]
+        wi, wj = s.ph_zw[phi, phj], s.ph_zw[phj, phi]
     da = ti.Vector.zero(s.real, 2)
     dr = ti.cast(0.0, s.real)
     if ti.static(want_acc):
@@ -116,7 +116,7 @@ def pair(s: ti.template(), j, xi, vi, rhoi, pi, hi, phi, ci, alpha, delta, rep, 
         if ti.static(s.multiphase):
             psum = pi + pj
             if ti.static(cross_phase):  # the acoustic interface state: P_i + P_j -> 2 P*
-                psum = ti.select(same, psum, 2.0 * (zj * pi + zi * pj) / (zi + zj))
+                psum = wi * pi + wj * pj  # = P_i + P_j exactly for one phase
             da = -(vj * psum * inv_rhoi) * gw
         else:
             mj = rho_b * vj
@@ -140,7 +140,7 @@ def pair(s: ti.template(), j, xi, vi, rhoi, pi, hi, phi, ci, alpha, delta, rep, 
     if ti.static(want_drho):
         vg = vij.dot(gw)
         if ti.static(cross_phase):  # v_i - v_j -> 2 (v_i - v*) = 2 Z_b v_ij / (Z_a + Z_b)
-            vg = ti.select(same, vg, 2.0 * zj / (zi + zj) * vg)
+            vg = wi * vg
         if ti.static(s.multiphase or bnd):
             dr = rhoi * vj * vg
         else:
@@ -148,7 +148,7 @@ def pair(s: ti.template(), j, xi, vi, rhoi, pi, hi, phi, ci, alpha, delta, rep, 
         if ti.static(s.delta_on and not bnd):
             psi = 2.0 * (rhoi - rhoj) * fw * r2 * inv_re
             if ti.static(s.delta_hydro):  # less the hydrostatic part rho_i g.r_ij / c_i^2
-                psi -= 2.0 * (rhoi * g.dot(r) / (ci * ci)) * fw * r2 * inv_re
+                psi -= 2.0 * ((rhoi / (ci * ci)) * g.dot(r)) * fw * r2 * inv_re  # hoisted
             if ti.static(s.max_phases > 1):
                 psi = ti.select(s.phase[j] == phi, psi, 0.0)
             dr += delta * hij * ci * psi * vj

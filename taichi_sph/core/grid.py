@@ -21,20 +21,32 @@ support, a particle of a fine zone would scan (h_max / h_min)^2 times more candi
 has neighbours (x16 for a 4:1 zone).  So the cells are sized on the *smallest* support
 (cell = 2 h_min / R) and each particle scans its own reach of K_i cells on each side,
 
-    K_i = ceil((h_i + H_i) / cell),   H_i = max of hnear over the cells within d_i of i's,
-    d_i = ceil((h_i - h_min) / cell),  hnear[c] = max of h_j over the cells c_j with
-          cheb(c, c_j) <= ceil((h_j + h_min) / cell)   (cheb: cells apart in x or y)
+    K_i = ceil((h_i + H_i) / cell),   H_i = max of hnear over the blocks holding a cell
+          within d_i of i's,   d_i = ceil((h_i - h_min) / cell),
+    hnear[b] = max of h_j over the particles j with cheb(c, c_j) <= ceil((h_j + h_min) / cell)
+          for some cell c of block b   (cheb: cells apart in x or y),
 
-A pair closer than 2 h_ij = h_i + h_j has cheb(c_i, c_j) <= ceil((h_i + h_j) / cell) <=
-d_i + ceil((h_j + h_min) / cell), so a cell within d_i of c_i has hnear >= h_j: H_i >= h_j
-and j lies within K_i cells.  hnear is rebuilt with the cell list: the largest h of each
-cell (from the sorted runs), then for each band of h values (h_min 2^(m-1), h_min 2^m] a
-separable running max of that band's cells over the band's radius
-ceil((h_min 2^m + h_min) / cell), the bands max-ed together (3 bands for a 4:1 range).
+where a block is B x B cells (BLOCK).  A pair closer than 2 h_ij = h_i + h_j has
+cheb(c_i, c_j) <= ceil((h_i + h_j) / cell) <= d_i + ceil((h_j + h_min) / cell), so some cell
+c within d_i of c_i is within ceil((h_j + h_min) / cell) of c_j: c's block is scanned and
+its hnear >= h_j, so H_i >= h_j and j lies within K_i cells.  hnear is rebuilt with the cell
+list: the largest h of each block (from the sorted runs, B per block), then for each band of
+h values (h_min 2^(m-1), h_min 2^m] a separable running max of that band's blocks over
+ceil(kd_m / B) blocks, kd_m = ceil((h_min 2^m + h_min) / cell), the bands max-ed together
+(3 bands for a 4:1 range).  Blocks rather than cells: the bound is a little looser within a
+block or two of a coarser zone, and costs ~1/B^2 of the cells'.  Measured on oger2005 at the
+paper's resolution after contact (462k cells, one thread): sort and bound 29 ms per build per
+cell, 8 ms per 2 x 2 block and 4.5 ms per 4 x 4 block, for 4.3 % and 10.8 % more candidates
+(the lists' scan costs ~6 ns per candidate): B = 2.  The bound only decides which cells are
+scanned; the lists, built by a distance test in sorted order, hold the same particles in the
+same order whatever the bound (the same lists, and the same run bit for bit, as per cell).
 A particle deep in a fine zone (d_i = 0) scans R cells as with uniform h, one within
-~h_c + h_f of a coarser region a little more, a coarse one ~2 h_c / cell.  Measured
-(tests/test_zones.py, a still tank with 4:2:1 zones): 2.8 candidates per neighbour in the
-finest zone, 2.1 in the far field; cells on the largest support would scan 23 and 3.0.
+~h_c + h_f of a coarser region a little more, a coarse one ~2 h_c / cell.  In the small
+still tank of tests/test_zones.py (4:2:1 zones, its finest zone 8 h across) that is 3.4
+candidates per neighbour in the finest zone (2.8 with a bound per cell) and 2.1 in the far
+field, where cells on the largest support would scan 23 and 3.0.
+The skin S of the lists enters both the reach and the band radii (+ S), so that a pair
+within h_i + h_j + S is found; d_i is then 0 for the finest particles.
 `reach` and `row_range_k` are what the physics kernels use; without variable h, reach is the
 static R.
 """
@@ -43,6 +55,7 @@ import math
 import taichi as ti
 
 N_BANDS = 6  # bands of h (factors of 2) in the reach bound; the last takes the rest
+BLOCK = 2    # cells per side of a block of the reach bound (module docstring)
 
 
 @ti.data_oriented
@@ -52,11 +65,13 @@ class NeighbourGrid:
         self.variable = h is not None  # per-particle reach from the local largest h (static)
         if self.variable:
             self.h_of = h                                  # the solver's smoothing lengths
-            self.hcell = ti.field(ti.f64, cell_capacity)   # largest h in each cell
+            # per block of BLOCK x BLOCK cells (there are at most as many blocks as cells)
+            self.hblock = ti.field(ti.f64, cell_capacity)  # largest h in each block
             self.hrow = ti.field(ti.f64, (N_BANDS, cell_capacity))  # per band, along x
-            self.hnear = ti.field(ti.f64, cell_capacity)   # ... over +-kd cells in x and y
+            self.hnear = ti.field(ti.f64, cell_capacity)   # ... over +-kb blocks in x and y
             self.hmax = ti.field(ti.f64, ())
             self.hmin = ti.field(ti.f64, ())
+            self.skin = ti.field(ti.f64, ())  # S: the lists' extra reach (neighbours.py)
             self.bands = ti.Vector.field(3, ti.f64, N_BANDS)  # low, top, radius of each band
         self.capacity = capacity
         self.cell_capacity = cell_capacity
@@ -111,19 +126,22 @@ class NeighbourGrid:
 
     @ti.func
     def reach(self, cx, cy, h):
-        """Cells to scan on each side of cell (cx, cy) for a particle of smoothing length h:
-        the static R, or with variable h ceil((h + H_c) / cell) (module docstring)."""
+        """Cells to scan on each side of cell (cx, cy) for the neighbours within h + h_j + S
+        of a point of smoothing length h (S: the skin, set_h_range): the static R, or with
+        variable h ceil((h + S + H_c) / cell) (module docstring)."""
         k = self.R
         if ti.static(self.variable):
             hi = ti.cast(h, ti.f64)
             cell = self.geom[2]
             nx, ny = self.gdim[0], self.gdim[1]
+            B = ti.static(BLOCK)
+            bnx = (nx + B - 1) // B
             d = ti.max(ti.cast(ti.ceil((hi - self.hmin[None]) / cell), ti.i32), 0)
             hc = ti.cast(0.0, ti.f64)
-            for yy in range(ti.max(cy - d, 0), ti.min(cy + d, ny - 1) + 1):
-                for xx in range(ti.max(cx - d, 0), ti.min(cx + d, nx - 1) + 1):
-                    hc = ti.max(hc, self.hnear[yy * nx + xx])
-            k = ti.max(ti.cast(ti.ceil((hi + hc) / cell), ti.i32), 1)
+            for by in range(ti.max(cy - d, 0) // B, ti.min(cy + d, ny - 1) // B + 1):
+                for bx in range(ti.max(cx - d, 0) // B, ti.min(cx + d, nx - 1) // B + 1):
+                    hc = ti.max(hc, self.hnear[by * bnx + bx])
+            k = ti.max(ti.cast(ti.ceil((hi + self.skin[None] + hc) / cell), ti.i32), 1)
         return k
 
     @ti.func
@@ -152,53 +170,64 @@ class NeighbourGrid:
         for i in range(n):
             self.perm[self.start[self.cell_of[i]] + self.rank[i]] = i
         if ti.static(self.variable):
-            for c in range(ncell):  # largest h per cell, from the sorted runs (no atomics)
-                m = ti.cast(0.0, ti.f64)
-                for k in range(self.start[c], self.start[c + 1]):
-                    m = ti.max(m, ti.cast(self.h_of[self.perm[k]], ti.f64))
-                self.hcell[c] = m
             self.f__dilate(ncell)
 
-    def set_h_range(self, hmin, hmax):
-        """The smallest and largest h of the run (h is fixed per particle; Solver.load)."""
+    def set_h_range(self, hmin, hmax, skin):
+        """The smallest and largest h of the run (h is fixed per particle) and the skin S of
+        the neighbour lists (Solver.load)."""
         if self.variable:
             self.hmin[None] = float(hmin)
             self.hmax[None] = float(hmax)
+            self.skin[None] = float(skin)
 
     @ti.func
     def f__dilate(self, ncell):
-        """hnear (module docstring): per band of h, a running max over the band's radius in
-        x, then in y, max-ed over the bands (ncell = 0: untouched)."""
+        """hnear (module docstring): the largest h of each block, from the sorted runs (one
+        run per row of the block, no atomics); then per band of h a running max over the
+        band's radius in blocks in x, then in y, max-ed over the bands (ncell = 0:
+        untouched)."""
         nx, ny = self.gdim[0], self.gdim[1]
+        B = ti.static(BLOCK)
+        bnx, bny = (nx + B - 1) // B, (ny + B - 1) // B
+        nblock = bnx * bny * ti.select(ncell > 0, 1, 0)
         for b in ti.static(range(N_BANDS)):  # serial, once per rebuild
             low, top, kd = self.band(b)
-            self.bands[b] = ti.Vector([low, top, ti.cast(kd, ti.f64)])
-        for c in range(ncell):  # along x, every band
-            cx, cy = c % nx, c // nx
+            self.bands[b] = ti.Vector([low, top, ti.cast((kd + B - 1) // B, ti.f64)])
+        for c in range(nblock):  # largest h per block
+            bx, by = c % bnx, c // bnx
+            m = ti.cast(0.0, ti.f64)
+            for row in range(by * B, ti.min(by * B + B, ny)):
+                begin = self.start[row * nx + bx * B]
+                end = self.start[row * nx + ti.min(bx * B + B, nx)]
+                for k in range(begin, end):
+                    m = ti.max(m, ti.cast(self.h_of[self.perm[k]], ti.f64))
+            self.hblock[c] = m
+        for c in range(nblock):  # along x, every band
+            bx, by = c % bnx, c // bnx
             for b in ti.static(range(N_BANDS)):
                 bd = self.bands[b]
-                low, top, kd = bd[0], bd[1], ti.cast(bd[2], ti.i32)
+                low, top, kb = bd[0], bd[1], ti.cast(bd[2], ti.i32)
                 m = ti.cast(0.0, ti.f64)
                 if low < self.hmax[None]:
-                    for k in range(ti.max(cx - kd, 0), ti.min(cx + kd, nx - 1) + 1):
-                        v = self.hcell[cy * nx + k]
+                    for k in range(ti.max(bx - kb, 0), ti.min(bx + kb, bnx - 1) + 1):
+                        v = self.hblock[by * bnx + k]
                         if v > low and v <= top:
                             m = ti.max(m, v)
                 self.hrow[b, c] = m
-        for c in range(ncell):  # along y, max over the bands
-            cx, cy = c % nx, c // nx
+        for c in range(nblock):  # along y, max over the bands
+            bx, by = c % bnx, c // bnx
             m = ti.cast(0.0, ti.f64)
             for b in ti.static(range(N_BANDS)):
-                low, kd = self.bands[b][0], ti.cast(self.bands[b][2], ti.i32)
+                low, kb = self.bands[b][0], ti.cast(self.bands[b][2], ti.i32)
                 if low < self.hmax[None]:
-                    for k in range(ti.max(cy - kd, 0), ti.min(cy + kd, ny - 1) + 1):
-                        m = ti.max(m, self.hrow[b, k * nx + cx])
+                    for k in range(ti.max(by - kb, 0), ti.min(by + kb, bny - 1) + 1):
+                        m = ti.max(m, self.hrow[b, k * bnx + bx])
             self.hnear[c] = m
 
     @ti.func
     def band(self, b: ti.template()):
         """(low, top, radius in cells) of h band b: (h_min 2^(b-1), h_min 2^b], the first
-        from 0, the last to h_max; radius ceil((top + h_min) / cell)."""
+        from 0, the last to h_max; radius ceil((top + h_min + S) / cell)."""
         hmin = self.hmin[None]
         top = hmin * (2.0 ** b) * (1.0 + 1e-9)
         low = ti.cast(0.0, ti.f64)
@@ -206,5 +235,5 @@ class NeighbourGrid:
             low = 0.5 * hmin * (2.0 ** b) * (1.0 + 1e-9)
         if ti.static(b == N_BANDS - 1):
             top = ti.max(top, self.hmax[None])
-        kd = ti.cast(ti.ceil((top + hmin) / self.geom[2]), ti.i32)
+        kd = ti.cast(ti.ceil((top + hmin + self.skin[None]) / self.geom[2]), ti.i32)
         return low, top, kd

@@ -40,17 +40,14 @@ previous step's rates):
 Neighbour skin (Scene.neighbour_skin > 0, neighbours.py): the lists are rebuilt only when a
 particle has moved more than half the skin since the last build.  The kernel decides it
 itself after the motion (f_decide_rebuild: from the positions the rates will use, after the
-contact put-back), so the step stays one launch; every build then re-orders the fields.
-Without a skin every step rebuilds, and the fields are re-ordered every REORDER_EVERY steps.
+contact put-back), so the step stays one launch.  Without a skin every step rebuilds.  Either
+way every REORDER_EVERY-th build re-orders the particle fields (neighbours.py).
 """
 
 INTEGRATORS = ("symplectic", "predictor_corrector")
 
 
 import taichi as ti
-
-
-REORDER_EVERY = 8  # steps between re-orderings of the particle fields without a skin
 
 
 @ti.func
@@ -96,16 +93,18 @@ def _pc_rates(s: ti.template(), n, rebuild, reorder):
 
 
 @ti.kernel
-def _step_symplectic(s: ti.template(), n: ti.i32, reorder: ti.i32):
+def step_symplectic(s: ti.template(), n: ti.i32):
+    """One symplectic step of the first n particles: a single kernel launch (the sequence
+    above)."""
     _symplectic_motion(s, n)
-    s.f_decide_rebuild(n, reorder)      # skin: rebuild only if a particle moved S/2
+    s.f_decide_rebuild(n)               # skin: rebuild only if a particle moved S/2
     _symplectic_rates(s, n, s.rebuild_now[None], s.reorder_now[None])
 
 
 @ti.kernel
-def _step_predictor_corrector(s: ti.template(), n: ti.i32, reorder: ti.i32):
+def step_predictor_corrector(s: ti.template(), n: ti.i32):
     _pc_motion(s, n)
-    s.f_decide_rebuild(n, reorder)
+    s.f_decide_rebuild(n)
     _pc_rates(s, n, s.rebuild_now[None], s.reorder_now[None])
 
 
@@ -119,19 +118,6 @@ def initialise(s):
     if s.n_bodies_host:
         s.body_loads(n)
     s.time_step_and_checks(n)
-
-
-def step_symplectic(s, step):
-    """Step number `step` (from 1), symplectic: a single kernel launch (the sequence above).
-    Without a skin the particle fields are re-ordered on every REORDER_EVERY-th step: a
-    function of the step number, so that a continued run repeats an uninterrupted one
-    exactly (with a skin, every build re-orders, and the saved x_ref makes it so:
-    Simulation)."""
-    _step_symplectic(s, s.n, int(step % REORDER_EVERY == 0))
-
-
-def step_predictor_corrector(s, step):
-    _step_predictor_corrector(s, s.n, int(step % REORDER_EVERY == 0))
 
 
 STEPS = {"symplectic": step_symplectic, "predictor_corrector": step_predictor_corrector}

@@ -14,10 +14,20 @@ sort, the reach bound and the lists are rebuilt only when some particle has move
 the neighbour skin of molecular dynamics (Verlet 1967); SPHinXsys's dual time stepping
 likewise keeps its cell-linked relations over the acoustic sub-steps of an advection step.  S = 0:
 the lists are rebuilt every step, exactly as without a skin.
+
+Re-ordering.  Every REORDER_EVERY-th build (counted over the whole run, so that a continued
+run re-orders where the uninterrupted one does: Simulation saves the count) also permutes
+every particle field into the cell order, so that neighbours stay close in memory; the other
+builds read the sorted order through grid.perm.  Between two builds a particle moves at most
+S/2, most of them far less (the water ~0.01 h per step at the paper's impact), so the memory
+order ages slowly, and re-ordering at every build would cost a copy of every field each time
+(11.5 ms of a 63 ms build at the paper's resolution, 2 threads).
 """
 import taichi as ti
 
 from .kinds import ERR_NEIGHBOURS
+
+REORDER_EVERY = 8  # list builds between re-orderings of the particle fields
 
 
 class NeighbourPasses:
@@ -70,11 +80,8 @@ class NeighbourPasses:
         makes perm the identity), then the neighbour lists.  set_ref: x_ref = x first (a
         continued run builds from the x_ref it saved instead, which gives the lists of the
         uninterrupted run).  Scans read particle perm[k] for slot k, so the fields need not
-        be re-ordered at every build: without a skin the lists are built every step, the
-        particles move ~0.03 h per step, and re-ordering every REORDER_EVERY steps
-        (integrator.py) keeps neighbours close in memory for half the copying.  The rates
-        acc and drho are not carried: both schemes recompute them after the rebuild before
-        reading them."""
+        be re-ordered at every build (module docstring).  The rates acc and drho are not
+        carried: both schemes recompute them after the rebuild before reading them."""
         for i in range(n * set_ref):
             self.x_ref[i] = self.x[i]
         self.grid.f__count(self.x_ref, n)
@@ -95,11 +102,11 @@ class NeighbourPasses:
         self.f_rebuild_grid(n, reorder, set_ref)
 
     @ti.func
-    def f_decide_rebuild(self, n, reorder):
+    def f_decide_rebuild(self, n):
         """rebuild_now: 1 unless a skin S > 0 is set and no particle is further than S/2
-        from its x_ref (moved: the largest distance; module docstring); reorder_now: with
-        a skin every build re-orders, without one `reorder` (the step schedule) does.
-        builds counts the builds (Solver.list_builds)."""
+        from its x_ref (moved: the largest distance; module docstring); reorder_now: this
+        build is the REORDER_EVERY-th since the last re-ordering.  builds counts the builds
+        of the run (Solver.list_builds)."""
         skin = self.prm.skin_length[None]
         on = ti.select(skin > 0.0, 1, 0)
         self.moved[None] = 0.0
@@ -107,7 +114,8 @@ class NeighbourPasses:
             ti.atomic_max(self.moved[None], (self.x[i] - self.x_ref[i]).norm())
         rebuild = ti.select(on == 0 or self.moved[None] > 0.5 * skin, 1, 0)
         self.rebuild_now[None] = rebuild
-        self.reorder_now[None] = ti.select(on == 1, rebuild, reorder)
+        due = ti.select((self.builds[None] + 1) % REORDER_EVERY == 0, 1, 0)
+        self.reorder_now[None] = rebuild * due
         self.builds[None] += rebuild
 
     @ti.func
@@ -131,7 +139,7 @@ class NeighbourPasses:
             base = i * K
             nf, nb, nc = 0, 0, 0  # fluid neighbours from the front, boundary from the back
             cx, cy = self.grid.cell_xy(xi)
-            kr = self.grid.reach(cx, cy, hi + skin)
+            kr = self.grid.reach(cx, cy, hi)  # within h_i + h_j + S
             for dy in range(-kr, kr + 1):
                 begin, end = self.grid.row_range_k(cx, cy + dy, kr)
                 nc += end - begin

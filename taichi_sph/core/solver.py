@@ -89,7 +89,7 @@ class Solver(NeighbourPasses, FluidPasses, BodyPasses):
         self.moved = ti.field(real, ())     # largest |x - x_ref| (neighbours.f_decide_rebuild)
         self.rebuild_now = ti.field(ti.i32, ())  # this step rebuilds the lists (1) or not
         self.reorder_now = ti.field(ti.i32, ())  # ... and re-orders the fields
-        self.builds = ti.field(ti.i64, ())  # list builds by the steps since the load
+        self.builds = ti.field(ti.i64, ())  # list builds by the steps of the run
         self.rho_w = ti.field(real, (N, max_phases))
         self.p_w = ti.field(real, (N, max_phases))  # boundary pressure seen by each phase
         if self.keep_saved:
@@ -106,7 +106,9 @@ class Solver(NeighbourPasses, FluidPasses, BodyPasses):
         self.ph_c0 = ti.field(real, max_phases)
         self.ph_gamma = ti.field(real, max_phases)
         self.ph_kappa = ti.field(real, max_phases)
-        self.ph_z = ti.field(real, max_phases)    # acoustic impedance rho0 c0
+        # 2 Z_b / (Z_a + Z_b) for phases a, b (Z = rho0 c0, the acoustic impedance): the
+        # weights of the interface state (formulation.py), 1 for a = b
+        self.ph_zw = ti.field(real, (max_phases, max_phases))
         self.ph_pb = ti.field(real, max_phases)   # each phase's background pressure
         self._own_pb = []                         # Phase.background_pressure (None: shared)
         # runtime parameters, clock, errors
@@ -207,7 +209,7 @@ class Solver(NeighbourPasses, FluidPasses, BodyPasses):
             self.sens_h[b] = float(arrays["h"][own].max()) if own.any() else 0.0
         self.grid.configure(grid_lo, grid_hi, cell)
         hf = arrays["h"].astype(f)  # as the h field holds them: the grid's reach (grid.py)
-        self.grid.set_h_range(hf.min(), hf.max())
+        self.grid.set_h_range(hf.min(), hf.max(), params.get("skin_length", 0.0))
         self.set_params(**params)
         self.prm.domain_lo[None] = domain[0]
         self.prm.domain_hi[None] = domain[1]
@@ -225,7 +227,8 @@ class Solver(NeighbourPasses, FluidPasses, BodyPasses):
 
     @property
     def list_builds(self):
-        """Neighbour-list builds by the steps since the load (neighbours.f_decide_rebuild)."""
+        """Neighbour-list builds by the steps of the run (neighbours.f_decide_rebuild; a
+        continued run counts from the run's start)."""
         return int(self.builds[None])
 
     def set_phases(self, phases):
@@ -235,7 +238,10 @@ class Solver(NeighbourPasses, FluidPasses, BodyPasses):
             self.ph_c0[k] = ph.c0
             self.ph_gamma[k] = ph.gamma
             self.ph_kappa[k] = ph.kappa
-            self.ph_z[k] = ph.rho0 * ph.c0
+        z = [ph.rho0 * ph.c0 for ph in phases]
+        for a in range(len(phases)):
+            for b in range(len(phases)):
+                self.ph_zw[a, b] = 1.0 if a == b else 2.0 * z[b] / (z[a] + z[b])
         self._own_pb = [getattr(ph, "background_pressure", None) for ph in phases]
 
     def set_params(self, gravity=(0.0, -9.81), gravity_ramp=0.0, alpha=0.02, delta=0.0,

@@ -2,7 +2,9 @@
 over its fields): counting sort into cells, re-ordering of the particle fields, and the one
 scan of the cells that builds every particle's neighbour list, which every pass then reads:
 the density and force passes (fluid particles), the wall and hull pressure and the body loads
-(boundary particles), and the pair counts.
+(boundary particles), and the pair counts.  The candidate loop itself (`scan_cells`, below)
+takes its fields as arguments, so the lists of a point set that is no solver's
+(point_lists.py: seeding, rendering) come from the same code.
 
 Neighbour skin (Verlet lists; Scene.neighbour_skin, a runtime parameter).  A list holds the
 particles within 2 h_ij + S of its owner, S = neighbour_skin x 2 h_min, at the positions of
@@ -114,41 +116,16 @@ class NeighbourPasses:
     def f_build_neighbours(self, n):
         """For every particle i, the particles j within |x_i - x_j| < 2 h_ij + S (S: the
         skin, module docstring) at the reference positions x_ref, in cell order, into
-        nbr[i K ...]: the one scan of the cells, which every pass then shares instead of
-        each evaluating the pair terms on every candidate (~2 candidates per neighbour).
-        A fluid particle lists fluid neighbours from the front (ncount) and boundary ones
-        from the back (nbcount); a boundary particle lists its fluid neighbours only (the
-        wall pressure and body loads read them).  The compaction is branch-free (every
-        candidate is written, the count advances only for a neighbour): 2x faster here than
-        storing neighbours only.  More than K neighbours is a fault (ERR_NEIGHBOURS): K is
-        1.6 times the lattice count of the finest spacing (Simulation), so only a clump of
-        particles -- itself an instability -- overflows.  ncand: candidates scanned."""
+        nbr[i K ...] (scan_cells): the one scan of the cells, which every pass then shares
+        instead of each evaluating the pair terms on every candidate (~2 candidates per
+        neighbour).  More than K neighbours is a fault (ERR_NEIGHBOURS): K is 1.6 times the
+        lattice count of the finest spacing (Simulation), so only a clump of particles --
+        itself an instability -- overflows.  ncand: candidates scanned."""
         K = ti.static(self.K)
         skin = ti.cast(self.prm.skin_length[None], self.real)
         for i in range(n):
-            xi, hi = self.x_ref[i], self.h[i]
-            fluid_i = self.phase[i] >= 0
-            base = i * K
-            nf, nb, nc = 0, 0, 0  # fluid neighbours from the front, boundary from the back
-            cx, cy = self.grid.cell_xy(xi)
-            kr = self.grid.reach(cx, cy, hi + skin)
-            for dy in range(-kr, kr + 1):
-                begin, end = self.grid.row_range_k(cx, cy + dy, kr)
-                nc += end - begin
-                for kk in range(begin, end):
-                    j = self.grid.perm[kk]  # sorted slot -> particle
-                    r = xi - self.x_ref[j]
-                    s2 = 2.0 * hi
-                    if ti.static(self.variable_h):
-                        s2 = hi + self.h[j]
-                    s2 += skin
-                    near = ti.select((r.dot(r) < s2 * s2) & (j != i), 1, 0)
-                    if self.phase[j] < 0:  # rare, so well predicted
-                        self.nbr[base + K - 1 - ti.min(nb, K - 1)] = j
-                        nb += near * ti.select(fluid_i, 1, 0)
-                    else:
-                        self.nbr[base + ti.min(nf, K - 1)] = j
-                        nf += near
+            nf, nb, nc = scan_cells(self.grid, self.x_ref, self.h, self.phase, self.nbr,
+                                    K, self.variable_h, i, skin)
             if nf + nb > K:
                 self.err[ERR_NEIGHBOURS] = 1
                 self.err_pid[ERR_NEIGHBOURS] = self.pid[i]
@@ -198,3 +175,44 @@ class NeighbourPasses:
             else:
                 bnd += inside
         return ti.Vector([fluid, bnd, cand])
+
+
+@ti.func
+def scan_cells(grid: ti.template(), x: ti.template(), h: ti.template(), phase: ti.template(),
+               nbr: ti.template(), K: ti.template(), variable_h: ti.template(), i, skin):
+    """The scan of the cells: the neighbours of point i, the points j != i of the cell list
+    `grid` (sorted from the positions x) with |x_i - x_j| < h_i + h_j + S (variable_h,
+    static; else 2 h_i + S), written into nbr[i K ... (i + 1) K - 1]: neighbours of
+    phase >= 0 (fluid) from the front, of phase < 0 (boundary) from the back, the latter
+    only for a point i of phase >= 0 (a boundary particle's terms read its fluid
+    neighbours only).  Returns (fluid neighbours, boundary neighbours, candidates scanned);
+    the counts are not capped at K (past K the last slot is overwritten, so nothing
+    outside i's slots is touched): the caller decides what an overflow means.  The one
+    loop over candidates: the solver's lists (NeighbourPasses.f_build_neighbours) and
+    those of any other point set (point_lists.PointLists: seeding, rendering) are built by
+    it.  The compaction is branch-free (every candidate is written, the count advances only
+    for a neighbour): 2x faster here than storing neighbours only."""
+    xi, hi = x[i], h[i]
+    fluid_i = phase[i] >= 0
+    base = i * K
+    nf, nb, nc = 0, 0, 0  # fluid neighbours from the front, boundary from the back
+    cx, cy = grid.cell_xy(xi)
+    kr = grid.reach(cx, cy, hi + skin)
+    for dy in range(-kr, kr + 1):
+        begin, end = grid.row_range_k(cx, cy + dy, kr)
+        nc += end - begin
+        for kk in range(begin, end):
+            j = grid.perm[kk]  # sorted slot -> point
+            r = xi - x[j]
+            s2 = 2.0 * hi
+            if ti.static(variable_h):
+                s2 = hi + h[j]
+            s2 += skin
+            near = ti.select((r.dot(r) < s2 * s2) & (j != i), 1, 0)
+            if phase[j] < 0:  # rare, so well predicted
+                nbr[base + K - 1 - ti.min(nb, K - 1)] = j
+                nb += near * ti.select(fluid_i, 1, 0)
+            else:
+                nbr[base + ti.min(nf, K - 1)] = j
+                nf += near
+    return nf, nb, nc

@@ -5,16 +5,25 @@ os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
 import taichi as ti  # noqa: E402
 
 ARCHS = {"cpu": "cpu", "cuda": "cuda", "vulkan": "vulkan", "gpu": "gpu"}
-_state = {"arch": None}
+_state = {"arch": None, "implicit": False}
 
 
 def init(arch="cpu", threads=None, **kwargs):
     """ti.init on the named arch unless already initialised; returns the arch in use.
-    Always explicit: ti.gpu may silently pick software Vulkan on a machine without a GPU."""
+    Always explicit: ti.gpu may silently pick software Vulkan on a machine without a GPU.
+    Taichi runs on one arch per process: once initialised by a call of init, a later call
+    returns the arch in use.  Initialised by `ensure` (the CPU, for a helper that ran
+    before any choice was made), a later call asking for another arch is refused: its
+    fields were allocated on the CPU, and switching would silently lose the arch asked
+    for."""
     from .errors import SceneError
     if arch not in ARCHS:
         raise SceneError("arch", arch, f"one of {sorted(ARCHS)}")
     if _state["arch"] is not None:
+        if _state["implicit"] and arch != _state["arch"]:
+            raise SceneError("arch", arch, f"{_state['arch']!r}, the arch Taichi already runs "
+                             f"on in this process (initialised for seeding or rendering before "
+                             f"any was chosen): call taichi_sph.init({arch!r}) before them")
         return _state["arch"]
     opts = dict(arch=getattr(ti, ARCHS[arch]), log_level=ti.WARN, default_fp=ti.f32)
     if threads and arch == "cpu":
@@ -23,6 +32,17 @@ def init(arch="cpu", threads=None, **kwargs):
     ti.init(**opts)
     _state["arch"] = arch
     return arch
+
+
+def ensure():
+    """Taichi for a helper that needs it outside a Simulation (the seeding relaxation, the
+    interface particles and frames of a snapshot): initialised on the CPU if nothing
+    initialised it yet (init then refuses another arch), else left as it is.  Returns the
+    arch in use."""
+    if _state["arch"] is None:
+        init("cpu")
+        _state["implicit"] = True
+    return _state["arch"]
 
 
 def initialised_arch():

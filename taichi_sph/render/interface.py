@@ -1,6 +1,7 @@
 """Which fluid particles lie at a free surface or at an interface between two fluid phases
-(the paper's Fig. 3 draws them as black points): a kernel-weighted neighbour count over a
-Taichi cell list, each particle with its own smoothing length and spacing."""
+(the paper's Fig. 3 draws them as black points): a kernel-weighted neighbour count over the
+particles' neighbour lists (core.point_lists: the solver's cell list and scan of it), each
+particle with its own smoothing length and spacing."""
 import math
 
 import numpy as np
@@ -9,57 +10,49 @@ import taichi as ti
 from ..core import kernel, runtime
 from ..core.errors import SceneError
 from ..core.kinds import BODY, FLUID
+from ..core.point_lists import lists_for
 
 
 def ensure_taichi():
-    if runtime.initialised_arch() is None:
-        runtime.init("cpu")
+    """Taichi initialised (on the CPU if nothing chose an arch yet: runtime.ensure)."""
+    runtime.ensure()
 
 
 @ti.kernel
-def _interface_sums(x: ti.types.ndarray(dtype=ti.f64, ndim=2),
+def _interface_sums(pl: ti.template(), n: ti.i32,
                     vol: ti.types.ndarray(dtype=ti.f64, ndim=1),
-                    phase: ti.types.ndarray(dtype=ti.i32, ndim=1),
                     kind: ti.types.ndarray(dtype=ti.i32, ndim=1),
                     rho: ti.types.ndarray(dtype=ti.f64, ndim=1),
-                    cstart: ti.types.ndarray(dtype=ti.i32, ndim=1),
-                    cend: ti.types.ndarray(dtype=ti.i32, ndim=1),
-                    nx: ti.i32, ny: ti.i32, lox: ti.f64, loy: ti.f64, cell: ti.f64,
-                    h: ti.types.ndarray(dtype=ti.f64, ndim=1),
                     tot: ti.types.ndarray(dtype=ti.f64, ndim=1),
                     oth: ti.types.ndarray(dtype=ti.f64, ndim=1),
                     othrho: ti.types.ndarray(dtype=ti.f64, ndim=1),
                     nearb: ti.types.ndarray(dtype=ti.i32, ndim=1)):
-    """Per fluid particle (particles sorted by cell of side 2 max h): Shepard sum
-    sum_j V_j W(r_ij, (h_i + h_j) / 2), the part of it
-    from other fluid phases, that part weighted by rho_j, and whether a body particle lies
-    within 2h.  Serial sums per particle."""
-    for i in range(x.shape[0]):
+    """Per fluid particle i (pl: its neighbour lists, within 2 h_ij, phase -1 off the fluid):
+    the Shepard sum sum_j V_j W(r_ij, h_ij) (i itself included), the part of it from other
+    fluid phases, that part weighted by rho_j, and whether a body particle is listed.
+    Serial sums per particle."""
+    K = ti.static(pl.K)
+    for i in range(n):
         s = ti.cast(0.0, ti.f64)
         o = ti.cast(0.0, ti.f64)
         orho = ti.cast(0.0, ti.f64)
         nb = 0
-        if phase[i] >= 0:
-            xi, yi = x[i, 0], x[i, 1]
-            cx = ti.min(ti.max(ti.cast(ti.floor((xi - lox) / cell), ti.i32), 0), nx - 1)
-            cy = ti.min(ti.max(ti.cast(ti.floor((yi - loy) / cell), ti.i32), 0), ny - 1)
-            for dy in range(-1, 2):
-                for dxc in range(-1, 2):
-                    ix, iy = cx + dxc, cy + dy
-                    if 0 <= ix < nx and 0 <= iy < ny:
-                        c = iy * nx + ix
-                        for j in range(cstart[c], cend[c]):
-                            rx, ry = xi - x[j, 0], yi - x[j, 1]
-                            r = ti.sqrt(rx * rx + ry * ry)
-                            hij = 0.5 * (h[i] + h[j])
-                            if r < 2.0 * hij:
-                                if kind[j] == BODY:
-                                    nb = 1
-                                wj = kernel.w(r, hij) * vol[j]
-                                s += wj
-                                if phase[j] >= 0 and phase[j] != phase[i]:
-                                    o += wj
-                                    orho += wj * rho[j]
+        pi = pl.phase[i]
+        if pi >= 0:
+            xi, hi = pl.x[i], pl.h[i]
+            s = kernel.w(ti.cast(0.0, ti.f64), hi) * vol[i]
+            nf = pl.ncount[i]
+            for k in range(nf + pl.nbcount[i]):
+                j = pl.nbr[i * K + ti.select(k < nf, k, K - 1 - (k - nf))]
+                hij = 0.5 * (hi + pl.h[j])
+                wj = kernel.w((xi - pl.x[j]).norm(), hij) * vol[j]
+                s += wj
+                if kind[j] == BODY:
+                    nb = 1
+                pj = pl.phase[j]
+                if pj >= 0 and pj != pi:
+                    o += wj
+                    orho += wj * rho[j]
         tot[i] = s
         oth[i] = o
         othrho[i] = orho
@@ -121,30 +114,11 @@ def detect_interface(position, phase, kind, dx, h=None, density=None,
         rho = np.asarray(density, dtype=np.float64).reshape(-1)
         if len(rho) != n:
             raise SceneError("density", f"{len(rho)} values", f"an array of length {n}")
-    ensure_taichi()
-    cell = 2.0 * float(hh.max())
-    lo = x.min(axis=0) - 1e-9
-    nxy = np.maximum(np.ceil((x.max(axis=0) - lo) / cell).astype(np.int64), 1)
-    nx, ny = int(nxy[0]), int(nxy[1])
-    if nx * ny > 64 * n + 1024:  # very sparse: coarser cells keep the cell arrays small
-        cell *= math.sqrt(nx * ny / (64.0 * n + 1024))
-        nxy = np.maximum(np.ceil((x.max(axis=0) - lo) / cell).astype(np.int64), 1)
-        nx, ny = int(nxy[0]), int(nxy[1])
-    ij = np.minimum(((x - lo) / cell).astype(np.int64), [nx - 1, ny - 1])
-    cid = ij[:, 1] * nx + ij[:, 0]
-    order = np.argsort(cid, kind="stable")
-    cs = np.searchsorted(cid[order], np.arange(nx * ny), side="left").astype(np.int32)
-    ce = np.searchsorted(cid[order], np.arange(nx * ny), side="right").astype(np.int32)
+    pl = lists_for(x, hh, phase)
     tot, oth, othrho = np.zeros(n), np.zeros(n), np.zeros(n)
     nearb = np.zeros(n, np.int32)
-    _interface_sums(np.ascontiguousarray(x[order]), np.ascontiguousarray(vol[order]),
-                    np.ascontiguousarray(phase[order]), np.ascontiguousarray(kind[order]),
-                    np.ascontiguousarray(rho[order]), cs, ce, nx, ny, float(lo[0]),
-                    float(lo[1]), float(cell), np.ascontiguousarray(hh[order]), tot, oth,
-                    othrho, nearb)
-    inv = np.empty(n, np.int64)
-    inv[order] = np.arange(n)
-    tot, oth, othrho, nearb = tot[inv], oth[inv], othrho[inv], nearb[inv]
+    _interface_sums(pl, n, vol, np.ascontiguousarray(kind), np.ascontiguousarray(rho), tot,
+                    oth, othrho, nearb)
     ref = _lattice_shepard(float(np.median(hh[fluid] / s[fluid])) if fluid.any() else 1.33)
     surface = fluid & (tot < surface_threshold * ref) & (nearb == 0)
     share = np.where(tot > 0, oth / np.where(tot > 0, tot, 1.0), 0.0)

@@ -79,6 +79,7 @@ class Simulation:
         scene; Simulation.from_snapshot is the way to make one."""
         scene.validate()
         self.scene = scene
+        runtime.init(arch)  # before seeding: its relaxation runs on Taichi (point_lists.py)
         if state is None:
             preflight.check_memory(scene)  # before NumPy allocates the lattices
             self.arrays, self.info = build_particles(scene)
@@ -86,7 +87,6 @@ class Simulation:
             self.arrays, self.info = state["arrays"], state["info"]
         if self.info["n_fluid"] == 0:
             raise SceneError("blocks", scene.blocks, "at least one fluid particle")
-        runtime.init(arch)
         L = wall_layers(scene)
         dx = scene.dx
         hmax = float(self.arrays["h"].max())

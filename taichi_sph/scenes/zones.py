@@ -362,51 +362,6 @@ def snap_box(lo, hi, anchor, d, bounds=None):
 
 
 # ------------------------------------------------------------------------------ relaxation
-def _kernel_grad(kind):
-    """(1/r) dW/dr as a NumPy function of (r, h) for Scene.kernel."""
-    from ..core import kernel as K
-    if kind == "wendland_c2":
-        def f(r, h):
-            t = np.clip(1.0 - 0.5 * r / h, 0.0, None)
-            return -(5.0 * K.WENDLAND) / h**4 * t**3
-    else:
-        def f(r, h):
-            q = r / h
-            t = np.clip(2.0 - q, 0.0, None)
-            return K.SIGMA / h**4 * np.where(q < 1.0, -3.0 + 2.25 * q,
-                                             -0.75 * t * t / np.maximum(q, 1e-9))
-    return f
-
-
-def _pairs(x, y, reach):
-    """Index pairs (i into x, j into y) closer than reach[i] (a cell list in NumPy)."""
-    cell = float(reach.max())
-    lo = np.minimum(x.min(0), y.min(0)) - cell
-    cy_ = np.floor((y - lo) / cell).astype(np.int64)
-    ncx = int(cy_[:, 0].max()) + 3
-    key = cy_[:, 1] * ncx + cy_[:, 0]
-    order = np.argsort(key, kind="stable")
-    skey = key[order]
-    cx_ = np.floor((x - lo) / cell).astype(np.int64)
-    I, J = [], []
-    for ox in (-1, 0, 1):
-        for oy in (-1, 0, 1):
-            k = (cx_[:, 1] + oy) * ncx + cx_[:, 0] + ox
-            a = np.searchsorted(skey, k, "left")
-            b = np.searchsorted(skey, k, "right")
-            cnt = b - a
-            if cnt.sum() == 0:
-                continue
-            ii = np.repeat(np.arange(len(x)), cnt)
-            offs = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-            jj = order[np.repeat(a, cnt) + offs]
-            d = np.hypot(*(x[ii] - y[jj]).T)
-            m = d < reach[ii]
-            I.append(ii[m])
-            J.append(jj[m])
-    return np.concatenate(I), np.concatenate(J)
-
-
 def relax(scene, xf, dxf, xb, dxb, iterations=150, step=0.2):
     """Move the fluid particles next to zone edges so that sum_j V_j grad W_ij = 0 (the
     zeroth-order consistency that a (P_i + P_j) pressure term needs: on the two lattices as
@@ -420,8 +375,10 @@ def relax(scene, xf, dxf, xb, dxb, iterations=150, step=0.2):
     spacings; xb, dxb: the boundary particles'.  Returns the new fluid positions (a copy)."""
     if not scene.zones:
         return xf
+    from ..core.kernel import NUMPY
+    from ..core.point_lists import lists_for
     hf = scene.h_factor
-    grad = _kernel_grad(getattr(scene, "kernel", "cubic_spline"))
+    grad = NUMPY[getattr(scene, "kernel", "cubic_spline")][1]  # (1/r) dW/dr, kernel.py
     xa = np.concatenate([xf, xb])
     da = np.concatenate([dxf, dxb])
     ha = hf * da
@@ -455,14 +412,16 @@ def relax(scene, xf, dxf, xb, dxb, iterations=150, step=0.2):
     if len(mov) == 0:
         return xf
     x = xa.copy()
+    phase = np.where(np.arange(len(xa)) < nf, 0, -1)  # fluid, then walls and bodies
+    row_of = np.full(len(xa), -1)
+    row_of[mov] = np.arange(len(mov))
     skin = 2.0 * float(da.min())
     moved_since = np.full(len(mov), np.inf)
     for it in range(iterations):
         if moved_since.max() > 0.5 * skin:
-            pi_, pj = _pairs(x[mov], x, ha[mov] + hmax + skin)  # h_j <= h_max
-            gi, gj = mov[pi_], pj
-            keep = (gi != gj) & (np.hypot(*(x[gi] - x[gj]).T) < ha[gi] + ha[gj] + skin)
-            pi_, gi, gj = pi_[keep], gi[keep], gj[keep]
+            # pairs closer than h_i + h_j + skin: the solver's cell list and scan of it
+            gi, gj = lists_for(x, ha, phase, skin).pairs(mov)
+            pi_ = row_of[gi]
             hp = 0.5 * (ha[gi] + ha[gj])
             moved_since[:] = 0.0
         rv = x[gi] - x[gj]

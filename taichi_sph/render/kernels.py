@@ -8,7 +8,9 @@ fluid particles j of the pixel's phase,
     f(x) = sum_j f_j V_j W(|x - x_j|, h_j) / sum_j V_j W(|x - x_j|, h_j)
 
 (Wendland C2 kernel, support 2 h_j, each particle with its own volume V_j and smoothing
-length h_j: the scatter form, so a zone's particles spread over their own support).  The
+length h_j: the scatter form, so a zone's particles spread over their own support; the
+formula is the solver's, core.kernel.wendland_w, evaluated in float32 on pixel distances
+and summed in float64).  The
 denominator, the Shepard sum, is ~1 inside the fluid and falls to 1/2 at its edge: a pixel
 belongs to the fluid (or a wall) where the sum over all particles reaches `coverage` (1/2).
 Each pixel row is summed by one thread over the particles whose support crosses it, in a
@@ -55,8 +57,8 @@ def splat_rows(px: ti.types.ndarray(dtype=ti.f64, ndim=1),
                 cx = px[k]
                 i0 = ti.max(ti.cast(ti.floor(cx - half), ti.i32), 0)
                 i1 = ti.min(ti.cast(ti.floor(cx + half), ti.i32), bw - 1)
-                # W(r, h) V = a (1 - q/2)^4 (2 q + 1), q = r / h (Wendland C2, kernel.py),
-                # in f32 along the row (pixel distances), summed in f64
+                # W(r, h) V = a (1 - q/2)^4 (2 q + 1), q = r / h: kernel.wendland_w, the
+                # solver's formula, in f32 along the row (pixel distances), summed in f64
                 a = ti.cast(vpx[k] * kernel.WENDLAND / (h * h), ti.f32)
                 inv_h = ti.cast(1.0 / h, ti.f32)
                 ey2 = ti.cast(ey * ey, ti.f32)
@@ -67,9 +69,7 @@ def splat_rows(px: ti.types.ndarray(dtype=ti.f64, ndim=1),
                     ex = ti.cast(i - base, ti.f32) + 0.5 - cx32
                     q = ti.sqrt(ex * ex + ey2) * inv_h
                     if q < 2.0:
-                        t = 1.0 - 0.5 * q
-                        t2 = t * t
-                        w = ti.cast(a * t2 * t2 * (2.0 * q + 1.0), ti.f64)
+                        w = ti.cast(kernel.wendland_w(q, a, ti.max), ti.f64)
                         wsum[c, j, i] += w
                         if c < n_values:
                             fsum[c, j, i] += w * fv

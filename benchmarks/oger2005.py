@@ -43,7 +43,7 @@ def run_case(resolution, air, t_end, cfl=None, skin=None):
     sim.step()  # the first step compiles the step kernels: setup, not stepping
     setup = time.perf_counter() - t0
     pairs = [pairs_per_step(sim)[0]]
-    s0, w0, b0 = sim.steps, sim.wall_seconds, sim.solver.list_builds
+    s0, b0 = sim.steps, sim.solver.list_builds
     stopped = None
     t_wall = time.perf_counter()
     try:

@@ -4,7 +4,7 @@ Layers, imports pointing down only:  cli -> lab -> simulation -> (analysis, rend
 -> scenes -> core.  `core` knows nothing of files, pictures or the command line; nothing
 below `lab` runs more than one simulation.
 """
-__version__ = "0.1.0"
+from .version import __version__  # noqa: F401
 
 import os as _os
 

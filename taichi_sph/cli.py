@@ -96,7 +96,7 @@ def version_text():
     """taichi-sph's version and those of the libraries its files depend on (read from
     the installed packages' metadata: nothing is imported)."""
     from importlib import metadata
-    from . import __version__
+    from .version import __version__
     libs = []
     for name in ("taichi", "numpy", "h5py"):
         try:

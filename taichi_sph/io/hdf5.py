@@ -52,10 +52,11 @@ import time
 import h5py
 import numpy as np
 
-from .. import __version__
+from ..version import __version__
 from ..core.errors import SceneError
 from ..core.kinds import KIND_NAMES as _KINDS
 from .files import atomic_path
+from .runfile import RESTART_ONLY, open_run, run_file, snapshot_keys  # noqa: F401
 
 BODY_SERIES = (("time", ()), ("position", (2,)), ("angle", ()), ("velocity", (2,)),
                ("angular_velocity", ()), ("acceleration", (2,)), ("angular_acceleration", ()),
@@ -71,8 +72,6 @@ BODY_UNITS = {"time": "s", "position": "m", "angle": "rad", "velocity": "m/s",
               "angular_velocity": "rad/s", "acceleration": "m/s^2",
               "angular_acceleration": "rad/s^2", "force": "N/m", "torque": "N"}
 SENSOR_UNITS = {"position": "m", "pressure": "Pa"}
-# arrays only a restart needs: kept out of run.xdmf's field list (the viewer's)
-RESTART_ONLY = ("density_rate", "body_id", "body_offset", "slot", "neighbour_reference")
 KIND_NAMES = tuple(_KINDS[k] for k in range(len(_KINDS)))  # kind 0, 1, 2: fluid, wall, body
 COMPRESSIONS = ("gzip", "none")
 # HDF5 1.10 file format, both bounds: its chunk indexes (no v1 B-tree node per chunked
@@ -96,33 +95,6 @@ def check_compression(compression):
     if compression not in COMPRESSIONS:
         raise SceneError("compression", compression, " or ".join(COMPRESSIONS))
     return compression
-
-
-def run_file(path):
-    """run.h5 of a run folder (or `path` itself if it is not a folder)."""
-    path = os.fspath(path)
-    return os.path.join(path, "run.h5") if os.path.isdir(path) else path
-
-
-def open_run(path):
-    """The run's run.h5 (path: the file or its folder) opened for reading, the way every
-    reader should: read-only, HDF5's defaults otherwise (nothing writes run.h5 in place, so
-    no writer holds a lock on it: no SWMR flag, no locking=False or HDF5_USE_FILE_LOCKING
-    needed, and the same settings as a plain h5py.File(path) elsewhere in the process --
-    HDF5 refuses to open one file twice with different locking flags).  Works during a run,
-    after it and after a kill; /particles/<k> are followed into the snapshot files.
-    Raises OSError (FileNotFoundError if there is no such file) like h5py.File."""
-    return h5py.File(run_file(path), "r")
-
-
-def snapshot_keys(f):
-    """Keys of /particles of an open run file, in order, whose snapshot can be opened (a
-    link to a removed snapshot file is left out)."""
-    if "particles" not in f:
-        return []
-    parts = f["particles"]
-    keys = sorted(parts.keys(), key=int)
-    return [k for k in keys if parts.get(k) is not None]
 
 
 def _names_attr(names):

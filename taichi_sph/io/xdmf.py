@@ -10,7 +10,7 @@ needs an explicit one, takes it), XY geometry from `position`, and one Node attr
 field: 1-D datasets as scalars (pressure, density, mass, phase, kind, volume, ...), N x 2
 datasets (velocity, acceleration, and position itself, the only way meshio's time-series
 reader gives the moving positions) as vectors (ParaView pads them to 3 components with
-z = 0 and offers the components).  Arrays only a restart needs (hdf5.RESTART_ONLY) are left
+z = 0 and offers the components).  Arrays only a restart needs (runfile.RESTART_ONLY) are left
 out.  Element and attribute names follow the XDMF 3 model (DataType, TopologyType,
 GeometryType, as meshio writes them), which ParaView's XDMF readers take.  File paths
 inside are relative (the run folder can move).
@@ -22,6 +22,8 @@ import os
 from xml.sax.saxutils import quoteattr
 
 from ..core.errors import SceneError
+from .files import write_atomic
+from .runfile import RESTART_ONLY, open_run, snapshot_keys
 
 _TYPES = {"f": "Float", "i": "Int", "u": "UInt"}
 
@@ -46,7 +48,6 @@ def _hdf_item(h5_name, path, shape, dtype, indent):
 
 def grid_text(k, time, datasets, h5_name):
     """One snapshot's Uniform grid: k its index, datasets {name: (shape, numpy dtype)}."""
-    from .hdf5 import RESTART_ONLY
     if "position" not in datasets:
         return ""
     shape, dtype = datasets["position"]
@@ -95,7 +96,6 @@ def document(grids):
 
 def xdmf_text(f, h5_name):
     """The XDMF document (str) for an open h5py.File of a run, naming it h5_name."""
-    from .hdf5 import snapshot_keys
     import h5py
     grids = []
     for key in snapshot_keys(f):
@@ -116,13 +116,11 @@ def write_xdmf_open(f, h5_path, xdmf_path=None):
     xdmf_path = xdmf_path or xdmf_path_for(h5_path)
     folder = os.path.dirname(os.path.abspath(xdmf_path))
     rel = os.path.relpath(os.path.abspath(h5_path), folder)
-    from .files import write_atomic
     return write_atomic(xdmf_path, xdmf_text(f, rel.replace(os.sep, "/")))
 
 
 def write_xdmf(h5_path, xdmf_path=None):
     """run.xdmf beside an existing run.h5 (or at xdmf_path); returns the path written."""
-    from .hdf5 import open_run
     h5_path = os.fspath(h5_path)
     if not os.path.isfile(h5_path):
         raise SceneError("h5_path", h5_path, "an existing run.h5 file")

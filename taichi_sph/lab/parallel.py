@@ -14,7 +14,7 @@ simulation, so a sweep spreads over worker processes as it is, one case per work
 
 The rows are those of the in-process study, in the same order (by run number, whatever
 order the cases finish in); each worker builds its case from the scene name and settings
-(lab/study.py, build_case) and runs it as the in-process loop does (study.run_row).  With
+(lab/cases.py, build_case) and runs it as the in-process loop does (cases.run_row).  With
 Taichi on one thread per process the numbers are those of an in-process study on one thread
 to the bit; a study on several threads differs from them by round-off.  Timings are each
 case's own (one thread in a LocalCluster): not comparable with a two-thread in-process
@@ -184,7 +184,7 @@ def _finish_taichi(wait=None):
 
 
 def _check_workers(client, address):
-    from .. import __version__
+    from ..version import __version__
     try:
         client.wait_for_workers(1, timeout=CONNECT_TIMEOUT)
     except (OSError, TimeoutError):
@@ -224,7 +224,7 @@ def _taichi_thread():
 
 def _run_here(i, scene_name, settings, fixed, arch, repeat, threads):
     from ..core import runtime
-    from . import study
+    from .cases import build_case, run_row
     if runtime.initialised_arch() is not None and not _TAICHI.get("ours"):
         raise RuntimeError("Taichi was initialised in this dask worker before its first "
                            "study case, on another thread (a script that calls ts.init when "
@@ -232,14 +232,14 @@ def _run_here(i, scene_name, settings, fixed, arch, repeat, threads):
                            "if __name__ == '__main__')")
     runtime.init(arch, threads=threads if arch == "cpu" else None)
     _TAICHI["ours"] = True
-    scene, metric, msgs = study.build_case(scene_name, settings, fixed)
-    row = study.run_row(i, settings, scene, metric, msgs, arch, repeat)
+    scene, metric, msgs = build_case(scene_name, settings, fixed)
+    row = run_row(i, settings, scene, metric, msgs, arch, repeat)
     return row, metric.band
 
 
 def run_remote(i, scene_name, settings, fixed, arch, repeat):
     """On a worker: case i of a study, built from its settings and run as in-process
-    (study.run_row); returns (row, the metric's band).  The cases of one worker process run
+    (cases.run_row); returns (row, the metric's band).  The cases of one worker process run
     one at a time on its Taichi thread, Taichi initialised once there on as many threads as
     the worker has (one in a LocalCluster)."""
     return _taichi_thread().submit(_run_here, i, scene_name, settings, fixed, arch, repeat,

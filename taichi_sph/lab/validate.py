@@ -23,7 +23,7 @@ import traceback
 
 import numpy as np
 
-from .. import __version__
+from ..version import __version__
 from ..scenes import library as scenes
 from ..analysis import impact, theory
 from ..analysis.checks import PeakSpeed

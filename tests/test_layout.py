@@ -1,0 +1,99 @@
+"""The package's layout (issue 15): imports point down only -- no import cycle among the
+package's modules, counting the imports inside functions too (a cycle hidden in a function
+is still two modules that need each other) -- and no module over 650 lines.  Both read the
+source files only (no import, no Taichi)."""
+import ast
+import os
+
+PACKAGE = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                       "taichi_sph")
+MAX_LINES = 650
+
+
+def _modules():
+    """{dotted module name: file path} of every module of the package."""
+    out = {}
+    for root, _, files in os.walk(PACKAGE):
+        for f in files:
+            if f.endswith(".py"):
+                path = os.path.join(root, f)
+                rel = os.path.relpath(path, os.path.dirname(PACKAGE))[:-3]
+                name = rel.replace(os.sep, ".")
+                out[name[:-len(".__init__")] if name.endswith(".__init__") else name] = path
+    return out
+
+
+def _imports(mods):
+    """{module: set of package modules it imports}, `from . import x` resolved to the
+    submodule x where there is one."""
+    edges = {}
+    for name, path in mods.items():
+        pkg = name if path.endswith("__init__.py") else name.rsplit(".", 1)[0]
+        deps = set()
+        for node in ast.walk(ast.parse(open(path, encoding="utf-8").read())):
+            if isinstance(node, ast.ImportFrom):
+                if node.level:
+                    parts = pkg.split(".")
+                    parts = parts[:len(parts) - node.level + 1]
+                    target = ".".join(parts + ([node.module] if node.module else []))
+                else:
+                    target = node.module or ""
+                if target.split(".")[0] == "taichi_sph":
+                    for a in node.names:
+                        sub = f"{target}.{a.name}"
+                        deps.add(sub if sub in mods else target)
+            elif isinstance(node, ast.Import):
+                deps |= {a.name for a in node.names if a.name.split(".")[0] == "taichi_sph"}
+        edges[name] = deps & set(mods)
+    return edges
+
+
+def _cycles(edges):
+    """Every cycle of the import graph, each as a list of modules (Tarjan's strongly
+    connected components of more than one module, or a module importing itself)."""
+    index, low, stack, on, out = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in sorted(edges.get(v, ())):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1 or v in edges.get(v, ()):
+                out.append(sorted(comp))
+    for v in sorted(edges):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_no_import_cycles():
+    edges = _imports(_modules())
+    assert "taichi_sph.simulation" in edges["taichi_sph"]  # the graph is read at all
+    assert _cycles(edges) == []
+
+
+def test_the_cycle_check_finds_a_cycle():
+    """The check itself: the graph of the package plus one upward import (core.kernel
+    importing the command line) has a cycle."""
+    edges = _imports(_modules())
+    edges["taichi_sph.core.kernel"] = edges["taichi_sph.core.kernel"] | {"taichi_sph.cli"}
+    assert any("taichi_sph.core.kernel" in c for c in _cycles(edges))
+
+
+def test_no_module_over_650_lines():
+    long = {name: n for name, path in _modules().items()
+            if (n := sum(1 for _ in open(path, encoding="utf-8"))) > MAX_LINES}
+    assert long == {}

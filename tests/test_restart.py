@@ -31,7 +31,9 @@ HERE = os.path.abspath(__file__)
 def _cases():
     """(name, scene builder, output interval, t_end - t0, snapshots before the restart)."""
     def oger():  # air and water, heeled free wedge, symplectic
-        return scenes.oger2005(dx=0.04)
+        sc = scenes.oger2005(dx=0.04)
+        sc.cfl = 0.25  # 100 steps or more after the restart, before keel contact
+        return sc
 
     def zhao():  # water only, free wedge, predictor-corrector
         sc = scenes.zhao1996(dx=0.03, motion="free")

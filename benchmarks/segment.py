@@ -1,0 +1,57 @@
+"""Benchmark: a saved run continued for a short span, to compare codes or settings on the
+same state (issue 17).  Runs hours apart on a shared machine differ by tens of %; two codes
+compared on one state, alternating within minutes, do not.
+
+    python benchmarks/segment.py RUN_DIR [--span 0.002] [--cfl C] [--neighbour-skin S]
+                                 [--threads 2]
+
+RUN_DIR: a run folder with restart data (`taichi-sph run oger2005 --set resolution=paper
+--set t_end=0.3575 --set output_interval=0.004 --out runs/state_paper` makes the one of
+docs/performance.md).  Prints the span, steps, wall time, ms per step, CPU/wall and list
+builds.  --cfl and --neighbour-skin override the run's values (a new skin re-sizes the
+cells as a fresh run would).  To compare with an older code: `git worktree add ../old REV`
+and run this script with PYTHONPATH=../old.
+"""
+import argparse
+import time
+
+import numpy as np
+
+from taichi_sph import simulation
+from taichi_sph.core import runtime
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("run_dir")
+    ap.add_argument("--span", type=float, default=0.002, help="simulated seconds")
+    ap.add_argument("--cfl", type=float)
+    ap.add_argument("--neighbour-skin", type=float)
+    ap.add_argument("--threads", type=int, default=2)
+    a = ap.parse_args()
+    runtime.init("cpu", threads=a.threads)
+    state = simulation.read_snapshot(a.run_dir)
+    scene = state["scene"]
+    scene.t_end = state["time"] + a.span + 1.0
+    if a.cfl is not None:
+        scene.cfl = a.cfl
+    if a.neighbour_skin is not None:
+        scene.neighbour_skin = a.neighbour_skin
+        hmin = float(np.asarray(state["arrays"]["h"]).min())
+        state["grid_cell"] = (2.0 + 2.0 * a.neighbour_skin) * hmin / 2 * (1.0 + 1e-5)
+    sim = simulation.Simulation(scene, state=state)
+    sim.step()  # compiles the step kernel
+    s = sim.solver
+    n0, b0 = sim.steps, s.list_builds
+    t0, c0 = time.perf_counter(), time.process_time()
+    sim.advance_to(state["time"] + a.span)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    steps = sim.steps - n0
+    print(f"cfl {scene.cfl} skin {scene.neighbour_skin}: {state['time']:.4f} -> "
+          f"{sim.time:.4f} s, {steps} steps, {wall:.1f} s wall "
+          f"({wall / max(steps, 1) * 1e3:.1f} ms/step), cpu/wall {cpu / max(wall, 1e-9):.2f}, "
+          f"{s.list_builds - b0} list builds, {s.n} particles")
+
+
+if __name__ == "__main__":
+    main()

@@ -42,7 +42,7 @@ scanned; the lists, built by a distance test in sorted order, hold the same part
 same order whatever the bound (the same lists, and the same run bit for bit, as per cell).
 A particle deep in a fine zone (d_i = 0) scans R cells as with uniform h, one within
 ~h_c + h_f of a coarser region a little more, a coarse one ~2 h_c / cell.  In the small
-still tank of tests/test_zones.py (4:2:1 zones, its finest zone 8 h across) that is 3.4
+still tank of tests/test_zones.py (4:2:1 zones, the finest 0.4 x 0.3 m at dx 0.0125) that is 3.4
 candidates per neighbour in the finest zone (2.8 with a bound per cell) and 2.1 in the far
 field, where cells on the largest support would scan 23 and 3.0.
 The skin S of the lists enters both the reach and the band radii (+ S), so that a pair

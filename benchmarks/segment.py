@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 from taichi_sph import simulation
-from taichi_sph.core import runtime
+from taichi_sph.core import grid, runtime
 
 
 def main():
@@ -37,8 +37,9 @@ def main():
         scene.cfl = a.cfl
     if a.neighbour_skin is not None:
         scene.neighbour_skin = a.neighbour_skin
-        hmin = float(np.asarray(state["arrays"]["h"]).min())
-        state["grid_cell"] = (2.0 + 2.0 * a.neighbour_skin) * hmin / 2 * (1.0 + 1e-5)
+        h = np.asarray(state["arrays"]["h"], np.float64)
+        state["grid_cell"] = grid.cell_side(h.min(), h.max(), a.neighbour_skin * 2.0 * h.min(),
+                                            np.ptp(h) > 0)
     sim = simulation.Simulation(scene, state=state)
     sim.step()  # compiles the step kernel
     s = sim.solver

@@ -17,7 +17,7 @@ import time as _time
 
 import numpy as np
 
-from .core import integrator, runtime
+from .core import grid, integrator, runtime
 from .core.errors import SceneError, SimulationError
 from . import preflight
 from .progress import choose_mode as progress_mode, reporter as progress_reporter
@@ -29,7 +29,7 @@ from .core.kinds import (ERR_BODY_OUT, ERR_ESCAPE, ERR_IN_BODY, ERR_NAN, ERR_NEI
 from .core.solver import Solver
 
 _CACHE = {}
-GRID_REACH = 2  # cells scanned on each side (grid.py)
+GRID_REACH = grid.REACH  # cells scanned on each side (grid.py)
 
 
 def _bucket(n, lo=1024):
@@ -94,12 +94,10 @@ class Simulation:
         skin = scene.neighbour_skin * 2.0 * hmin  # S, the lists' extra reach (neighbours.py)
         # a continued run takes the run's own cell size (its h was float64, the saved h may
         # be float32: another cell size would sort the particles differently)
-        cell = (2.0 * hmax + skin) / GRID_REACH if state is None else state["grid_cell"]
-        if state is None and np.ptp(self.arrays["h"]) > 0:
-            # variable h (zones): cells on the finest support, each particle its own reach
-            # (grid.py); the 1e-5 keeps a fine particle's reach at R despite rounding
-            cell = (2.0 * hmin + skin) / GRID_REACH * (1.0 + 1e-5)
-        elif state is not None and np.ptp(self.arrays["h"]) == 0:
+        # variable h (zones): cells on the finest support, each particle its own reach
+        cell = (grid.cell_side(hmin, hmax, skin, np.ptp(self.arrays["h"]) > 0)
+                if state is None else state["grid_cell"])
+        if state is not None and np.ptp(self.arrays["h"]) == 0:
             # uniform h scans R cells: a continued run's cells bound the skin it can have
             skin = max(0.0, min(skin, GRID_REACH * cell - 2.0 * hmax))
         pad = (L + 1) * dx

@@ -56,11 +56,21 @@ import taichi as ti
 
 N_BANDS = 6  # bands of h (factors of 2) in the reach bound; the last takes the rest
 BLOCK = 2    # cells per side of a block of the reach bound (module docstring)
+REACH = 2    # R: cells scanned on each side with uniform h (module docstring)
+
+
+def cell_side(h_min, h_max, skin, variable):
+    """The cells' side for smoothing lengths h_min .. h_max and a list skin S: (2 h_max + S) / R
+    with uniform h; with variable h (2 h_min + S) / R, widened by 1e-5 so that a finest
+    particle's reach stays R despite rounding (module docstring)."""
+    if variable:
+        return (2.0 * h_min + skin) / REACH * (1.0 + 1e-5)
+    return (2.0 * h_max + skin) / REACH
 
 
 @ti.data_oriented
 class NeighbourGrid:
-    def __init__(self, capacity: int, cell_capacity: int, reach: int = 2, h=None):
+    def __init__(self, capacity: int, cell_capacity: int, reach: int = REACH, h=None):
         self.R = reach  # cells scanned on each side: cell = largest support / R (static)
         self.variable = h is not None  # per-particle reach from the local largest h (static)
         if self.variable:

@@ -21,10 +21,9 @@ import numpy as np
 import taichi as ti
 
 from . import runtime
-from .grid import NeighbourGrid
+from .grid import REACH, NeighbourGrid, cell_side
 from .neighbours import scan_cells
 
-REACH = 2  # cells scanned on each side, as the solver's grid (Simulation: GRID_REACH)
 SLOTS = (48, 96, 192, 384)
 _CACHE = {}
 
@@ -125,9 +124,7 @@ def lists_for(x, h, phase=None, skin=0.0):
     phase = np.zeros(n, np.int32) if phase is None else np.asarray(phase, np.int32)
     variable = bool(np.ptp(h) > 0)
     lo, top = x.min(axis=0) - 1e-9, x.max(axis=0) + 1e-9
-    cell = (2.0 * float(h.max() if not variable else h.min()) + skin) / REACH
-    if variable:
-        cell *= 1.0 + 1e-5  # a fine point's reach stays R despite rounding (Simulation)
+    cell = cell_side(float(h.min()), float(h.max()), skin, variable)  # as the solver's
     span = np.maximum(top - lo, cell)
     cells = float(np.prod(np.ceil(span / cell)))
     if cells > 16.0 * n + 1024:

@@ -3,12 +3,13 @@ same state (issue 17).  Runs hours apart on a shared machine differ by tens of %
 compared on one state, alternating within minutes, do not.
 
     python benchmarks/segment.py RUN_DIR [--span 0.002] [--cfl C] [--neighbour-skin S]
-                                 [--threads 2]
+                                 [--threads 2] [--snapshot K]
 
 RUN_DIR: a run folder with restart data (`taichi-sph run oger2005 --set resolution=paper
 --set t_end=0.3575 --set output_interval=0.004 --out runs/state_paper` makes the one of
 docs/performance.md).  Prints the span, steps, wall time, ms per step, CPU/wall and list
-builds.  --cfl and --neighbour-skin override the run's values (a new skin re-sizes the
+builds.  --snapshot: the K-th snapshot of the run (default: its last one with restart
+data; every snapshot of a run holds it).  --cfl and --neighbour-skin override the run's values (a new skin re-sizes the
 cells as a fresh run would).  To compare with an older code: `git worktree add ../old REV`
 and run this script with PYTHONPATH=../old.
 """
@@ -28,9 +29,10 @@ def main():
     ap.add_argument("--cfl", type=float)
     ap.add_argument("--neighbour-skin", type=float)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--snapshot", type=int, help="snapshot index (default: the last)")
     a = ap.parse_args()
     runtime.init("cpu", threads=a.threads)
-    state = simulation.read_snapshot(a.run_dir)
+    state = simulation.read_snapshot(a.run_dir, a.snapshot)
     scene = state["scene"]
     scene.t_end = state["time"] + a.span + 1.0
     if a.cfl is not None:

@@ -177,7 +177,7 @@ class BodyPasses:
         cx, cy = self.grid.cell_xy(xr)
         # the cells hold the particles at x_ref, up to S/2 from x (neighbours.py): the reach
         # of h + h_j + S covers them
-        kr = self.grid.reach(cx, cy, self.sens_h[b])
+        kr = self.grid.reach(cx, cy, self.sens_h[b], self.prm.skin_length[None])
         sw = ti.cast(0.0, ti.f64)
         sp = ti.cast(0.0, ti.f64)
         for dy in range(-kr, kr + 1):

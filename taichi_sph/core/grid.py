@@ -48,7 +48,10 @@ field, where cells on the largest support would scan 23 and 3.0.
 The skin S of the lists enters both the reach and the band radii (+ S), so that a pair
 within h_i + h_j + S is found; d_i is then 0 for the finest particles.
 `reach` and `row_range_k` are what the physics kernels use; without variable h, reach is the
-static R.
+static R.  Cutting each row's run to the cells the disc of the reach crosses (its chord)
+scans 18 % fewer candidates for the same lists (the paper's state after contact: 12.57 M
+against 15.36 M) and was no faster (102.6 against 101.4 ms per scan, one thread, two runs
+each): the scan's cost is per particle and per row more than per candidate.
 """
 import math
 
@@ -81,7 +84,6 @@ class NeighbourGrid:
             self.hnear = ti.field(ti.f64, cell_capacity)   # ... over +-kb blocks in x and y
             self.hmax = ti.field(ti.f64, ())
             self.hmin = ti.field(ti.f64, ())
-            self.skin = ti.field(ti.f64, ())  # S: the lists' extra reach (neighbours.py)
             self.bands = ti.Vector.field(3, ti.f64, N_BANDS)  # low, top, radius of each band
         self.capacity = capacity
         self.cell_capacity = cell_capacity
@@ -135,10 +137,11 @@ class NeighbourGrid:
         return begin, end
 
     @ti.func
-    def reach(self, cx, cy, h):
+    def reach(self, cx, cy, h, skin):
         """Cells to scan on each side of cell (cx, cy) for the neighbours within h + h_j + S
-        of a point of smoothing length h (S: the skin, set_h_range): the static R, or with
-        variable h ceil((h + S + H_c) / cell) (module docstring)."""
+        of a point of smoothing length h (S = skin: the lists' extra reach, the one the cell
+        list was built with, f__scan_scatter): the static R, or with variable h
+        ceil((h + S + H_c) / cell) (module docstring)."""
         k = self.R
         if ti.static(self.variable):
             hi = ti.cast(h, ti.f64)
@@ -151,7 +154,7 @@ class NeighbourGrid:
             for by in range(ti.max(cy - d, 0) // B, ti.min(cy + d, ny - 1) // B + 1):
                 for bx in range(ti.max(cx - d, 0) // B, ti.min(cx + d, nx - 1) // B + 1):
                     hc = ti.max(hc, self.hnear[by * bnx + bx])
-            k = ti.max(ti.cast(ti.ceil((hi + self.skin[None] + hc) / cell), ti.i32), 1)
+            k = ti.max(ti.cast(ti.ceil((hi + ti.cast(skin, ti.f64) + hc) / cell), ti.i32), 1)
         return k
 
     @ti.func
@@ -168,7 +171,9 @@ class NeighbourGrid:
             self.rank[i] = ti.atomic_add(self.count[c], 1)
 
     @ti.func
-    def f__scan_scatter(self, n):
+    def f__scan_scatter(self, n, skin):
+        """The cells' start offsets and perm from f__count's counts; with variable h, the
+        reach bound for lists of skin S = skin (f__dilate)."""
         ncell = self.gdim[0] * self.gdim[1] * ti.select(n > 0, 1, 0)  # n = 0: untouched
         acc = 0
         ti.loop_config(serialize=True)
@@ -180,18 +185,16 @@ class NeighbourGrid:
         for i in range(n):
             self.perm[self.start[self.cell_of[i]] + self.rank[i]] = i
         if ti.static(self.variable):
-            self.f__dilate(ncell)
+            self.f__dilate(ncell, skin)
 
-    def set_h_range(self, hmin, hmax, skin):
-        """The smallest and largest h of the run (h is fixed per particle) and the skin S of
-        the neighbour lists (Solver.load)."""
+    def set_h_range(self, hmin, hmax):
+        """The smallest and largest h of the run (h is fixed per particle; Solver.load)."""
         if self.variable:
             self.hmin[None] = float(hmin)
             self.hmax[None] = float(hmax)
-            self.skin[None] = float(skin)
 
     @ti.func
-    def f__dilate(self, ncell):
+    def f__dilate(self, ncell, skin):
         """hnear (module docstring): the largest h of each block, from the sorted runs (one
         run per row of the block, no atomics); then per band of h a running max over the
         band's radius in blocks in x, then in y, max-ed over the bands (ncell = 0:
@@ -201,7 +204,7 @@ class NeighbourGrid:
         bnx, bny = (nx + B - 1) // B, (ny + B - 1) // B
         nblock = bnx * bny * ti.select(ncell > 0, 1, 0)
         for b in ti.static(range(N_BANDS)):  # serial, once per rebuild
-            low, top, kd = self.band(b)
+            low, top, kd = self.band(b, skin)
             self.bands[b] = ti.Vector([low, top, ti.cast((kd + B - 1) // B, ti.f64)])
         for c in range(nblock):  # largest h per block
             bx, by = c % bnx, c // bnx
@@ -235,7 +238,7 @@ class NeighbourGrid:
             self.hnear[c] = m
 
     @ti.func
-    def band(self, b: ti.template()):
+    def band(self, b: ti.template(), skin):
         """(low, top, radius in cells) of h band b: (h_min 2^(b-1), h_min 2^b], the first
         from 0, the last to h_max; radius ceil((top + h_min + S) / cell)."""
         hmin = self.hmin[None]
@@ -245,5 +248,5 @@ class NeighbourGrid:
             low = 0.5 * hmin * (2.0 ** b) * (1.0 + 1e-9)
         if ti.static(b == N_BANDS - 1):
             top = ti.max(top, self.hmax[None])
-        kd = ti.cast(ti.ceil((top + hmin + self.skin[None]) / self.geom[2]), ti.i32)
+        kd = ti.cast(ti.ceil((top + hmin + ti.cast(skin, ti.f64)) / self.geom[2]), ti.i32)
         return low, top, kd

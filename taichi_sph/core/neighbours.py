@@ -87,7 +87,7 @@ class NeighbourPasses:
         for i in range(n * set_ref):
             self.x_ref[i] = self.x[i]
         self.grid.f__count(self.x_ref, n)
-        self.grid.f__scan_scatter(n)
+        self.grid.f__scan_scatter(n, self.prm.skin_length[None])
         self.f__gather(n * reorder)
         self.f__scatter_back(n * reorder)
         self.f_build_neighbours(n)
@@ -205,7 +205,7 @@ def scan_cells(grid: ti.template(), x: ti.template(), h: ti.template(), phase: t
     base = i * K
     nf, nb, nc = 0, 0, 0  # fluid neighbours from the front, boundary from the back
     cx, cy = grid.cell_xy(xi)
-    kr = grid.reach(cx, cy, hi)  # within h_i + h_j + S (the grid's skin)
+    kr = grid.reach(cx, cy, hi, skin)  # within h_i + h_j + S
     for dy in range(-kr, kr + 1):
         begin, end = grid.row_range_k(cx, cy + dy, kr)
         nc += end - begin

@@ -63,7 +63,7 @@ class PointLists:
     @ti.kernel
     def _build(self, n: ti.i32, skin: ti.f64):
         self.grid.f__count(self.x, n)
-        self.grid.f__scan_scatter(n)
+        self.grid.f__scan_scatter(n, skin)
         self.most[None] = 0
         for i in range(n):
             nf, nb, _ = scan_cells(self.grid, self.x, self.h, self.phase, self.nbr,
@@ -86,7 +86,7 @@ class PointLists:
         pp[:n] = phase
         self.phase.from_numpy(pp)
         self.grid.configure(lo, hi, cell)
-        self.grid.set_h_range(float(h.min()), float(h.max()), float(skin))
+        self.grid.set_h_range(float(h.min()), float(h.max()))
         self.n = n
         self._build(n, float(skin))
         return int(self.most[None]) <= self.K

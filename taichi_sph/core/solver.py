@@ -209,7 +209,7 @@ class Solver(NeighbourPasses, FluidPasses, BodyPasses):
             self.sens_h[b] = float(arrays["h"][own].max()) if own.any() else 0.0
         self.grid.configure(grid_lo, grid_hi, cell)
         hf = arrays["h"].astype(f)  # as the h field holds them: the grid's reach (grid.py)
-        self.grid.set_h_range(hf.min(), hf.max(), params.get("skin_length", 0.0))
+        self.grid.set_h_range(hf.min(), hf.max())
         self.set_params(**params)
         self.prm.domain_lo[None] = domain[0]
         self.prm.domain_hi[None] = domain[1]

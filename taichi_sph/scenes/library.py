@@ -188,10 +188,10 @@ def oger2005(dx: float = 0.0, resolution: str = "coarse", zones: bool = True,
     (zones.wedge_impact_zones), with the Wendland C2 kernel at h = 1.5 dx_i and delta-SPH
     less its hydrostatic part; the tank is then snapped to whole far-field spacings (water
     depth to 2 dx).  zones=false: one uniform spacing dx, cubic spline, h = 1.33 dx.
-    cfl 0.35 with air too (the other air-water scenes keep 0.15): under the acoustic
+    cfl 0.40 with air too (the other air-water scenes keep 0.15): under the acoustic
     interface state it runs from release to 0.40 s at every preset with the peak unchanged
-    within the spread between runs (medium 63.17 m/s^2 against 64.40 at 0.25 and 64.51 at
-    0.15) in 0.43 of the steps of 0.15 (docs/design.md, "cfl in air-water scenes");
+    within the spread between runs (fine 66.14 m/s^2 against 66.05 at 0.35 and 66.15 at
+    0.25) in 0.37 of the steps of 0.15 (docs/design.md, "cfl in air-water scenes");
     predictor_corrector needs cfl <= 0.25 (set it with the integrator)."""
     if resolution not in OGER2005_RESOLUTIONS:
         raise SceneError("resolution", resolution, f"one of {sorted(OGER2005_RESOLUTIONS)}")
@@ -206,7 +206,7 @@ def oger2005(dx: float = 0.0, resolution: str = "coarse", zones: bool = True,
                        gap=gap, air=air, water_depth=depth, tank_half_width=half_width,
                        air_height=air_height, dx=d, t_end=t_end)
     scene.name = "oger2005"
-    scene.cfl = 0.35
+    scene.cfl = 0.40
     from .body import wedge_bottom_sensors
     # hull pressure: keel, both bottoms every 0.1 m, both chines (keel first)
     scene.bodies[0].sensors = wedge_bottom_sensors(0.8, 10.0, 0.12, spacing=0.1)

@@ -12,6 +12,8 @@ import os
 import numpy as np
 import pytest
 
+from taichi_sph.scenes import library
+
 DEMO = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "demos",
                     "wedge_air_cushion.py")
 
@@ -61,7 +63,11 @@ def test_demo_end_to_end_tiny(tmp_path, capsys):
     summ = json.load(open(os.path.join(out, "summary.json")))
     for run in ("air", "no_air"):
         s = summ[run]
-        assert s["error"] is None and s["steps"] > 50
+        # dt <= cfl h_i / (c_i + |v_i|) for every fluid particle, so the run from its start
+        # to t_end took at least (t_end - start) / (cfl h_min / c_max) steps
+        sc = library.oger2005(dx=0.04, air=run == "air", gap=demo.GAP, t_end=t_end)
+        dt_cfl = sc.cfl * sc.h_factor * 0.04 / max(ph.c0 for ph in sc.phases)
+        assert s["error"] is None and s["steps"] >= (t_end - sc.start_time) / dt_cfl
         assert np.isfinite(s["peak"]) and s["peak"] > 0
         assert t0 < s["peak_time"] <= t_end + 1e-3
         assert t0 < s["half_time"] <= s["peak_time"]

@@ -40,8 +40,8 @@ CELL_BYTES = 16           # neighbour grid: count, start (+ per-cell h with zone
 
 
 def grid_cells(scene):
-    """Cells of the neighbour grid over the tank and its walls: side h_min (2 h / GRID_REACH,
-    simulation.py) -- a tank far larger than the fluid costs memory here."""
+    """Cells of the neighbour grid over the tank and its walls: side h_min (2 h / grid.REACH,
+    core/grid.py) -- a tank far larger than the fluid costs memory here."""
     from .scenes.zones import finest
     from .scenes.seeding import wall_layers
     cell = scene.h_factor * finest(scene)

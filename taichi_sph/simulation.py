@@ -29,7 +29,6 @@ from .core.kinds import (ERR_BODY_OUT, ERR_ESCAPE, ERR_IN_BODY, ERR_NAN, ERR_NEI
 from .core.solver import Solver
 
 _CACHE = {}
-GRID_REACH = grid.REACH  # cells scanned on each side (grid.py)
 
 
 def _bucket(n, lo=1024):
@@ -99,7 +98,7 @@ class Simulation:
                 if state is None else state["grid_cell"])
         if state is not None and np.ptp(self.arrays["h"]) == 0:
             # uniform h scans R cells: a continued run's cells bound the skin it can have
-            skin = max(0.0, min(skin, GRID_REACH * cell - 2.0 * hmax))
+            skin = max(0.0, min(skin, grid.REACH * cell - 2.0 * hmax))
         pad = (L + 1) * dx
         lo = (-pad, -pad)
         hi = (scene.tank.width + pad, scene.tank.height + pad)

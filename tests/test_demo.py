@@ -66,7 +66,8 @@ def test_demo_end_to_end_tiny(tmp_path, capsys):
         # dt <= cfl h_i / (c_i + |v_i|) for every fluid particle, so the run from its start
         # to t_end took at least (t_end - start) / (cfl h_min / c_max) steps
         sc = library.oger2005(dx=0.04, air=run == "air", gap=demo.GAP, t_end=t_end)
-        dt_cfl = sc.cfl * sc.h_factor * 0.04 / max(ph.c0 for ph in sc.phases)
+        h_min = sc.h_factor * sc.info["auto"]["dx"]  # the finest zone's h
+        dt_cfl = sc.cfl * h_min / max(ph.c0 for ph in sc.phases)
         assert s["error"] is None and s["steps"] >= (t_end - sc.start_time) / dt_cfl
         assert np.isfinite(s["peak"]) and s["peak"] > 0
         assert t0 < s["peak_time"] <= t_end + 1e-3
@@ -111,7 +112,6 @@ def check_cushion_visible(demo, h5_path):
     above the far air's: over half-way from the bar's grey centre towards its purple end.
     Returns (t, overpressure [Pa], fraction of the bar)."""
     from taichi_sph.render import Canvas, h5_body_polygons, open_run
-    from taichi_sph.scenes import library
     scene = library.oger2005(dx=0.04)
     view = demo.frame_view(scene)
     with open_run(h5_path) as f:

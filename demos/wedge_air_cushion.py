@@ -28,11 +28,10 @@ once through air (biphasic, the paper's run) and once without air (monophasic). 
                                   section (the paper's Fig. 2)
     summary.txt                   the summary printed at the end
 
-The default (dx = 0.02 m zoned, to t = 0.40 s: 4771 particles and 2390 steps with air, 2765
-and 701 without; air's sound speed sets the step; 61 frames) took 84 s on 2 CPU cores (201 s
-with three other jobs on them).  Plotting needs matplotlib: pip install -e
-'.[plot]'.  Exit code 0; 2 for bad input; 3 if a run went
-unstable (what it produced up to then is still plotted and summarised).
+The default (dx = 0.02 m zoned, to t = 0.40 s: 4771 particles and 896 steps with air, 2765
+and 438 without; air's sound speed sets the step; 61 frames) took 52 s on 2 CPU cores.
+Plotting needs matplotlib: pip install -e '.[plot]'.  Exit code 0; 2 for bad input; 3 if a
+run went unstable (what it produced up to then is still plotted and summarised).
 """
 import argparse
 import json
@@ -268,6 +267,37 @@ def frame_view(scene):
     phase (the defaults: symmetric about the background pressure, ranged on each frame)."""
     x0, lvl = scene.tank.width / 2, scene.info["water_level"]
     return dict(field="pressure", roi=(x0 - 0.5, lvl - 0.16, x0 + 0.5, lvl + 0.24))
+
+
+def cushion_contrast(canvas, polygons, scene):
+    """How the air cushion shows on a frame just drawn by `canvas` (render.Canvas, the
+    demo's frame_view): the median air pressure within 2 cm below the hull's low side (the
+    5 deg heel puts one chine lower: from the keel 0.3 m towards it, the pixels one sees)
+    and of the far air (0.45 m or more across, 10 cm or more above the water), their
+    difference [Pa], and the difference of their colours as a fraction of the air's bar
+    (1/4: over half-way from the bar's grey centre towards its purple end).  None where
+    fewer than 100 pixels of either are air (after contact the gap closes)."""
+    roi = canvas.roi
+    sc, ox, oy, (i0, j0, i1, j1) = canvas.viewport(roi)
+    rows, cols = np.mgrid[j0:j1, i0:i1]
+    x = roi[0] + (cols + 0.5 - ox) / sc
+    y = roi[3] - (rows + 0.5 - oy) / sc
+    hull = polygons[0][:-1] if np.allclose(polygons[0][0], polygons[0][-1]) else polygons[0]
+    k = int(np.argmin(hull[:, 1]))                      # the keel and its lower neighbour
+    (kx, ky), chine = hull[k], min(hull[k - 1], hull[(k + 1) % len(hull)], key=lambda v: v[1])
+    side = np.sign(chine[0] - kx)
+    y_hull = ky + (x - kx) * (chine[1] - ky) / (chine[0] - kx)
+    air = canvas.last_categories == 1                   # (pixels the hull covers are not air)
+    gap = air & ((x - kx) * side > 0) & ((x - kx) * side < 0.3) & (y < y_hull) \
+        & (y > y_hull - 0.02)
+    far = air & (np.abs(x - kx) > 0.45) & (y > scene.info["water_level"] + 0.1)
+    if gap.sum() < 100 or far.sum() < 100:
+        return None
+    p_gap, p_far = np.median(canvas.last_values[gap]), np.median(canvas.last_values[far])
+    bar = dict(canvas.last_scales)["air"]
+    return {"gap": float(p_gap), "far": float(p_far), "over": float(p_gap - p_far),
+            "fraction": float(bar.t(p_gap) - bar.t(p_far)), "bar": float(bar.hi),
+            "gap_pixels": int(gap.sum()), "far_pixels": int(far.sum())}
 
 
 class Grab:

@@ -125,25 +125,10 @@ def check_cushion_visible(demo, h5_path):
         polys = h5_body_polygons(f, t)
     cv = Canvas(demo.FRAME_SIZE, phase_names=["water", "air"], **view)
     cv.render(parts, time=t, polygons=polys)
-    sc, ox, oy, (i0, j0, i1, j1) = cv.viewport(view["roi"])
-    rows, cols = np.mgrid[j0:j1, i0:i1]
-    x = view["roi"][0] + (cols + 0.5 - ox) / sc
-    y = view["roi"][3] - (rows + 0.5 - oy) / sc
-    hull = polys[0][:-1] if np.allclose(polys[0][0], polys[0][-1]) else polys[0]  # open ring
-    k = int(np.argmin(hull[:, 1]))                      # the keel and its lower neighbour
-    (kx, ky), chine = hull[k], min(hull[k - 1], hull[(k + 1) % len(hull)], key=lambda v: v[1])
-    side = np.sign(chine[0] - kx)
-    y_hull = ky + (x - kx) * (chine[1] - ky) / (chine[0] - kx)
-    air = cv.last_categories == 1                       # (pixels the hull covers are not air)
-    gap = air & ((x - kx) * side > 0) & ((x - kx) * side < 0.3) & (y < y_hull) \
-        & (y > y_hull - 0.02)
-    sides = air & (np.abs(x - kx) > 0.45) & (y > scene.info["water_level"] + 0.1)
-    assert gap.sum() > 1000 and sides.sum() > 1000, (gap.sum(), sides.sum())
-    p_gap, p_far = np.median(cv.last_values[gap]), np.median(cv.last_values[sides])
-    scale = dict(cv.last_scales)["air"]
-    dt = float(scale.t(p_gap) - scale.t(p_far))
-    assert p_gap - p_far > 200.0 and dt > 0.25, (t, p_gap - p_far, dt, scale.hi)
-    return t, p_gap - p_far, dt
+    got = demo.cushion_contrast(cv, polys, scene)
+    assert got is not None and got["gap_pixels"] > 1000 and got["far_pixels"] > 1000, got
+    assert got["over"] > 200.0 and got["fraction"] > 0.25, (t, got)
+    return t, got["over"], got["fraction"]
 
 
 def test_sensor_plot_from_a_synthetic_run(tmp_path):

@@ -1,0 +1,74 @@
+"""The figures of docs/frames.md: the demo's air run (demos/wedge_air_cushion.py, scene
+oger2005 with air, its frame view and frame interval) drawn frame by frame, printing for each
+frame the two colour bars, how the air cushion shows (the demo's cushion_contrast), the
+water's largest pressure in view and the share of its pixels beyond its bar; at the end the
+drawing time per frame.
+
+    python benchmarks/frame_figures.py [--dx 0.02] [--t-end 0.3645] [--threads 2]
+                                       [--out out/frame_figures]
+
+The frames go to OUT/frames (no movie).  A run on several threads is not bitwise repeatable;
+its bars agree with the demo's labels to the digits printed on them.
+"""
+import argparse
+import importlib.util
+import os
+
+import numpy as np
+
+import taichi_sph as ts
+from taichi_sph.render import FrameRecorder, body_polygons
+from taichi_sph.scenes import library
+
+DEMO = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "demos",
+                    "wedge_air_cushion.py")
+
+
+def load_demo():
+    spec = importlib.util.spec_from_file_location("wedge_air_cushion", DEMO)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--dx", type=float, default=0.02)
+    ap.add_argument("--t-end", type=float, default=0.3645)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--out", default=os.path.join("out", "frame_figures"))
+    args = ap.parse_args()
+    demo = load_demo()
+    scene = library.oger2005(dx=args.dx, air=True, gap=demo.GAP, t_end=args.t_end)
+    ts.init("cpu", threads=args.threads)
+    sim = ts.Simulation(scene, arch="cpu")
+    rec = FrameRecorder(os.path.join(args.out, "frames"), demo.FRAME_INTERVAL,
+                        size=demo.FRAME_SIZE, movie="none", **demo.frame_view(scene))
+    print("frame              t [s]  air bar [Pa]  water bar [kPa]  cushion over far air [Pa]"
+          "  (of the bar)  water max [kPa]  beyond its bar")
+    done = [0]
+
+    def frames(s):
+        rec(s)
+        if len(rec.paths) == done[0]:
+            return
+        done[0] = len(rec.paths)
+        cv = rec.canvas
+        bars = dict(cv.last_scales)
+        water = cv.last_values[cv.last_categories == 0]
+        cushion = demo.cushion_contrast(cv, body_polygons(s), scene)
+        shown = ("%9.0f  (%.2f)" % (cushion["over"], cushion["fraction"]) if cushion
+                 else "   closed")
+        print(f"{os.path.basename(rec.paths[-1])}  {s.time:.4f}  {bars['air'].hi:12.0f}"
+              f"  {bars['water'].hi / 1e3:15.2f}  {shown:>26}  "
+              f"{water.max() / 1e3:15.1f}  {np.mean(np.abs(water) > bars['water'].hi):13.1%}",
+              flush=True)
+
+    sim.run(frames=frames)
+    rec.finish()
+    print(f"{len(rec.paths)} frames, {rec.seconds / max(1, len(rec.paths)):.3f} s each to draw "
+          f"and save ({args.threads} threads)")
+
+
+if __name__ == "__main__":
+    main()

@@ -24,8 +24,9 @@ once through air (biphasic, the paper's run) and once without air (monophasic). 
                                   runs record /bodies/<name>/sensors)
     accelerations.png             vertical acceleration (fluid force / mass) and angular
                                   acceleration against time, both runs, keel contact marked,
-                                  von Karman / Wagner momentum theory for the symmetric
-                                  section (the paper's Fig. 2)
+                                  von Karman / Wagner momentum theory per side of the
+                                  heeled section (the paper's Fig. 2 compares its SPH with
+                                  the experiment)
     summary.txt                   the summary printed at the end
 
 The default (dx = 0.02 m zoned, to t = 0.40 s: 4771 particles and 896 steps with air, 2765
@@ -43,7 +44,7 @@ import numpy as np
 
 import taichi_sph as ts
 from taichi_sph.scenes import library as scenes
-from taichi_sph.analysis import theory
+from taichi_sph.analysis import impact
 
 GAP = 0.04            # start height of the keel above the water [m] (scene default)
 FRAME_INTERVAL = 1e-3  # [s] of simulated time between frames
@@ -133,19 +134,17 @@ def analyse(sim, scene):
     return out
 
 
-def theory_curves(info, mass):
-    """Momentum theory for the symmetric section (docs/theory.md section 14): deceleration against
-    time for von Karman and Wagner, and their peaks."""
-    v0, beta, tc = info["entry_velocity"], info["deadrise_deg"], info["contact_time"]
-    res = {}
-    for name in ("von_karman", "wagner"):
-        ystar = theory.peak_time(v0, mass, beta, theory=name) * v0 * 15.0 / 16.0  # y*
-        y = np.linspace(0.0, 4.0 * ystar, 400)
-        res[name] = {"t": tc + theory.drop_time(y, v0, mass, beta, theory=name),
-                     "a": theory.drop_deceleration(y, v0, mass, beta, theory=name),
-                     "peak": theory.peak_deceleration(v0, mass, beta, theory=name),
-                     "peak_time": tc + theory.peak_time(v0, mass, beta, theory=name)}
-    return res
+def theory_curves(info):
+    """Momentum theory for the heeled section simulated, each side at its own deadrise
+    (10 -/+ 5 deg) up to its chine's wetting (analysis.impact.section_theory; docs/
+    validation-cases.md, "oger2005: theory for the section simulated"): deceleration against
+    time for von Karman and Wagner, and their peaks.  It is the band `taichi-sph validate`
+    judges the peak against; the symmetric section's Wagner peak is what put the section's
+    defaults at the paper's 0.365 s."""
+    tc = info["contact_time"]
+    return {name: {"t": tc + r["t"], "a": r["a"], "peak": r["peak_deceleration"],
+                   "peak_time": tc + r["peak_time"]}
+            for name, r in impact.section_theory(info, 0.5 * info["breadth"]).items()}
 
 
 def plot(path, results, th, info, t_end, plt):
@@ -214,9 +213,10 @@ def summary_text(results, th, info, args, wall, sensors=False):
     L.append(f"wedge_air_cushion: scene oger2005, dx = {args.dx:g} m, t = "
              f"{info['t0']:.4f} .. {args.t_end:.4f} s (start {GAP * 100:.0f} cm above the "
              f"water at {info['start_velocity']:.3f} m/s)")
-    L.append(f"keel contact (free fall from 0.61 m): t = {tc:.4f} s at "
-             f"{info['entry_velocity']:.3f} m/s; paper's load peak at 0.365 s")
-    L.append(f"theory (momentum, symmetric section, M = {info['mass']:g} kg/m): peak "
+    L.append(f"keel contact (free fall from {info['drop_height']:g} m): t = {tc:.4f} s at "
+             f"{info['entry_velocity']:.3f} m/s; paper's load peak at "
+             f"{info['paper_peak_time']:g} s (its section is not given)")
+    L.append(f"theory (momentum, per side of the heeled section, M = {info['mass']:g} kg/m): peak "
              f"deceleration {th['von_karman']['peak']:.1f} (von Karman) .. "
              f"{th['wagner']['peak']:.1f} (Wagner) m/s^2 at t = "
              f"{th['von_karman']['peak_time']:.4f} .. {th['wagner']['peak_time']:.4f} s")
@@ -460,7 +460,7 @@ def main(argv=None):
                         "wall": sim.wall_seconds, "error": err}
     info = dict(made["air"].info, dx=args.dx, mass=made["air"].bodies[0].mass,
                 start_velocity=-made["air"].bodies[0].velocity[1])
-    th = theory_curves(info, info["mass"])
+    th = theory_curves(info)
     if grabs:
         compare_frame(args.out, grabs, made)
     sensors = {key: read_sensors(os.path.join(args.out, key, "run.h5")) for key, _ in RUNS}

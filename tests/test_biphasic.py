@@ -269,7 +269,11 @@ def test_touching_phases_need_one_background_pressure(no_kernels):
     sc = scenes.air_water_tank(dx=0.05)
     sc.phase("water").background_pressure = float("nan")
     _raises(lambda: taichi_sph.Simulation(sc), "water.background_pressure")
-    _raises(lambda: scenes.air_water_tank(background_pressure=-1.0), "background_pressure")
+    _raises(lambda: taichi_sph.Simulation(scenes.air_water_tank(background_pressure=-1.0)),
+            "background_pressure")  # the Scene field's range (>= 0), as for every scene
+    sc = scenes.dam_break(dx=0.05)  # one water phase: the same range
+    sc.background_pressure = -1.0
+    _raises(lambda: taichi_sph.Simulation(sc), "background_pressure")
 
 
 def test_separate_phases_keep_their_own_background_pressure():

@@ -6,7 +6,7 @@ import pytest
 
 import taichi_sph as ts
 from taichi_sph.scenes import library as scenes
-from taichi_sph.analysis import impact, theory
+from taichi_sph.analysis import impact, metrics, theory
 from taichi_sph.scenes.body import RigidBody
 
 
@@ -131,18 +131,20 @@ def test_constant_velocity_wedge_between_von_karman_and_wagner():
 
 @pytest.mark.slow
 def test_zhao1996_peak_deceleration():
-    """Zhao et al. drop: peak deceleration (fluid force / M) between 0.85 x 86.6 and
-    1.15 x 136 m/s^2, at a time after contact between 0.7 x 11.5 ms and 1.3 x 18.4 ms."""
+    """Zhao et al. drop: peak deceleration (fluid force / M) between 0.85 x von Karman and
+    1.15 x Wagner momentum theory (86.6 .. 136 m/s^2), at a time after contact between
+    0.7 x Wagner's and 1.3 x von Karman's (11.2 .. 17.5 ms; docs/theory.md section 14)."""
     scene = scenes.zhao1996(dx=0.01)
+    (a_vk, a_w), (t_w, t_vk) = metrics.drop_bands(scene.info, scene.info["deadrise_deg"])
     sim = run_keeping_fluid_out(scene)
     h = sim.bodies()["wedge"]
     t = h["time"] - scene.info["contact_time"]
-    a = h["force"][:, 1] / 241.0
+    a = h["force"][:, 1] / scene.info["mass"]
     k = int(np.argmax(a))
     print(f"zhao1996 dx=0.01: peak {a[k]:.1f} m/s^2 at {t[k] * 1e3:.2f} ms after contact, "
           f"{sim.info['n_total']} particles, {sim.wall_seconds:.1f} s")
-    assert 0.85 * 86.6 <= a[k] <= 1.15 * 136.0
-    assert 0.7 * 11.5e-3 <= t[k] <= 1.3 * 18.4e-3
+    assert 0.85 * a_vk <= a[k] <= 1.15 * a_w
+    assert 0.7 * t_w <= t[k] <= 1.3 * t_vk
 
 
 def _check_oger_peak(scene, h, label):

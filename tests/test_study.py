@@ -346,6 +346,27 @@ def test_validation_report_smoke(tmp_path, monkeypatch):
 
 
 # ------------------------------------------------------------------------------ impact metrics
+def test_reference_theory_numbers_are_the_theorys():
+    """The theory numbers shipped with the reference data are what analysis/theory.py gives
+    for the case's own parameters, to the digits stored: the Zhao drop's band (86.6 .. 136
+    m/s^2 at 17.5 .. 11.2 ms after contact) and the oger2005 section's symmetric Wagner peak
+    and the free fall's contact (taichi_sph/data)."""
+    z = load_reference("wedge_drops")["zhao_faltinsen_aarsnes_1996"]
+    v0, M, beta = z["velocity_at_contact_m_s"], z["mass_kg_per_m"], z["deadrise_deg"]
+    for th in ("von_karman", "wagner"):
+        assert theory.peak_deceleration(v0, M, beta, theory=th) == pytest.approx(
+            z["theory_peak_deceleration_m_s2"][th], abs=0.05)
+        assert theory.peak_time(v0, M, beta, theory=th) * 1e3 == pytest.approx(
+            z["theory_peak_time_after_contact_ms"][th], abs=0.05)
+    o = load_reference("oger2005_wedge")
+    tc, vc = theory.free_fall(o["from_paper"]["drop_height_m"])
+    assert tc == pytest.approx(o["derived"]["keel_contact_time_s"], abs=5e-5)
+    assert vc == pytest.approx(o["derived"]["keel_contact_velocity_m_s"], abs=5e-4)
+    d = o["defaults_not_in_paper"]
+    assert theory.peak_deceleration(vc, d["mass_kg_per_m"], d["deadrise_deg"]) == pytest.approx(
+        d["theory_peak_deceleration_m_s2_wagner_symmetric"], abs=0.05)
+
+
 def test_heeled_drop_theory_on_known_cases():
     """theory.heeled_drop (per side, chine cap): with no heel and a chine out of reach it is
     the closed form of docs/theory.md section 14; with a heel and no cap it is the closed form

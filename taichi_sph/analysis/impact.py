@@ -21,10 +21,10 @@ import math
 import numpy as np
 
 from . import theory
+from ..data import load
 from .metrics import smooth
 
-PAPER_PEAK_TIME = 0.365        # s, the paper's time of the maximum load (not judged)
-FREE_FALL_CONTACT = 0.3527     # s, sqrt(2 x 0.61 / g): set by the free-fall start, not judged
+PAPER_PEAK_TIME = load("oger2005_wedge")["from_paper"]["time_of_max_load_s"]  # s, not judged
 SENSOR_SMOOTH_S = 0.5e-3       # s, centred mean of the sensor pressure
 BEFORE_CONTACT = (3e-3, 2e-3, 1e-3)
 

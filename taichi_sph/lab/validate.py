@@ -220,30 +220,25 @@ def case_zhao(lv, out, arch):
     sim = Simulation(sc, arch=arch)
     sim.advance_to(sc.t_end)
     h = sim.bodies()["wedge"]
-    r = wedge_drop_peak(h["time"], h["force"][:, 1], sc.info, 30.0)
-    (alo, ahi), (tlo, thi) = r["band"], r["time_band_ms"]
-    try:  # the published band (docs/theory.md section 14), as the test uses it
-        zr = load_reference("wedge_drops")["zhao_faltinsen_aarsnes_1996"]
-        alo, ahi = (zr["theory_peak_deceleration_m_s2"][k] for k in ("von_karman", "wagner"))
-        tlo, thi = (zr["theory_peak_time_after_contact_ms"][k] for k in ("wagner",
-                                                                          "von_karman"))
-    except (KeyError, OSError):
-        pass
+    r = wedge_drop_peak(h["time"], h["force"][:, 1], sc.info, sc.info["deadrise_deg"])
+    (alo, ahi), (tlo, thi) = r["band"], r["time_band_ms"]  # theory.py, as the test uses it
     a_ok = 0.85 * alo <= r["peak_deceleration"] <= 1.15 * ahi
     t_ok = 0.7 * tlo <= r["peak_time_ms"] <= 1.3 * thi
     t = (h["time"] - sc.info["contact_time"]) * 1e3
     p = Panel("Zhao et al. (1996) drop: deceleration", "t after contact [ms]", "F_y / M [m/s^2]")
-    p.line(t, h["force"][:, 1] / 241.0, "SPH (raw)", "-", colour="grey")
+    M, v0, beta = sc.info["mass"], sc.info["entry_velocity"], sc.info["deadrise_deg"]
+    p.line(t, h["force"][:, 1] / M, "SPH (raw)", "-", colour="grey")
     p.vline(r["peak_time_ms"], None, ":", "grey")
-    p.line(t, smooth(h["time"], h["force"][:, 1]) / 241.0, "SPH (1 ms average)", "-")
+    p.line(t, smooth(h["time"], h["force"][:, 1]) / M, "SPH (1 ms average)", "-")
     for name, col in (("von_karman", "k"), ("wagner", "tab:red")):
         y = np.linspace(0, 0.15, 200)
-        tt = theory.drop_time(y, 6.15, 241.0, 30.0, theory=name) * 1e3
-        p.line(tt, theory.drop_deceleration(y, 6.15, 241.0, 30.0, theory=name),
+        tt = theory.drop_time(y, v0, M, beta, theory=name) * 1e3
+        p.line(tt, theory.drop_deceleration(y, v0, M, beta, theory=name),
                name.replace("_", " ") + " (momentum theory)", "--", colour=col)
     fig = save_figure([p], os.path.join(out, "zhao1996.png"))
     return {"title": "Zhao, Faltinsen & Aarsnes (1996) free drop", "figure": fig,
-            "setup": f"30 deg, 241 kg/m, 6.15 m/s at contact, guided vertical, dx = {sc.dx} m; "
+            "setup": f"{beta:g} deg, {M:g} kg/m, {v0:g} m/s at contact, guided vertical, "
+                     f"dx = {sc.dx} m; "
                      f"{sim.solver.n} particles, {sim.steps} steps",
             "checks": [Check("peak deceleration (1 ms average)", r["peak_deceleration"],
                              f"in [0.85 x {alo:.1f}, 1.15 x {ahi:.1f}] m/s^2", a_ok, "m/s^2"),
@@ -309,8 +304,10 @@ def case_oger(lv, out, arch):
                              "and heel from contact to the end)", m["rights"], "true",
                              m["rights"]),
                        Check("keel contact time (set by the free-fall start)", tc,
-                             "reported (free fall: 0.3527 s)", None, "s"),
-                       Check("peak time - the paper's 0.365 s", (m["peak_time"] - 0.365) * 1e3,
+                             f"reported (free fall: {sc.info['contact_time']:.4f} s)", None,
+                             "s"),
+                       Check(f"peak time - the paper's {impact.PAPER_PEAK_TIME} s",
+                             (m["peak_time"] - impact.PAPER_PEAK_TIME) * 1e3,
                              "reported (the paper's section is not the one simulated)", None,
                              "ms"),
                        Check("time to half the peak", m["half_peak_time"], "reported", None,
@@ -407,7 +404,8 @@ def case_convergence(lv, out, arch):
                                 e1 / max(e0, 1e-300), "<= 1 (approaching the reference)",
                                 e1 <= e0))
         if scene == "zhao1996" and ok:
-            (alo, ahi), _ = drop_bands({"entry_velocity": 6.15, "mass": 241.0}, 30.0)
+            info = scenes.zhao1996().info
+            (alo, ahi), _ = drop_bands(info, info["deadrise_deg"])
             checks.append(Check("zhao1996: finest run's peak deceleration", q[-1],
                                 f"in [0.85 x {alo:.1f}, 1.15 x {ahi:.1f}] m/s^2",
                                 0.85 * alo <= q[-1] <= 1.15 * ahi, "m/s^2"))

@@ -15,6 +15,7 @@ import inspect
 import math
 
 from ..core.eos import Phase, air, water  # noqa: F401  (Phase: for scripts)
+from .. import data
 from ..core.errors import SceneError
 from .model import (COMMON, DEFAULTS, FORMULATIONS, INTEGRATORS, KERNELS,  # noqa: F401
                     PC_CFL_STABLE, PHASE_SPECS, PRECISIONS, SPECS, Block, FluidRegion,
@@ -196,21 +197,27 @@ def oger2005(dx: float = 0.0, resolution: str = "coarse", zones: bool = True,
     if resolution not in OGER2005_RESOLUTIONS:
         raise SceneError("resolution", resolution, f"one of {sorted(OGER2005_RESOLUTIONS)}")
     d = _spacing(dx, OGER2005_RESOLUTIONS[resolution])
-    depth, half_width, air_height = 1.0, 1.6, 0.9
+    ref = data.load("oger2005_wedge")
+    paper, chosen = ref["from_paper"], ref["defaults_not_in_paper"]
+    depth, half_width = chosen["water_depth_m"], chosen["tank_half_width_m"]
+    air_height = chosen["air_height_above_water_m"]
     if zones:
         depth = _snap(depth, 2.0 * d)
         half_width = _snap(half_width, 2.0 * d)  # width: whole far-field spacings 4 dx
         air_height = _snap(depth + air_height, 4.0 * d) - depth
-    scene = wedge_drop(breadth=0.8, deadrise_deg=10.0, side_height=0.2, mass=990.0,
-                       inertia=60.0, cog_height=0.12, heel_deg=heel_deg, drop_height=0.61,
+    breadth, deadrise, cog = (chosen["breadth_m"], chosen["deadrise_deg"],
+                              chosen["centre_of_gravity_above_keel_m"])
+    scene = wedge_drop(breadth=breadth, deadrise_deg=deadrise, side_height=chosen["side_height_m"],
+                       mass=chosen["mass_kg_per_m"], inertia=chosen["inertia_kg_m2_per_m"],
+                       cog_height=cog, heel_deg=heel_deg, drop_height=paper["drop_height_m"],
                        gap=gap, air=air, water_depth=depth, tank_half_width=half_width,
                        air_height=air_height, dx=d, t_end=t_end)
     scene.name = "oger2005"
     scene.cfl = 0.40
     from .body import wedge_bottom_sensors
     # hull pressure: keel, both bottoms every 0.1 m, both chines (keel first)
-    scene.bodies[0].sensors = wedge_bottom_sensors(0.8, 10.0, 0.12, spacing=0.1)
-    scene.info["paper_peak_time"] = 0.365
+    scene.bodies[0].sensors = wedge_bottom_sensors(breadth, deadrise, cog, spacing=0.1)
+    scene.info["paper_peak_time"] = paper["time_of_max_load_s"]
     scene.info["resolution"] = resolution if not dx else f"dx = {dx}"
     scene.info["auto"] = {"dx": d}  # dx: the finest spacing (scene.dx: the far field's)
     if zones:
@@ -225,12 +232,17 @@ def zhao1996(dx: float = 0.01, air: bool = False, gap: float = 0.0, t_end: float
              motion: str = "vertical") -> Scene:
     """Zhao, Faltinsen & Aarsnes (1996) drop: 30 deg wedge, 241 kg/m, 6.15 m/s at contact.
 
-    Breadth 0.5 m, total height 0.29 m; guided vertical drop by default (motion="free" frees
+    Breadth 0.5 m, total height 0.29 m (taichi_sph/data/wedge_drops.json; the inertia and
+    the centre of gravity, which a guided drop does not use, are this project's); guided
+    vertical drop by default (motion="free" frees
     all three degrees of freedom).  Starts 2 dx above the water unless `gap` is given."""
     dx = _spacing(dx, 0.01)
-    hc = 0.25 * math.tan(math.radians(30.0))
-    scene = wedge_drop(breadth=0.5, deadrise_deg=30.0, side_height=0.29 - hc, mass=241.0,
-                       inertia=5.0, cog_height=0.15, heel_deg=0.0, entry_velocity=6.15,
+    z = data.load("wedge_drops")["zhao_faltinsen_aarsnes_1996"]
+    breadth, deadrise = z["breadth_m"], z["deadrise_deg"]
+    hc = 0.5 * breadth * math.tan(math.radians(deadrise))  # keel to chine
+    scene = wedge_drop(breadth=breadth, deadrise_deg=deadrise, side_height=z["height_m"] - hc,
+                       mass=z["mass_kg_per_m"], inertia=5.0, cog_height=0.15,
+                       heel_deg=z["heel_deg"], entry_velocity=z["velocity_at_contact_m_s"],
                        gap=gap or 2.0 * dx, air=air, water_depth=1.0, tank_half_width=1.2,
                        air_height=0.45, dx=dx, motion=motion)
     scene.t_end = t_end or scene.info["contact_time"] + 0.03
@@ -255,21 +267,6 @@ def _snap(length, dx):
     return max(1, int(math.floor(length / dx + 0.5))) * dx
 
 
-def _air_background_pressure(background_pressure, a):
-    """The shared P_b of an air-water scene (default 0: gauge pressures, as the paper's
-    eq. 3).  Any P_b > 0 enters eqs. 16 and 11 as 2 P_b sum_j V_j grad W_ij, which vanishes
-    on the initial square lattice but makes that lattice unstable: with P_b = kappa_air
-    (20.7 kPa, the adiabatic ideal gas) the air rearranges within ~10 ms at up to ~10 m/s
-    (e-folding ~1 ms, any cfl, f32 or f64; the saturated speed grows as sqrt(P_b / rho_air)),
-    and the still tank fails.  With P_b = 0 the air's pressure at rest is its hydrostatic
-    gauge pressure, >= 0; under strong expansion (dam break) it goes negative locally."""
-    if not (isinstance(background_pressure, (int, float)) and math.isfinite(background_pressure)
-            and background_pressure >= 0):
-        raise SceneError("background_pressure", background_pressure,
-                         f"a finite number >= 0 Pa (the air's kappa is {a.kappa:.4g} Pa)")
-    return float(background_pressure)
-
-
 def air_water_tank(dx: float = 0.025, width: float = 1.0, water_depth: float = 0.5,
                    tank_height: float = 1.0, air_density: float = 1.29,
                    water_sound_speed: float = 80.0, air_sound_speed: float = 150.0,
@@ -279,8 +276,9 @@ def air_water_tank(dx: float = 0.025, width: float = 1.0, water_depth: float = 0
     Water fills [0, width] x [0, water_depth], air the rest up to tank_height; both start
     from the hydrostatic pressure summed down from the tank top (continuous at the
     interface), each particle's density from its own phase's EOS.  Lengths are rounded to
-    whole multiples of dx.  background_pressure: the shared P_b (default 0, gauge pressures;
-    see _air_background_pressure for why not the air's kappa).  delta-SPH 0.1 (same phase
+    whole multiples of dx.  background_pressure: the shared P_b (default 0, gauge pressures,
+    as the paper's eq. 3; why not the air's kappa: docs/design.md, "Background pressure
+    0").  delta-SPH 0.1 (same phase
     only, less its hydrostatic part) damps the checkerboard pressure mode that the start
     excites in the water without drifting; viscosity 0.1 (0.05 lets an air vortex at the
     contact lines reach 0.83 m/s at 1000:1); cfl 0.15 (0.25 blows up at 1000:1 within 100
@@ -296,7 +294,7 @@ def air_water_tank(dx: float = 0.025, width: float = 1.0, water_depth: float = 0
                          f"dx = {dx} m (the air layer)")
     width, water_depth, tank_height = (_snap(v, dx) for v in (width, water_depth, tank_height))
     w, a = _air_water_phases(air_density, water_sound_speed, air_sound_speed)
-    pb = _air_background_pressure(background_pressure, a)
+    pb = float(background_pressure)
     return Scene(
         name="air_water_tank", tank=Tank(width, tank_height),
         blocks=[Block("water", (0.0, 0.0), (width, water_depth)),
@@ -343,7 +341,7 @@ def air_water_dam_break(dx: float = 0.02, column_width: float = 1.2,
     w, a = _air_water_phases(air_density, water_sound_speed, air_sound_speed)
     blocks = [Block("water", (0.0, 0.0), (column_width, column_height))]
     phases = [w]
-    pb = _air_background_pressure(background_pressure, a)
+    pb = float(background_pressure)
     if air:
         phases.append(a)
         blocks += [Block("air", (column_width, 0.0), (tank_width, column_height)),
@@ -389,7 +387,6 @@ PARAMS = {
     "air_density": ("kg/m^3", "air's reference density rho0"),
     "water_sound_speed": ("m/s", "water's numerical sound speed c0"),
     "air_sound_speed": ("m/s", "air's numerical sound speed c0"),
-    "background_pressure": ("Pa", "background pressure P_b shared by all phases (>= 0)"),
     "breadth": ("m", "wedge breadth"), "deadrise_deg": ("deg", "wedge deadrise angle"),
     "side_height": ("m", "height of the wedge's vertical sides above the chine"),
     "velocity": ("m/s", "constant entry velocity"), "air": ("-", "air above the water"),
@@ -428,14 +425,15 @@ def parameter_table(name):
     rows = []
     for p, par in sig.parameters.items():
         d = par.default
-        if d == 0 and not isinstance(d, bool) and (hasattr(base, p) or p in auto):
+        is_auto = (d == 0 and not isinstance(d, bool)
+                   and (p in auto or getattr(base, p, 0) != 0))  # 0 stands for another value
+        if is_auto:
             v = auto.get(p, getattr(base, p, None))
             d = f"auto ({v:.6g})" if isinstance(v, float) else f"auto ({v!r})"
         unit, text = PARAMS.get(p, (SPECS[p].unit, SPECS[p].help) if p in SPECS
                                 else ("-", ""))
         allowed = "checked by the scene's builder" if p not in SPECS else SPECS[p].allowed(p)
-        if p == "dx" or (p in SPECS and isinstance(par.default, (int, float))
-                         and not isinstance(par.default, bool) and par.default == 0):
+        if p == "dx" or (p in SPECS and is_auto):
             allowed += ", or 0 for the scene's default"
         rows.append(dict(key=p, default=d, unit=unit, allowed=allowed, help=text,
                          where="scene", type_default=par.default))

@@ -139,7 +139,8 @@ class Scene:
     gravity_ramp: float = spec(0.0, "s", "gravity ramped in smoothly over this time (0: "
                                "from the start)", low=0.0)
     background_pressure: float = spec(0.0, "Pa", "background pressure P_b shared by all "
-                                      "phases (eq. 3)")
+                                      "phases (eq. 3; 0: gauge pressures, the paper's)",
+                                      low=0.0)
     hydrostatic_init: bool = spec(True, "-", "start blocks from the hydrostatic pressure "
                                   "of gy (needs gy <= 0)", kind="bool")
     t_end: float = spec(1.0, "s", "end time of the run (after the scene's start time "

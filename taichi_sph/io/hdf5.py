@@ -37,11 +37,14 @@ its body series cost 104 bytes per step (plus 8 per sensor), small against a sna
 Restart data (Simulation.run writes it into every snapshot; Simulation.from_snapshot reads it):
     /particles/<k>/         datasets acceleration (N x 2), density_rate, volume,
                             smoothing_length, body_id, body_offset (N x 2, body frame),
+                            neighbour_reference (N x 2, where the lists were last built),
                             slot (the particle's index in the solver's cell-sorted arrays);
-                            attrs dt, grid_cell, restart_version and, per body (B rows, f8),
-                            body_position (B x 2), body_angle, body_velocity (B x 2),
+                            attrs dt, grid_cell, list_builds, restart_version, kept_out
+                            (JSON, per phase) and, per body (B rows, f8), body_position
+                            (B x 2), body_angle, body_velocity (B x 2),
                             body_angular_velocity, body_acceleration (B x 2),
-                            body_angular_acceleration, body_force (B x 2), body_torque
+                            body_angular_acceleration, body_force (B x 2), body_torque,
+                            body_contact_impulse (B x 2), body_contact_moment
 """
 import json
 import math

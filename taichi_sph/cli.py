@@ -1,4 +1,4 @@
-"""Command line: taichi-sph run | scenes | render.
+"""Command line: taichi-sph scenes|run|render|status|export|study|validate|convergence.
 
     taichi-sph scenes [SCENE]
     taichi-sph run SCENE [--set key=value ...] --out DIR [--overwrite] [--arch cpu] [--quiet]
@@ -6,6 +6,9 @@
     taichi-sph render DIR [--field pressure] [--roi x0 y0 x1 y1] [--size W H] [--every K]
     taichi-sph status DIR                     (where a run stands, running or not)
     taichi-sph export DIR --csv [--out FOLDER]   (body series and sensors as CSV)
+    taichi-sph study SCENE --sweep KEY=V1,V2,... [--set KEY=VALUE] --out DIR  (error vs cost)
+    taichi-sph validate [--level smoke|quick|full] [--case NAME] --out DIR  (the report)
+    taichi-sph convergence --runs RUNS --out DIR [--run-missing]   (oger2005's headline table)
     taichi-sph --version
 
 Bad input (unknown scene or key, wrong type, value out of range, an --out that cannot be
@@ -161,12 +164,14 @@ def cmd_restart(args):
 
 
 def cmd_run(args):
-    from .scenes.library import build
+    from .scenes.library import SCENES, build
     if args.restart is not None:
         return cmd_restart(args)
     if args.scene is None:
         raise SceneError("scene", None, "a scene name (taichi-sph scenes lists them), or "
                          "--restart DIR")
+    if args.scene not in SCENES:  # before --out: the first thing wrong is the scene
+        raise SceneError("scene", args.scene, f"one of {sorted(SCENES)}")
     if args.out is None:
         raise SceneError("--out", None, "an output folder: --out DIR")
     settings = parse_settings(args.scene, args.set)

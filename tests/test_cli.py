@@ -120,6 +120,17 @@ def test_bad_input_exit_2_names_key_writes_nothing(tmp_path, capsys, argv, key):
     assert not out.exists()
 
 
+def test_unknown_scene_is_named_before_a_missing_out(tmp_path, capsys, monkeypatch):
+    """`taichi-sph run nosuch` (no --out): the unknown scene is the error reported (one
+    line, exit code 2), not the missing --out."""
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["run", "nosuch"]) == 2
+    err = capsys.readouterr().err
+    assert "error: scene = 'nosuch'" in err and "dam_break" in err, err
+    assert "--out" not in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert os.listdir(tmp_path) == []
+
+
 def test_console_script_exit_code_2(tmp_path):
     out = tmp_path / "never"
     r = subprocess.run(_cli() + ["run", "dam_break", "--set", "cfl=3", "--out", str(out)],

@@ -13,8 +13,10 @@ and the phase bounds, during it:
     it (a run-time PhaseBound stops the run if either happens);
   - pressure within 5 % of hydrostatic in both phases: |P - P_hyd| per particle over the
     tank's hydrostatic pressure scale rho_w g H_w + rho_a g H_a (the same absolute bound in
-    both phases; the air's own column rho_a g H_a is ~6 Pa, below the acoustic noise floor of
-    air at c0 = 150 m/s, and is reported, not asserted);
+    both phases);
+  - the air also against its own column rho_a g H_a (6.3 Pa at 775:1): the worst air
+    particle's |P - P_hyd| under half of it with the default formulation
+    (test_still_air_holds_its_own_hydrostatic_column, at 775:1 and 1000:1);
   - peak speed over the run < 1 % of the water sound speed (0.8 m/s), and with the default
     formulation below 0.1 m/s (issue 13; measured 0.010 m/s at 775:1 and 1000:1, where eqs.
     16-17 for every pair give 0.58 and 0.68 m/s: the water's acoustic noise, felt by the
@@ -169,9 +171,9 @@ def test_density_ratio_sweep(ratio):
 @pytest.mark.parametrize("ratio", (775, 1000))
 def test_still_air_holds_its_own_hydrostatic_column(ratio):
     """The air's pressure error against its own column rho_a g H_a (6.3 Pa at 775:1), not
-    the water's scale: under the default formulation within half a column (measured 0.19 at
-    775:1 and 0.08 at 1000:1, 0.5 s); under eqs. 16-17 for every pair the water's noise
-    puts it at 4.5-4.8 columns."""
+    the water's scale: under the default formulation within half a column (measured
+    2026-12-18 at 08d55b6: 0.20 at 775:1 and 0.08 at 1000:1, 0.5 s); under eqs. 16-17 for
+    every pair the water's noise puts it at 4.5-4.8 columns."""
     metrics, peak, err, wall, t, sc = run_still(ratio)
     assert err is None
     assert metrics["p_err_air_own_column"] < 0.5, metrics["p_err_air_own_column"]

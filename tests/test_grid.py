@@ -1,4 +1,4 @@
-"""Neighbour grid (counting-sort cell list, taichi_sph/grid.py) as the solver uses it.
+"""Neighbour grid (counting-sort cell list, taichi_sph/core/grid.py) as the solver uses it.
 
 After Solver.rebuild_grid the candidates a particle scans (the 2R+1 rows of 2R+1 cells
 around its cell, through grid.cell_xy / grid.row_range, exactly as the physics kernels do)

@@ -1,5 +1,5 @@
-"""Speed against accuracy (taichi_sph/study.py, `taichi-sph study`) and the validation report
-(taichi_sph/validate.py, `taichi-sph validate`), issue 7.
+"""Speed against accuracy (taichi_sph/lab/study.py, `taichi-sph study`) and the validation report
+(taichi_sph/lab/validate.py, `taichi-sph validate`), issue 7.
 
 Bad input stops before any run starts (SceneError, exit code 2, nothing written): an unknown
 parameter, an empty range, a value of the wrong type or out of range in any combination, a

@@ -12,6 +12,7 @@ import pytest
 
 import taichi_sph as ts
 from taichi_sph.core.eos import Phase, water
+from taichi_sph.core import neighbours
 from taichi_sph.core.solver import FLUID
 
 from helpers import perturbed_lattice, random_fluid, rates_once
@@ -66,7 +67,8 @@ def _fluid_volume(p, phase):
 @pytest.mark.slow
 def test_mass_and_volume_over_a_run():
     """An air-water dam break (two phases, masses 775x apart; particles move and the fields
-    are re-ordered every 8 steps): every particle keeps its own mass and phase (read by
+    are re-ordered at every neighbours.REORDER_EVERY-th neighbour-list build, at least 3
+    times here): every particle keeps its own mass and phase (read by
     particle id through the public API: a re-ordering that moved masses apart from their
     particles would fail this, where a sorted multiset of one-mass particles could not), no
     particle is lost, and the water's volume sum m_i / rho_i -- what the continuity
@@ -77,7 +79,10 @@ def test_mass_and_volume_over_a_run():
     p0 = sim.particles()
     v0 = _fluid_volume(p0, 0)
     sim.advance_to(0.25)
-    assert sim.steps > 3 * 8  # several re-orderings
+    # several re-orderings: one at every REORDER_EVERY-th list build (with the neighbour
+    # skin the lists are built at fewer steps than every one)
+    reorderings = sim.solver.list_builds // neighbours.REORDER_EVERY
+    assert reorderings >= 3, (sim.solver.list_builds, sim.steps)
     p1 = sim.particles()
     assert len(p1["mass"]) == len(p0["mass"])
     fluid = p0["kind"] == FLUID

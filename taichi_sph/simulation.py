@@ -480,10 +480,6 @@ class Simulation:
         return self
 
 
-_SERIES_KEYS = ("time", "position", "angle", "velocity", "angular_velocity", "acceleration",
-                "angular_acceleration", "force", "torque")
-
-
 def run(scene, out=None, arch="cpu", progress=None, t_end=None, overwrite=False,
         compression="gzip"):
     """Run a scene to its t_end (or `t_end`); write out/run.h5 if `out` is given (a folder

@@ -22,7 +22,6 @@ import math
 import numpy as np
 import taichi as ti
 
-SUPPORT = 2.0  # kernel support radius in units of h
 SIGMA = 10.0 / (7.0 * math.pi)
 
 

@@ -77,10 +77,6 @@ class FluidPasses:
                 if ti.static(want_drho):
                     self.drho[i] = dr
 
-    @ti.kernel
-    def advance_density(self, n: ti.i32):
-        self.f_advance_density(n)
-
     @ti.func
     def f_advance_density(self, n):
         """rho += dt drho, then P = Tait(rho) (symplectic scheme: density moves with x)."""
@@ -180,10 +176,6 @@ class FluidPasses:
             self.bvel[b] = vb
             self.bomg[b] = ob
         self.place_bodies(n)
-
-    @ti.kernel
-    def advance_clock(self):
-        self.f_advance_clock()
 
     @ti.func
     def f_advance_clock(self):

@@ -3,9 +3,10 @@
     python benchmarks/pysph_compare.py [--dx 0.02 0.01] [--steps 200] [--repeats 3]
                                        [--threads 2] [--pysph-venv /tmp/pysph-venv]
 
-Not part of the test suite.  Installs PySPH into its own virtual environment the first time
-(`python3 -m venv /tmp/pysph-venv && /tmp/pysph-venv/bin/pip install pysph`, a build from
-source of ~2 min; reused when present), then, for each dx, runs alternately (PySPH, ours
+Not part of the test suite.  Installs PySPH 1.0b2 into its own virtual environment the first
+time (`python3 -m venv /tmp/pysph-venv && /tmp/pysph-venv/bin/pip install pysph==1.0b2`, a
+build from source of ~2 min; /tmp/pysph-venv is a scratch folder the script creates, reused
+when it holds that version), then, for each dx, runs alternately (PySPH, ours
 with predictor_corrector, ours with symplectic, PySPH, ...; each run a fresh process) and
 prints particle-steps per second of each and the ratios.
 
@@ -119,15 +120,22 @@ OURS_DRIVER = textwrap.dedent(r'''
 ''')
 
 
+PYSPH_VERSION = "1.0b2"  # the version the comparison in docs/performance.md was made with
+
+
 def ensure_pysph(venv):
     py = os.path.join(venv, "bin", "python")
     ok = os.path.exists(py) and subprocess.run(
-        [py, "-c", "import pysph.examples.dam_break_2d"], capture_output=True).returncode == 0
+        [py, "-c", "import importlib.metadata as m, pysph.examples.dam_break_2d; "
+         f"assert m.version('pysph') == {PYSPH_VERSION!r}"],
+        capture_output=True).returncode == 0
     if ok:
         return py
-    print(f"installing PySPH into {venv} (a build from source, a few minutes) ...", flush=True)
+    print(f"installing PySPH {PYSPH_VERSION} into {venv} (a build from source, a few "
+          f"minutes) ...", flush=True)
     subprocess.run(["python3", "-m", "venv", venv], check=True)
-    subprocess.run([os.path.join(venv, "bin", "pip"), "install", "-q", "pysph"], check=True)
+    subprocess.run([os.path.join(venv, "bin", "pip"), "install", "-q",
+                    f"pysph=={PYSPH_VERSION}"], check=True)
     return py
 
 
@@ -164,7 +172,10 @@ def main(argv=None):
     ap.add_argument("--warm", type=int, default=10)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--pysph-venv", default="/tmp/pysph-venv")
+    ap.add_argument("--pysph-venv", default="/tmp/pysph-venv", metavar="DIR",
+                    help="virtual environment for PySPH (default /tmp/pysph-venv: a scratch "
+                         f"folder this script creates and installs pysph=={PYSPH_VERSION} "
+                         "into if it does not hold that version)")
     ap.add_argument("--json", metavar="FILE", help="also write the results as JSON")
     a = ap.parse_args(argv)
     pysph_py = ensure_pysph(a.pysph_venv)

@@ -2,7 +2,7 @@
 resolutions coarse, medium and fine, from run folders (re-using what exists, running what is
 missing only when asked).
 
-    taichi-sph convergence --runs /work/runs --out /work/runs/convergence
+    taichi-sph convergence --runs runs --out runs/convergence
     taichi-sph convergence --runs runs --out conv --resolutions coarse,medium --run-missing
 
 A run folder is RUNS/oger2005_<resolution>_<air|water>/ holding run.h5 (what

@@ -189,29 +189,43 @@ def test_lists_hold_every_pair_within_the_skin(skin):
     assert np.all(listed >= counts[0]) and np.all(listed <= counts[1])
 
 
-@pytest.mark.parametrize("zoned", [False, True])
-def test_lists_kept_over_steps_still_hold_every_pair(zoned):
+@pytest.mark.parametrize("zoned,integrator", [(False, "symplectic"), (True, "symplectic"),
+                                               (False, "predictor_corrector")])
+def test_lists_kept_over_steps_still_hold_every_pair(zoned, integrator):
     """Neighbour skin (core/neighbours.py): lists kept over several steps, rebuilt only when
-    a particle has moved half the skin, still hold every pair inside the support at the
-    current positions (brute force), in a tank driven sideways at 3 g (uniform h, and the
-    4:1 zones); and they were both kept and rebuilt, or the test would not test the skin.
-    The lattice puts pairs exactly at the support's edge, where float32 and float64 part:
-    the count must lie between the brute counts at (1 -+ 1e-5) of the support."""
+    a pair they lack would come inside the support, still hold every pair inside the
+    support at the current positions (brute force), in a tank driven sideways at 3 g
+    (uniform h, and the 4:1 zones; both integrators): every 20th step that kept its lists, and every last
+    step before a rebuild (where the lists are oldest); and they were both kept and
+    rebuilt, or the test would not test the skin.  The lattice puts pairs exactly at the
+    support's edge, where float32 and float64 part: the count must lie between the brute
+    counts at (1 -+ 1e-5) of the support."""
     scene = _tank(zone_list=NESTED if zoned else (), neighbour_skin=0.1,
-                  gravity=(30.0, -9.81), gravity_ramp=0.0)
+                  gravity=(30.0, -9.81), gravity_ramp=0.0, integrator=integrator)
     sim = ts.Simulation(scene)
-    builds, checked = [0], 0
-    for k in range(240):
+    builds, checked, last, k = [0], 0, None, -1
+
+    def check(pairs, p, h):
+        assert np.all(pairs >= _brute_pairs(p, h, 1.0 - 1e-5))
+        assert np.all(pairs <= _brute_pairs(p, h, 1.0 + 1e-5))
+
+    while k < 239 or (builds[-1] < 2 and k < 1199):  # 240 steps, more until two builds
+        k += 1
         sim.step()
         builds.append(sim.solver.list_builds)
-        if k % 20 == 19 and builds[-1] == builds[-2]:  # this step kept the lists
-            _, pairs, _ = zones.neighbour_stats(sim)
-            p, h = sim.particles(), sim.arrays["h"]
-            assert np.all(pairs >= _brute_pairs(p, h, 1.0 - 1e-5))
-            assert np.all(pairs <= _brute_pairs(p, h, 1.0 + 1e-5))
+        if builds[-1] != builds[-2]:  # rebuilt: the step before was the lists' last
+            if last is not None:
+                check(*last)
+                checked += 1
+            last = None
+            continue
+        last = (zones.neighbour_stats(sim)[1], sim.particles(), sim.arrays["h"])
+        if k % 20 == 19:
+            check(*last)
             checked += 1
     kept = sum(b1 == b0 for b0, b1 in zip(builds, builds[1:]))
-    print(f"zoned={zoned}: {builds[-1]} list builds in 240 steps, {checked} checks")
+    print(f"zoned={zoned} {integrator}: {builds[-1]} list builds in {k + 1} steps, "
+          f"{checked} checks")
     assert kept >= 120 and builds[-1] >= 2 and checked >= 5
 
 

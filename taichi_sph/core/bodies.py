@@ -175,9 +175,11 @@ class BodyPasses:
         xs = self.bpos[b] + ti.Vector([c * q[0] - sn * q[1], sn * q[0] + c * q[1]])
         xr = ti.cast(xs, self.real)
         cx, cy = self.grid.cell_xy(xr)
-        # the cells hold the particles at x_ref, up to S/2 from x (neighbours.py): the reach
-        # of h + h_j + S covers them
-        kr = self.grid.reach(cx, cy, self.sens_h[b], self.prm.skin_length[None])
+        # the cells hold the particles at x_ref, up to `moved` from x (neighbours.py): the
+        # reach of h + h_j + S + max(0, moved - S) covers them
+        skin = self.prm.skin_length[None]
+        kr = self.grid.reach_beyond(cx, cy, self.sens_h[b], skin,
+                                    ti.max(ti.cast(self.moved[None], ti.f64) - skin, 0.0))
         sw = ti.cast(0.0, ti.f64)
         sp = ti.cast(0.0, ti.f64)
         for dy in range(-kr, kr + 1):

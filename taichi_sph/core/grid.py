@@ -142,6 +142,16 @@ class NeighbourGrid:
         of a point of smoothing length h (S = skin: the lists' extra reach, the one the cell
         list was built with, f__scan_scatter): the static R, or with variable h
         ceil((h + S + H_c) / cell) (module docstring)."""
+        return self.reach_beyond(cx, cy, h, skin, 0.0)
+
+    @ti.func
+    def reach_beyond(self, cx, cy, h, skin, extra):
+        """As `reach`, for the points within h + h_j + S + extra (extra >= 0: scans of the
+        cell list further than the lists' skin S; neighbours.f_find_missing_pair, the hull
+        sensors).  With variable h the blocks' bound is searched `extra` further, d =
+        ceil((h - h_min + extra) / cell): a pair within h + h_j + S + extra is within
+        d + ceil((h_j + h_min + S) / cell) cells, so, as in the module docstring, some cell
+        within d holds h_j in its block's hnear.  extra = 0 is `reach`."""
         k = self.R
         if ti.static(self.variable):
             hi = ti.cast(h, ti.f64)
@@ -149,12 +159,15 @@ class NeighbourGrid:
             nx, ny = self.gdim[0], self.gdim[1]
             B = ti.static(BLOCK)
             bnx = (nx + B - 1) // B
-            d = ti.max(ti.cast(ti.ceil((hi - self.hmin[None]) / cell), ti.i32), 0)
+            d = ti.max(ti.cast(ti.ceil((hi - self.hmin[None] + extra) / cell), ti.i32), 0)
             hc = ti.cast(0.0, ti.f64)
             for by in range(ti.max(cy - d, 0) // B, ti.min(cy + d, ny - 1) // B + 1):
                 for bx in range(ti.max(cx - d, 0) // B, ti.min(cx + d, nx - 1) // B + 1):
                     hc = ti.max(hc, self.hnear[by * bnx + bx])
-            k = ti.max(ti.cast(ti.ceil((hi + ti.cast(skin, ti.f64) + hc) / cell), ti.i32), 1)
+            k = ti.max(ti.cast(ti.ceil((hi + ti.cast(skin, ti.f64) + extra + hc) / cell),
+                               ti.i32), 1)
+        else:
+            k += ti.cast(ti.ceil(extra / self.geom[2]), ti.i32)
         return k
 
     @ti.func

@@ -38,10 +38,12 @@ previous step's rates):
     dt_{n+1}; fault checks
 
 Neighbour skin (Scene.neighbour_skin > 0, neighbours.py): the lists are rebuilt only when a
-particle has moved more than half the skin since the last build.  The kernel decides it
-itself after the motion (f_decide_rebuild: from the positions the rates will use, after the
-contact put-back), so the step stays one launch.  Without a skin every step rebuilds.  Either
-way every REORDER_EVERY-th build re-orders the particle fields (neighbours.py).
+pair they lack would be inside the support (looked for once a particle has moved more than
+half the skin since the last build; the predictor-corrector rebuilds at S/2).  The kernel decides it itself after the motion
+(f_decide_rebuild: from the positions the rates will use, after the contact put-back, and
+for the symplectic density pass dt/2 earlier along v), so the step stays one launch.
+Without a skin every step rebuilds.  Either way every REORDER_EVERY-th build re-orders the
+particle fields (neighbours.py).
 """
 
 INTEGRATORS = ("symplectic", "predictor_corrector")
@@ -97,14 +99,14 @@ def step_symplectic(s: ti.template(), n: ti.i32):
     """One symplectic step of the first n particles: a single kernel launch (the sequence
     above)."""
     _symplectic_motion(s, n)
-    s.f_decide_rebuild(n)               # skin: rebuild only if a particle moved S/2
+    s.f_decide_rebuild(n, 0.5 * s.dt[None], True)  # skin: rebuild if a pair is missing
     _symplectic_rates(s, n, s.rebuild_now[None], s.reorder_now[None])
 
 
 @ti.kernel
 def step_predictor_corrector(s: ti.template(), n: ti.i32):
     _pc_motion(s, n)
-    s.f_decide_rebuild(n)
+    s.f_decide_rebuild(n, 0.0, False)  # skin: the S/2 rule (neighbours.py)
     _pc_rates(s, n, s.rebuild_now[None], s.reorder_now[None])
 
 

@@ -8,28 +8,44 @@ takes its fields as arguments, so the lists of a point set that is no solver's
 
 Neighbour skin (Verlet lists; Scene.neighbour_skin, a runtime parameter).  A list holds the
 particles within 2 h_ij + S of its owner, S = neighbour_skin x 2 h_min, at the positions of
-the build (x_ref).  While no particle has moved more than S/2 from its x_ref, every pair now
-closer than 2 h_ij was closer than 2 h_ij + S then, so the lists still hold every pair inside
-the kernel support and the pair terms (zero beyond it: kernel.py) are unchanged; the cell
-sort, the reach bound and the lists are rebuilt only when some particle has moved further
-(f_decide_rebuild, in each step between the motion and the rates: integrator.py).  This is
-the neighbour skin of molecular dynamics (Verlet 1967); SPHinXsys's dual time stepping
-likewise keeps its cell-linked relations over the acoustic sub-steps of an advection step.  S = 0:
-the lists are rebuilt every step, exactly as without a skin.
+the build (x_ref).  The lists are complete while every pair now closer than 2 h_ij is in
+them; the pair terms are zero beyond the support (kernel.py), so complete lists give the
+sums of lists rebuilt every step (to round-off).  Each step decides, between the motion and
+the rates (f_decide_rebuild; integrator.py), at the positions the rates will use (x, and
+for the symplectic density pass x - dt/2 v):
+  * no particle further than S/2 from its x_ref: complete, kept (two particles close by
+    at most S, and an unlisted pair was at least 2 h_ij + S apart: Verlet 1967);
+  * further, up to CHECK_UP_TO S: complete unless some pair the lists lack is now inside
+    the support.  Only a particle that moved more than S/2 can be in such a pair, so only
+    those look for one (f_find_missing_pair: the cells of x_ref within 2 h_ij + S + 2 moved,
+    each candidate's distance at the build and now).  This is the test the S/2 rule
+    bounds, taken exactly: the rule is what a pair that closed by the sum of the two
+    largest displacements would need, while the fastest particles after the paper's
+    impact (the escaping air, 40-80 m/s) move with their neighbours and close on them
+    by much less.  On the paper's state 5 ms after contact, with its velocities held,
+    the first missing pair comes 3.8 steps after a build against 1.2 steps for S/2
+    (cfl 0.25);
+  * further still: rebuilt without looking (the look's reach grows with the motion).
+The predictor-corrector keeps the S/2 rule (f_decide_rebuild).
+The cell sort, the reach bound and the lists are rebuilt together.  This is the neighbour
+skin of molecular dynamics; SPHinXsys's dual time stepping likewise keeps its cell-linked
+relations over the acoustic sub-steps of an advection step.  S = 0: the lists are rebuilt
+every step, exactly as without a skin.
 
 Re-ordering.  Every REORDER_EVERY-th build (counted over the whole run, so that a continued
 run re-orders where the uninterrupted one does: Simulation saves the count) also permutes
 every particle field into the cell order, so that neighbours stay close in memory; the other
 builds read the sorted order through grid.perm.  Between two builds a particle moves at most
-S/2, most of them far less (the water ~0.01 h per step at the paper's impact), so the memory
-order ages slowly, and re-ordering at every build would cost a copy of every field each time
-(11.5 ms of a 63 ms build at the paper's resolution, 2 threads).
+CHECK_UP_TO S, most of them far less (the water ~0.01 h per step at the paper's impact), so
+the memory order ages slowly, and re-ordering at every build would cost a copy of every
+field each time (11.5 ms of a 63 ms build at the paper's resolution, 2 threads).
 """
 import taichi as ti
 
 from .kinds import ERR_NEIGHBOURS
 
 REORDER_EVERY = 8  # list builds between re-orderings of the particle fields
+CHECK_UP_TO = 2.0  # skins: past this displacement the lists are rebuilt without the check
 
 
 class NeighbourPasses:
@@ -104,21 +120,72 @@ class NeighbourPasses:
         self.f_rebuild_grid(n, reorder, set_ref)
 
     @ti.func
-    def f_decide_rebuild(self, n):
-        """rebuild_now: 1 unless a skin S > 0 is set and no particle is further than S/2
-        from its x_ref (moved: the largest distance; module docstring); reorder_now: this
-        build is the REORDER_EVERY-th since the last re-ordering.  builds counts the builds
-        of the run (Solver.list_builds)."""
+    def f_decide_rebuild(self, n, back, look: ti.template()):
+        """rebuild_now: 1 unless a skin S > 0 is set and the lists still hold every pair
+        inside the support (module docstring): no particle further than S/2 from its x_ref,
+        or, with `look` (static) and up to CHECK_UP_TO S, no pair found missing by
+        f_find_missing_pair.  Displacements are taken at x and at x - back v (the symplectic
+        density pass's midpoint), moved is the largest.  The predictor-corrector does not
+        look (look = False, back = 0): its rates are taken at the predicted positions but
+        its step ends at the corrected ones, where the hull sensors read the cell list, and
+        only the S/2 rule leaves room for that.  reorder_now: this build is the
+        REORDER_EVERY-th since the last re-ordering.  builds counts the builds of the run
+        (Solver.list_builds)."""
         skin = self.prm.skin_length[None]
         on = ti.select(skin > 0.0, 1, 0)
+        back_r = ti.cast(back, self.real)
         self.moved[None] = 0.0
         for i in range(n * on):
-            ti.atomic_max(self.moved[None], (self.x[i] - self.x_ref[i]).norm())
-        rebuild = ti.select(on == 0 or self.moved[None] > 0.5 * skin, 1, 0)
+            d = self.x[i] - self.x_ref[i]
+            ti.atomic_max(self.moved[None], ti.max(d.norm(), (d - back_r * self.v[i]).norm()))
+        moved = self.moved[None]
+        check = ti.select(on == 1 and moved > 0.5 * skin
+                          and moved <= ti.static(CHECK_UP_TO) * skin, 1, 0)
+        if ti.static(not look):
+            check = 0
+        self.missing[None] = 0
+        for i in range(n * check):
+            self.f_find_missing_pair(i, skin, moved, back)
+        rebuild = ti.select(on == 0 or moved > 0.5 * skin, 1, 0)
+        rebuild = ti.select(check == 1 and self.missing[None] == 0, 0, rebuild)
         self.rebuild_now[None] = rebuild
         due = ti.select((self.builds[None] + 1) % REORDER_EVERY == 0, 1, 0)
         self.reorder_now[None] = rebuild * due
         self.builds[None] += rebuild
+
+    @ti.func
+    def f_find_missing_pair(self, i, skin, moved, back):
+        """missing = 1 if particle i, when it has moved more than S/2 from x_ref (at x or at
+        x - back v), is in a pair the lists lack that is now inside the support: j not
+        listed at the build (|x_ref,i - x_ref,j| >= 2 h_ij + S) but |x_i - x_j| < 2 h_ij, or
+        the same at the positions back v earlier.  Only such a pair needs a rebuild, and
+        only a particle that moved more than S/2 can be in one (two that moved less close
+        by less than S).  The candidates: the cells of x_ref,i within 2 h_ij + S + 2 moved
+        (grid.reach_beyond).  The listed test is taken a little inside the build's (1e-4 of
+        r^2) and the support test a little outside, so that rounding can only ask for a
+        rebuild."""
+        xr = self.x_ref[i]
+        d = self.x[i] - xr
+        vi = self.v[i]
+        back_r = ti.cast(back, self.real)
+        if ti.max(d.norm(), (d - back_r * vi).norm()) > 0.5 * skin:
+            hi, xi = self.h[i], self.x[i]
+            fluid_i = self.phase[i] >= 0
+            skin_r = ti.cast(skin, self.real)
+            cx, cy = self.grid.cell_xy(xr)
+            kr = self.grid.reach_beyond(cx, cy, hi, skin, 2.0 * ti.cast(moved, ti.f64))
+            for dy in range(-kr, kr + 1):
+                begin, end = self.grid.row_range_k(cx, cy + dy, kr)
+                for kk in range(begin, end):
+                    j = self.grid.perm[kk]
+                    s = 2.0 * self.pair_h(hi, j)
+                    r0 = xr - self.x_ref[j]
+                    r = xi - self.x[j]
+                    rm = r - back_r * (vi - self.v[j])
+                    inside = ti.min(r.dot(r), rm.dot(rm)) < s * s * (1.0 + 1e-4)
+                    listed = r0.dot(r0) < (s + skin_r) * (s + skin_r) * (1.0 - 1e-4)
+                    if inside and not listed and j != i and (fluid_i or self.phase[j] >= 0):
+                        self.missing[None] = 1
 
     @ti.func
     def f_build_neighbours(self, n):

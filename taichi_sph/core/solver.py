@@ -87,6 +87,7 @@ class Solver(NeighbourPasses, FluidPasses, BodyPasses):
         self.ncand = ti.field(ti.i32, N)    # candidates scanned at the last build
         self.x_ref = ti.Vector.field(2, real, N)  # positions at the last list build
         self.moved = ti.field(real, ())     # largest |x - x_ref| (neighbours.f_decide_rebuild)
+        self.missing = ti.field(ti.i32, ())  # a pair the lists lack is inside the support
         self.rebuild_now = ti.field(ti.i32, ())  # this step rebuilds the lists (1) or not
         self.reorder_now = ti.field(ti.i32, ())  # ... and re-orders the fields
         self.builds = ti.field(ti.i64, ())  # list builds by the steps of the run

@@ -46,7 +46,7 @@ SETTINGS = {
     "zhao1996": {"smoke": dict(dx=0.03, t_after=0.022), "quick": dict(dx=0.01, t_after=0.03),
                  "full": dict(dx=0.0075, t_after=0.03)},
     "oger2005": {"smoke": dict(dx=0.04, air=False, t_end=0.375),
-                 "quick": dict(dx=0.02, air=False, t_end=0.39),
+                 "quick": dict(dx=0.0125, air=False, t_end=0.39),  # the coarse preset
                  "full": dict(dx=0.01, air=True, t_end=0.39)},
     "air_water_tank": {"smoke": dict(dx=0.05, t_end=0.05), "quick": dict(dx=0.025, t_end=0.3),
                        "full": dict(dx=0.025, t_end=1.0)},

@@ -151,8 +151,8 @@ class Scene:
                        "wendland_c2", kind="choice", choices=KERNELS)
     neighbour_skin: float = spec(0.1, "-", "extra reach of the neighbour lists, as a fraction "
                                  "of the smallest kernel support 2 h_min: the lists are "
-                                 "rebuilt only when a particle has moved half of it (0: "
-                                 "every step)", low=0.0, high=1.0)
+                                 "kept over steps until a pair they lack would be inside "
+                                 "the support (0: rebuilt every step)", low=0.0, high=1.0)
     bodies: list = field(default_factory=list)
     zones: list = field(default_factory=list)  # refinement zones (zones.Zone); dx: far field
     regions: list = field(default_factory=list)  # FluidRegion: any shape, initial v and p

@@ -75,6 +75,7 @@ def test_mass_and_volume_over_a_run():
     equation (eq. 2 / 17) evolves -- stays within 0.5 % of its start (weakly compressible:
     c0 = 80 m/s keeps |rho / rho0 - 1| near 1 %)."""
     scene = ts.build("air_water_dam_break", dx=0.06)
+    scene.neighbour_skin = 0.02  # lists rebuilt often: many re-orderings (the same physics)
     sim = ts.Simulation(scene)
     p0 = sim.particles()
     v0 = _fluid_volume(p0, 0)

@@ -98,6 +98,7 @@ class Progress:
         self.t_start, self.steps_start = sim.time, sim.steps
         self.warm = None  # (wall, sim time, steps) at the end of the first step
         self.last = -float("inf")
+        self.reported = None  # sim.steps at the last report
         self.bar = None
         if mode == "bar":
             from tqdm.auto import tqdm
@@ -146,6 +147,7 @@ class Progress:
         self._report(sim, now)
 
     def _report(self, sim, now):
+        self.reported = sim.steps
         if self.bar is not None:
             span = max(self.t_end - self.t_start, 1e-300)
             frac = min(1.0, max(0.0, (sim.time - self.t_start) / span))
@@ -160,7 +162,8 @@ class Progress:
             self.stream.flush()
 
     def close(self, sim=None):
-        if sim is not None and self.warm is not None:
+        """The last report (unless the last step was just reported: once, not twice)."""
+        if sim is not None and self.warm is not None and sim.steps != self.reported:
             self._report(sim, time.perf_counter())
         if self.bar is not None:
             self.bar.close()

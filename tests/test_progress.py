@@ -79,6 +79,7 @@ def test_plain_lines_when_not_a_terminal(tmp_path, capsys):
     assert "/0.1000 s (100 %)" in lines[-1] and "ETA 0 s" in lines[-1]
     steps = [int(ln.split("step ")[1].split()[0]) for ln in lines]
     assert steps == sorted(steps) and steps[-1] > steps[0]
+    assert len(set(steps)) == len(steps), steps  # no step reported twice (the last one was)
     assert "wrote" in out.out
 
 
@@ -123,6 +124,21 @@ def test_eta_excludes_compilation(monkeypatch):
     assert speed == pytest.approx(10 * 1000 / 0.1, rel=1e-6)  # particle-steps/s
     last = stream.getvalue().splitlines()[-1]
     assert "ETA 1 s" in last and "0.10 M particle-steps/s" in last and "step 11" in last
+
+
+def test_last_step_reported_once(monkeypatch):
+    """close() reports the last step unless update() just did: each step once (the 100 %
+    line was printed twice when the last update reported it)."""
+    rep, sim, clock, stream = _after_first_step(monkeypatch, "lines", 1.0)
+    clock[0] += 0.01
+    sim.time, sim.steps = 0.1, 2
+    rep.update(sim)          # interval 0: reports step 2
+    rep.close(sim)           # nothing new to report
+    steps = [ln.split("step ")[1].split()[0] for ln in stream.getvalue().splitlines()]
+    assert steps == ["1", "2"], stream.getvalue()
+    sim.steps = 3
+    rep.close(sim)           # a step after the last report: reported
+    assert stream.getvalue().splitlines()[-1].split("step ")[1].startswith("3")
 
 
 def test_notebook_gets_the_bar(monkeypatch):

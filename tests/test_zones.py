@@ -15,6 +15,7 @@ import pytest
 import taichi_sph as ts
 from taichi_sph.scenes import library as scenes
 from taichi_sph.scenes import zones
+from taichi_sph.core import neighbours
 from taichi_sph.core.eos import Phase, water
 from taichi_sph.core.kernel import grad_np_wendland
 from taichi_sph.scenes.seeding import build_particles
@@ -147,7 +148,7 @@ def test_every_pair_found_with_few_candidates():
     Without a skin: the reach bound itself (a skin adds its own candidates, the next test)."""
     scene = _tank(zone_list=NESTED, neighbour_skin=0.0)
     sim = ts.Simulation(scene)
-    cand, pairs, big_cells = zones.neighbour_stats(sim)
+    cand, pairs, big_cells = neighbours.neighbour_stats(sim.solver)
     p = sim.particles()
     h = sim.arrays["h"]
     np.testing.assert_array_equal(pairs, _brute_pairs(p, h))
@@ -219,7 +220,7 @@ def test_lists_kept_over_steps_still_hold_every_pair(zoned, integrator):
                 checked += 1
             last = None
             continue
-        last = (zones.neighbour_stats(sim)[1], sim.particles(), sim.arrays["h"])
+        last = (neighbours.neighbour_stats(sim.solver)[1], sim.particles(), sim.arrays["h"])
         if k % 20 == 19:
             check(*last)
             checked += 1

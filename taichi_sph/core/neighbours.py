@@ -40,6 +40,7 @@ CHECK_UP_TO S, most of them far less (the water ~0.01 h per step at the paper's 
 the memory order ages slowly, and re-ordering at every build would cost a copy of every
 field each time (11.5 ms of a 63 ms build at the paper's resolution, 2 threads).
 """
+import numpy as np
 import taichi as ti
 
 from .kinds import ERR_NEIGHBOURS
@@ -291,3 +292,37 @@ def scan_cells(grid: ti.template(), x: ti.template(), h: ti.template(), phase: t
                 nbr[base + ti.min(nf, K - 1)] = j
                 nf += near
     return nf, nb, nc
+
+
+# ------------------------------------------------------------------------------ diagnostics
+@ti.kernel
+def _count_neighbours(s: ti.template(), n: ti.i32, cand: ti.types.ndarray(),
+                      pairs: ti.types.ndarray()):
+    """Per particle: the candidates its last list build scanned (Solver.ncand) and the pairs
+    of its neighbour list within the support 2 h_ij now (the lists hold a skin more)."""
+    for i in range(n):
+        p = s.pairs_inside(i)
+        cand[s.pid[i]] = s.ncand[i]
+        pairs[s.pid[i]] = p
+
+
+def neighbour_stats(s):
+    """(candidates, neighbours, candidates of a grid with cells on the largest support) per
+    particle in creation order, for the particles as they are now (s: a Solver, Simulation.solver;
+    neighbours of a fluid particle: fluid and boundary, of a boundary particle: fluid).  The
+    last is what the uniform-h grid (cell = 2 h_max / R, (2R+1)^2 cells) would scan."""
+    cand = np.zeros(s.n, np.int32)
+    pairs = np.zeros(s.n, np.int32)
+    _count_neighbours(s, s.n, cand, pairs)
+    x = s.x.to_numpy()[:s.n].astype(np.float64)[np.argsort(s.pid.to_numpy()[:s.n])]
+    R = s.grid.R
+    cell = 2.0 * float(s.h.to_numpy()[:s.n].max()) / R
+    c = np.floor((x - x.min(0)) / cell).astype(np.int64)
+    nx, ny = c[:, 0].max() + 1, c[:, 1].max() + 1
+    cnt = np.zeros((ny + 2 * R, nx + 2 * R), np.int64)
+    np.add.at(cnt, (c[:, 1] + R, c[:, 0] + R), 1)
+    box = np.zeros_like(cnt)
+    for oy in range(-R, R + 1):
+        for ox in range(-R, R + 1):
+            box += np.roll(np.roll(cnt, oy, 0), ox, 1)
+    return cand, pairs, box[c[:, 1] + R, c[:, 0] + R]

@@ -31,7 +31,8 @@ the Wendland C2 kernel (Scene.kernel; the cubic spline pairs particles at the ed
 coarse particle sees the fine lattice at h_ij ~ 2 fine spacings), the relaxation at seeding
 (`relax`: the two lattices as seeded are not zeroth-order consistent at the edge, a spurious
 force ~ 2 P sum_j V_j grad W_ij), and delta-SPH less its hydrostatic part.  The neighbour
-grid gives each particle its own reach (grid.py); `neighbour_stats` measures it.
+grid gives each particle its own reach (grid.py); `core.neighbours.neighbour_stats` measures
+it.
 
 Bad input (SceneError naming the zone): zones that overlap without nesting, a spacing ratio
 above 2 between touching regions, a zone outside the tank, a zone not on its surroundings'
@@ -475,41 +476,3 @@ def wedge_impact_zones(scene, dx_fine, half_width_margin=0.35, below=0.22, above
     scene.dx = d4
     scene.zones = [Zone("surface", b_lo, b_hi, d2), Zone("impact", f_lo, f_hi, d1)]
     return scene
-
-
-# ------------------------------------------------------------------------------ diagnostics
-import taichi as ti  # noqa: E402
-
-
-@ti.kernel
-def _count_neighbours(s: ti.template(), n: ti.i32, cand: ti.types.ndarray(),
-                      pairs: ti.types.ndarray()):
-    """Per particle: the candidates its last list build scanned (Solver.ncand) and the pairs
-    of its neighbour list within the support 2 h_ij now (the lists hold a skin more)."""
-    for i in range(n):
-        p = s.pairs_inside(i)
-        cand[s.pid[i]] = s.ncand[i]
-        pairs[s.pid[i]] = p
-
-
-def neighbour_stats(sim):
-    """(candidates, neighbours, candidates of a grid with cells on the largest support) per
-    particle in creation order, for the particles as they are now (sim: a Simulation;
-    neighbours of a fluid particle: fluid and boundary, of a boundary particle: fluid).  The
-    last is what the uniform-h grid (cell = 2 h_max / R, (2R+1)^2 cells) would scan."""
-    s = sim.solver
-    cand = np.zeros(s.n, np.int32)
-    pairs = np.zeros(s.n, np.int32)
-    _count_neighbours(s, s.n, cand, pairs)
-    x = s.x.to_numpy()[:s.n].astype(np.float64)[np.argsort(s.pid.to_numpy()[:s.n])]
-    R = s.grid.R
-    cell = 2.0 * float(s.h.to_numpy()[:s.n].max()) / R
-    c = np.floor((x - x.min(0)) / cell).astype(np.int64)
-    nx, ny = c[:, 0].max() + 1, c[:, 1].max() + 1
-    cnt = np.zeros((ny + 2 * R, nx + 2 * R), np.int64)
-    np.add.at(cnt, (c[:, 1] + R, c[:, 0] + R), 1)
-    box = np.zeros_like(cnt)
-    for oy in range(-R, R + 1):
-        for ox in range(-R, R + 1):
-            box += np.roll(np.roll(cnt, oy, 0), ox, 1)
-    return cand, pairs, box[c[:, 1] + R, c[:, 0] + R]

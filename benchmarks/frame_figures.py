@@ -11,8 +11,8 @@ The frames go to OUT/frames (no movie).  A run on several threads is not bitwise
 its bars agree with the demo's labels to the digits printed on them.
 """
 import argparse
-import importlib.util
 import os
+import sys
 
 import numpy as np
 
@@ -20,15 +20,8 @@ import taichi_sph as ts
 from taichi_sph.render import FrameRecorder, body_polygons
 from taichi_sph.scenes import library
 
-DEMO = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "demos",
-                    "wedge_air_cushion.py")
-
-
-def load_demo():
-    spec = importlib.util.spec_from_file_location("wedge_air_cushion", DEMO)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "demos"))
+import wedge_air_cushion as demo  # noqa: E402  (demos/: its frame view, sizes and measure)
 
 
 def main():
@@ -38,7 +31,6 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--out", default=os.path.join("out", "frame_figures"))
     args = ap.parse_args()
-    demo = load_demo()
     scene = library.oger2005(dx=args.dx, air=True, gap=demo.GAP, t_end=args.t_end)
     ts.init("cpu", threads=args.threads)
     sim = ts.Simulation(scene, arch="cpu")

@@ -277,11 +277,8 @@ def cushion_contrast(canvas, polygons, scene):
     difference [Pa], and the difference of their colours as a fraction of the air's bar
     (1/4: over half-way from the bar's grey centre towards its purple end).  None where
     fewer than 100 pixels of either are air (after contact the gap closes)."""
-    roi = canvas.roi
-    sc, ox, oy, (i0, j0, i1, j1) = canvas.viewport(roi)
-    rows, cols = np.mgrid[j0:j1, i0:i1]
-    x = roi[0] + (cols + 0.5 - ox) / sc
-    y = roi[3] - (rows + 0.5 - oy) / sc
+    _, _, _, (i0, j0, i1, j1) = canvas.viewport(canvas.roi)
+    x, y = canvas.pixel_to_world(*np.mgrid[j0:j1, i0:i1], canvas.roi)
     hull = polygons[0][:-1] if np.allclose(polygons[0][0], polygons[0][-1]) else polygons[0]
     k = int(np.argmin(hull[:, 1]))                      # the keel and its lower neighbour
     (kx, ky), chine = hull[k], min(hull[k - 1], hull[(k + 1) % len(hull)], key=lambda v: v[1])

@@ -46,14 +46,12 @@ def parse_settings(scene_name, pairs):
 def cmd_scenes(args):
     """All scenes with their parameters, or one scene (args.name) with each parameter's
     default, unit, allowed values and meaning."""
-    from .scenes.library import SCENES, parameter_table, scenes_markdown
+    from .scenes.library import SCENES, parameter_table, scene_builder, scenes_markdown
     if args.markdown:
         print(scenes_markdown(), end="")
         return 0
     if args.name is not None:
-        if args.name not in SCENES:
-            raise SceneError("scene", args.name, f"one of {sorted(SCENES)}")
-        doc = (SCENES[args.name].__doc__ or "").strip()
+        doc = (scene_builder(args.name).__doc__ or "").strip()
         print(f"{args.name}: {doc}\n")
         for r in parameter_table(args.name):
             print(f"    {r['key']:<22} {str(r['default']):<24} [{r['unit']}]  ({r['where']})")
@@ -164,14 +162,13 @@ def cmd_restart(args):
 
 
 def cmd_run(args):
-    from .scenes.library import SCENES, build
+    from .scenes.library import build, scene_builder
     if args.restart is not None:
         return cmd_restart(args)
     if args.scene is None:
         raise SceneError("scene", None, "a scene name (taichi-sph scenes lists them), or "
                          "--restart DIR")
-    if args.scene not in SCENES:  # before --out: the first thing wrong is the scene
-        raise SceneError("scene", args.scene, f"one of {sorted(SCENES)}")
+    scene_builder(args.scene)  # before --out: the first thing wrong is the scene
     if args.out is None:
         raise SceneError("--out", None, "an output folder: --out DIR")
     settings = parse_settings(args.scene, args.set)

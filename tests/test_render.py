@@ -63,8 +63,7 @@ def pixel(canvas, roi, xy):
 
 def pixel_world(canvas, roi, rows, cols):
     """World (x, y) of pixel centres."""
-    sc, ox, oy, _ = canvas.viewport(roi)
-    return roi[0] + (np.asarray(cols) + 0.5 - ox) / sc, roi[3] - (np.asarray(rows) + 0.5 - oy) / sc
+    return canvas.pixel_to_world(rows, cols, roi)
 
 
 def lut_index(rgb, lut=None):

@@ -96,8 +96,7 @@ def _parse(key, value, default, scene_name):
 def parse_sweeps(scene_name, sweeps):
     """{key: [values]} from a dict {key: values or 'v1,v2'} or a list of 'key=v1,v2,...'
     strings; SceneError on an unknown key, an empty range or a value of the wrong type."""
-    if scene_name not in _scenes.SCENES:
-        raise SceneError("scene", scene_name, f"one of {sorted(_scenes.SCENES)}")
+    _scenes.scene_builder(scene_name)
     if scene_name not in METRICS:
         raise SceneError("scene", scene_name, f"a scene with a reference to measure the error "
                          f"against: one of {sorted(METRICS)}")

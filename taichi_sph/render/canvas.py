@@ -168,6 +168,13 @@ class Canvas:
         return np.stack([ox + (xy[..., 0] - roi[0]) * scale,
                          oy + (roi[3] - xy[..., 1]) * scale], axis=-1)
 
+    def pixel_to_world(self, rows, cols, roi):
+        """World (x, y) of the centres of pixels (rows, cols) for this roi: world_to_pixel's
+        inverse."""
+        scale, ox, oy, _ = self.viewport(roi)
+        return (roi[0] + (np.asarray(cols) + 0.5 - ox) / scale,
+                roi[3] - (np.asarray(rows) + 0.5 - oy) / scale)
+
     def auto_roi(self, position):
         x = np.asarray(position, dtype=float)
         lo, hi = x.min(axis=0), x.max(axis=0)

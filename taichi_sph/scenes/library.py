@@ -412,13 +412,18 @@ def scene_parameters(name):
     return [(r["key"], r["default"], r["unit"], r["where"]) for r in parameter_table(name)]
 
 
+def scene_builder(name):
+    """The builder of scene `name` (SCENES); SceneError naming the scenes there are."""
+    if name not in SCENES:
+        raise SceneError("scene", name, f"one of {sorted(SCENES)}")
+    return SCENES[name]
+
+
 def parameter_table(name):
     """Rows {key, default, unit, allowed, help, where} of every key `--set` accepts for
     scene `name`: read from the builder's signature, PARAMS and model.SPECS (the one place
     the CLI, `taichi-sph scenes` and docs/scenes.md read)."""
-    if name not in SCENES:
-        raise SceneError("scene", name, f"one of {sorted(SCENES)}")
-    builder = SCENES[name]
+    builder = scene_builder(name)
     sig = inspect.signature(builder)
     base = builder()
     auto = base.info.get("auto", {})  # a builder's own value of an auto parameter
@@ -455,9 +460,7 @@ def parameter_table(name):
 def build(name, **settings):
     """Build scene `name` with settings given as {key: value} (builder params, settable
     Scene fields model.COMMON, or 'phase.attr'); values already of the right type."""
-    if name not in SCENES:
-        raise SceneError("scene", name, f"one of {sorted(SCENES)}")
-    builder = SCENES[name]
+    builder = scene_builder(name)
     own = set(inspect.signature(builder).parameters)
     for k, v in settings.items():  # unknown keys first: before the builder runs
         if k not in own and k not in COMMON and "." not in k:

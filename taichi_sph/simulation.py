@@ -232,8 +232,8 @@ class Simulation:
     def _check(self):
         s = self.solver
         dt = s.dt[None]
-        err = s.err.to_numpy()
-        if err.any() or not (dt > 0) or not math.isfinite(dt):
+        if s.fault[None] or not (dt > 0) or not math.isfinite(dt):  # one scalar read
+            err = s.err.to_numpy()
             pid = s.err_pid.to_numpy()
             where = self._where
             if err[ERR_NAN]:

@@ -207,3 +207,29 @@ def test_a_tank_too_large_for_its_grid_is_refused(no_kernels):
     scene = _tank(tank=ts.Tank(1000.0, 1000.0, walls=False), dx=0.01)
     err = _raises(scene, "tank")
     assert "cells" in str(err) and "GiB" in str(err)
+
+
+def test_a_gpu_arch_the_machine_lacks_is_refused_not_run_on_the_cpu(tmp_path):
+    """`--arch cuda` where Taichi finds no CUDA device: one line naming the arch, exit 2,
+    nothing written (Taichi itself would fall back to the CPU, and the run would be reported
+    as the GPU's).  Where a CUDA device exists the run starts on it instead."""
+    import subprocess
+    import sys
+    code = ("import taichi as ti, taichi_sph as ts\n"
+            "from taichi_sph.core import runtime\n"
+            "try:\n    runtime.init('cuda')\nexcept ts.SceneError as e:\n    print('refused:', e)\n"
+            "else:\n    print('running on', ti.lang.impl.current_cfg().arch.name)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    if "refused:" in r.stdout:
+        assert "arch = 'cuda'" in r.stdout and "fell back" in r.stdout
+        exe = os.path.join(os.path.dirname(sys.executable), "taichi-sph")
+        cli = [exe] if os.path.exists(exe) else [sys.executable, "-m", "taichi_sph.cli"]
+        out = tmp_path / "never"
+        c = subprocess.run(cli + ["run", "hydrostatic_tank", "--arch", "cuda", "--out", str(out)],
+                           capture_output=True, text=True, timeout=120)
+        assert c.returncode == 2 and "Traceback" not in c.stderr
+        assert len(c.stderr.strip().splitlines()) == 1 and "arch" in c.stderr
+        assert not out.exists()
+    else:
+        assert "running on cuda" in r.stdout

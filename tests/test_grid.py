@@ -190,6 +190,7 @@ def test_neighbour_overflow_stops_the_run_with_a_message():
     sim = ts.Simulation(ts.hydrostatic_tank(dx=0.1))
     sim.solver.err[ERR_NEIGHBOURS] = 1  # as f_build_neighbours sets it
     sim.solver.err_pid[ERR_NEIGHBOURS] = 0
+    sim.solver.fault[None] = 1  # as the step's f_time_step_and_checks then sets it
     with pytest.raises(ts.SimulationError, match=r"particle 0 has more than 48 neighbours "
                                                  r"\(particles clumping.*at step 0, t = "):
         sim._check()

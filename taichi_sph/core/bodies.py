@@ -58,16 +58,18 @@ class BodyPasses:
 
     @ti.func
     def place_bodies(self, n):
-        """Body particles rigidly placed from their body's state, with its velocity."""
-        for i in range(n):
-            b = self.body_id[i]
-            if b >= 0:
-                c, s = ti.cos(self.bang[b]), ti.sin(self.bang[b])
-                lo = ti.cast(self.local[i], ti.f64)
-                r = ti.Vector([c * lo[0] - s * lo[1], s * lo[0] + c * lo[1]])
-                self.x[i] = ti.cast(self.bpos[b] + r, self.real)
-                self.v[i] = ti.cast(self.bvel[b] + self.bomg[b] * ti.Vector([-r[1], r[0]]),
-                                    self.real)
+        """Body particles rigidly placed from their body's state, with its velocity (no loop
+        at all in a scene without bodies)."""
+        if ti.static(self.max_bodies > 0):
+            for i in range(n):
+                b = self.body_id[i]
+                if b >= 0:
+                    c, s = ti.cos(self.bang[b]), ti.sin(self.bang[b])
+                    lo = ti.cast(self.local[i], ti.f64)
+                    r = ti.Vector([c * lo[0] - s * lo[1], s * lo[0] + c * lo[1]])
+                    self.x[i] = ti.cast(self.bpos[b] + r, self.real)
+                    self.v[i] = ti.cast(self.bvel[b] + self.bomg[b] * ti.Vector([-r[1], r[0]]),
+                                        self.real)
 
     @ti.func
     def outline_nearest(self, b, x):

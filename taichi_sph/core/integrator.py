@@ -54,8 +54,7 @@ import taichi as ti
 
 @ti.func
 def _symplectic_motion(s: ti.template(), n):
-    s.f_kick(n, 0.5)                    # v_{n+1/2}                      (bodies: V, omega)
-    s.f_drift(n)                        # x_{n+1}                        (bodies: pose, placed)
+    s.f_kick_drift(n, 0.5)              # v_{n+1/2}, then x_{n+1}  (bodies: V, omega; pose, placed)
     if ti.static(s.max_bodies > 0):
         s.f_keep_out_of_bodies(n)       # contact: nothing closer than dx/4 to a body's outline
     s.f_advance_clock()
@@ -70,8 +69,8 @@ def _symplectic_rates(s: ti.template(), n, rebuild, reorder):
     s.f_fluid_rates(n, True, False, 0.0)  # dv/dt, eq. 11 or 16 (+ viscosity, guard)
     if ti.static(s.max_bodies > 0):
         s.f_body_loads(n)               # F, tau = -sum of pair forces; Newton-Euler
-    s.f_kick(n, 0.5)                    # v_{n+1}
-    s.f_time_step_and_checks(n)         # dt_{n+1}; NaN / escape / speed / in-body checks
+    s.f_time_step_and_checks(n, True)   # v_{n+1} (the kick), then dt_{n+1}; NaN / escape /
+                                        # speed / in-body checks
 
 
 @ti.func
@@ -91,7 +90,7 @@ def _pc_rates(s: ti.template(), n, rebuild, reorder):
     if ti.static(s.max_bodies > 0):
         s.f_keep_out_of_bodies(n)
     s.f_advance_clock()
-    s.f_time_step_and_checks(n)
+    s.f_time_step_and_checks(n, False)
 
 
 @ti.kernel

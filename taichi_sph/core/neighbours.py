@@ -136,17 +136,22 @@ class NeighbourPasses:
         on = ti.select(skin > 0.0, 1, 0)
         back_r = ti.cast(back, self.real)
         self.moved[None] = 0.0
+        self.n_far[None] = 0
         for i in range(n * on):
             d = self.x[i] - self.x_ref[i]
-            ti.atomic_max(self.moved[None], ti.max(d.norm(), (d - back_r * self.v[i]).norm()))
+            m = ti.max(d.norm(), (d - back_r * self.v[i]).norm())
+            ti.atomic_max(self.moved[None], m)
+            if ti.static(look):
+                if m > 0.5 * skin:  # the particles that look (a few % of them)
+                    self.far[ti.atomic_add(self.n_far[None], 1)] = i
         moved = self.moved[None]
         check = ti.select(on == 1 and moved > 0.5 * skin
                           and moved <= ti.static(CHECK_UP_TO) * skin, 1, 0)
         if ti.static(not look):
             check = 0
         self.missing[None] = 0
-        for i in range(n * check):
-            self.f_find_missing_pair(i, skin, moved, back)
+        for k in range(self.n_far[None] * check):
+            self.f_find_missing_pair(self.far[k], skin, moved, back)
         rebuild = ti.select(on == 0 or moved > 0.5 * skin, 1, 0)
         rebuild = ti.select(check == 1 and self.missing[None] == 0, 0, rebuild)
         self.rebuild_now[None] = rebuild

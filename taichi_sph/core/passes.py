@@ -5,7 +5,7 @@ updates (kick, drift, predict, correct), and the time step with the fault checks
 import taichi as ti
 
 from . import boundary, eos, formulation
-from .kinds import ERR_BODY_OUT, ERR_ESCAPE, ERR_NAN, ERR_SPEED
+from .kinds import ERR_BODY_OUT, ERR_ESCAPE, ERR_NAN, ERR_SPEED, N_ERR
 
 
 class FluidPasses:
@@ -90,38 +90,36 @@ class FluidPasses:
                                          self.ph_gamma[k], self.ph_pb[k])
                 self.vol[i] = self.mass[i] / r
 
-    @ti.kernel
-    def kick(self, n: ti.i32, frac: ti.f64):
-        self.f_kick(n, frac)
+    @ti.func
+    def f_kick_bodies(self, frac):
+        if ti.static(self.max_bodies > 0):  # no loop at all in a scene without bodies
+            hb = frac * self.dt[None]
+            for b in range(self.n_bodies[None]):
+                self.bvel[b] += hb * self.bacc[b]
+                self.bomg[b] += hb * self.balp[b]
 
     @ti.func
-    def f_kick(self, n, frac):
-        """v += frac dt a (fluid); V += frac dt A, omega += frac dt alpha (bodies)."""
-        h = ti.cast(frac * self.dt[None], self.real)
-        for i in range(n):
-            if self.phase[i] >= 0:
-                self.v[i] += h * self.acc[i]
-        hb = frac * self.dt[None]
-        for b in range(self.n_bodies[None]):
-            self.bvel[b] += hb * self.bacc[b]
-            self.bomg[b] += hb * self.balp[b]
-        self.place_bodies(n)
-
-    @ti.kernel
-    def drift(self, n: ti.i32):
-        self.f_drift(n)
-
-    @ti.func
-    def f_drift(self, n):
-        """x += dt v (fluid), body pose += dt (V, omega), body particles placed."""
+    def f_kick_drift(self, n, frac):
+        """The symplectic scheme's kick and drift in one loop over the fluid particles:
+        v += frac dt a, then x += dt v; bodies kicked (V, omega), then moved (pose), their
+        particles placed once."""
+        hk = ti.cast(frac * self.dt[None], self.real)
         h = ti.cast(self.dt[None], self.real)
         for i in range(n):
             if self.phase[i] >= 0:
-                self.x[i] += h * self.v[i]
-        for b in range(self.n_bodies[None]):
-            self.bpos[b] += self.dt[None] * self.bvel[b]
-            self.bang[b] += self.dt[None] * self.bomg[b]
+                v = self.v[i] + hk * self.acc[i]
+                self.v[i] = v
+                self.x[i] += h * v
+        self.f_kick_bodies(frac)
+        self.f_drift_bodies()
         self.place_bodies(n)
+
+    @ti.func
+    def f_drift_bodies(self):
+        if ti.static(self.max_bodies > 0):
+            for b in range(self.n_bodies[None]):
+                self.bpos[b] += self.dt[None] * self.bvel[b]
+                self.bang[b] += self.dt[None] * self.bomg[b]
 
     @ti.kernel
     def predict(self, n: ti.i32):
@@ -140,16 +138,17 @@ class FluidPasses:
                     self.x[i] += h * self.v[i]
                     self.v[i] += h * self.acc[i]
                     self.rho[i] += h * self.drho[i]
-        hb = 0.5 * self.dt[None]
-        for b in range(self.n_bodies[None]):
-            self.bpos0[b] = self.bpos[b]
-            self.bvel0[b] = self.bvel[b]
-            self.bang0[b] = self.bang[b]
-            self.bomg0[b] = self.bomg[b]
-            self.bpos[b] += hb * self.bvel[b]
-            self.bang[b] += hb * self.bomg[b]
-            self.bvel[b] += hb * self.bacc[b]
-            self.bomg[b] += hb * self.balp[b]
+        if ti.static(self.max_bodies > 0):
+            hb = 0.5 * self.dt[None]
+            for b in range(self.n_bodies[None]):
+                self.bpos0[b] = self.bpos[b]
+                self.bvel0[b] = self.bvel[b]
+                self.bang0[b] = self.bang[b]
+                self.bomg0[b] = self.bomg[b]
+                self.bpos[b] += hb * self.bvel[b]
+                self.bang[b] += hb * self.bomg[b]
+                self.bvel[b] += hb * self.bacc[b]
+                self.bomg[b] += hb * self.balp[b]
         self.place_bodies(n)
 
     @ti.kernel
@@ -167,14 +166,15 @@ class FluidPasses:
                     self.x[i] = self.xn[i] + 0.5 * h * (self.vn[i] + vnew)
                     self.v[i] = vnew
                     self.rho[i] = self.rhon[i] + h * self.drho[i]
-        hb = self.dt[None]
-        for b in range(self.n_bodies[None]):
-            vb = self.bvel0[b] + hb * self.bacc[b]
-            ob = self.bomg0[b] + hb * self.balp[b]
-            self.bpos[b] = self.bpos0[b] + 0.5 * hb * (self.bvel0[b] + vb)
-            self.bang[b] = self.bang0[b] + 0.5 * hb * (self.bomg0[b] + ob)
-            self.bvel[b] = vb
-            self.bomg[b] = ob
+        if ti.static(self.max_bodies > 0):
+            hb = self.dt[None]
+            for b in range(self.n_bodies[None]):
+                vb = self.bvel0[b] + hb * self.bacc[b]
+                ob = self.bomg0[b] + hb * self.balp[b]
+                self.bpos[b] = self.bpos0[b] + 0.5 * hb * (self.bvel0[b] + vb)
+                self.bang[b] = self.bang0[b] + 0.5 * hb * (self.bomg0[b] + ob)
+                self.bvel[b] = vb
+                self.bomg[b] = ob
         self.place_bodies(n)
 
     @ti.func
@@ -183,21 +183,27 @@ class FluidPasses:
 
     @ti.kernel
     def time_step_and_checks(self, n: ti.i32):
-        self.f_time_step_and_checks(n)
+        self.f_time_step_and_checks(n, False)
 
     @ti.func
-    def f_time_step_and_checks(self, n):
+    def f_time_step_and_checks(self, n, kick_first: ti.template()):
         """New dt (docs/theory.md section 11) and the fault checks, over all fluid particles:
             dt = min_i( CFL h_i / (c_i + |v_i|),  0.25 sqrt(h_i / |a_i|),  h_i / (alpha c_i) )
         Faults: NaN, a particle outside the domain, a flow speed above the sound speed, a
-        body outside the domain (a particle inside a body: f_keep_out_of_bodies)."""
+        body outside the domain (a particle inside a body: f_keep_out_of_bodies).
+        kick_first (static): the kick v += dt/2 a first, in the same loop (the symplectic scheme's
+        last kick: each particle's v += dt/2 a, then its dt from that v; one parallel loop
+        fewer per step, the same arithmetic)."""
         cfl = self.prm.cfl[None]
         alpha = self.prm.alpha[None]
         lo_d, hi_d = self.prm.domain_lo[None], self.prm.domain_hi[None]
+        hk = ti.cast(0.5 * self.dt[None], self.real)
         self.dtmin[None] = 1e30
         for i in range(n):
             k = self.phase[i]
             if k >= 0:
+                if ti.static(kick_first):
+                    self.v[i] += hk * self.acc[i]
                 x, v, a = self.x[i], self.v[i], self.acc[i]
                 hi = ti.cast(self.h[i], ti.f64)
                 ci = ti.cast(self.ph_c0[k], ti.f64)
@@ -218,9 +224,17 @@ class FluidPasses:
                 elif vn > ci:
                     self.err[ERR_SPEED] = 1
                     self.err_pid[ERR_SPEED] = self.pid[i]
-        for b in range(self.n_bodies[None]):
-            p = self.bpos[b]
-            if (p[0] < lo_d[0] or p[0] > hi_d[0] or p[1] < lo_d[1] or p[1] > hi_d[1]):
-                self.err[ERR_BODY_OUT] = 1
-                self.err_pid[ERR_BODY_OUT] = b
+        if ti.static(kick_first):
+            self.f_kick_bodies(0.5)  # with this step's dt, before it is replaced below
+            self.place_bodies(n)
+        if ti.static(self.max_bodies > 0):
+            for b in range(self.n_bodies[None]):
+                p = self.bpos[b]
+                if (p[0] < lo_d[0] or p[0] > hi_d[0] or p[1] < lo_d[1] or p[1] > hi_d[1]):
+                    self.err[ERR_BODY_OUT] = 1
+                    self.err_pid[ERR_BODY_OUT] = b
         self.dt[None] = self.dtmin[None]
+        fault = 0  # any fault flag of the run so far: the host reads this one scalar
+        for k in ti.static(range(N_ERR)):
+            fault = fault | self.err[k]
+        self.fault[None] = fault

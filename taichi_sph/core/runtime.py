@@ -15,7 +15,9 @@ def init(arch="cpu", threads=None, **kwargs):
     returns the arch in use.  Initialised by `ensure` (the CPU, for a helper that ran
     before any choice was made), a later call asking for another arch is refused: its
     fields were allocated on the CPU, and switching would silently lose the arch asked
-    for."""
+    for.  An arch the machine lacks (cuda without a CUDA device) is refused with a
+    SceneError: Taichi itself would fall back to the CPU, and a run or benchmark asked for
+    on the GPU would then report CPU figures as the GPU's."""
     from .errors import SceneError
     if arch not in ARCHS:
         raise SceneError("arch", arch, f"one of {sorted(ARCHS)}")
@@ -25,11 +27,18 @@ def init(arch="cpu", threads=None, **kwargs):
                              f"on in this process (initialised for seeding or rendering before "
                              f"any was chosen): call taichi_sph.init({arch!r}) before them")
         return _state["arch"]
-    opts = dict(arch=getattr(ti, ARCHS[arch]), log_level=ti.WARN, default_fp=ti.f32)
+    # a GPU arch that is missing is reported below in one line, not by Taichi's warnings
+    opts = dict(arch=getattr(ti, ARCHS[arch]), log_level=ti.WARN if arch == "cpu" else ti.ERROR,
+                default_fp=ti.f32)
     if threads and arch == "cpu":
         opts["cpu_max_num_threads"] = int(threads)
     opts.update(kwargs)
     ti.init(**opts)
+    got = ti.lang.impl.current_cfg().arch
+    if got != opts["arch"] and arch != "gpu":  # Taichi falls back to the CPU without a word
+        raise SceneError("arch", arch, f"an arch this machine has (Taichi found no {arch} "
+                                       f"device and fell back to {got.name}): cpu")
+    ti.set_logging_level(ti.WARN)
     _state["arch"] = arch
     return arch
 

@@ -88,6 +88,8 @@ class Solver(NeighbourPasses, FluidPasses, BodyPasses):
         self.x_ref = ti.Vector.field(2, real, N)  # positions at the last list build
         self.moved = ti.field(real, ())     # largest |x - x_ref| (neighbours.f_decide_rebuild)
         self.missing = ti.field(ti.i32, ())  # a pair the lists lack is inside the support
+        self.far = ti.field(ti.i32, N)       # the particles past S/2, which look for one
+        self.n_far = ti.field(ti.i32, ())
         self.rebuild_now = ti.field(ti.i32, ())  # this step rebuilds the lists (1) or not
         self.reorder_now = ti.field(ti.i32, ())  # ... and re-orders the fields
         self.builds = ti.field(ti.i64, ())  # list builds by the steps of the run
@@ -120,6 +122,7 @@ class Solver(NeighbourPasses, FluidPasses, BodyPasses):
         self.dtmin = ti.field(ti.f64, ())
         self.err = ti.field(ti.i32, N_ERR)
         self.err_pid = ti.field(ti.i32, N_ERR)
+        self.fault = ti.field(ti.i32, ())  # any err flag set (f_time_step_and_checks)
         # rigid bodies (always float64: few of them, and their time series are the output)
         nb = max(max_bodies, 1)
         self.n_bodies = ti.field(ti.i32, ())
@@ -259,6 +262,7 @@ class Solver(NeighbourPasses, FluidPasses, BodyPasses):
     def clear_errors(self):
         self.err.fill(0)
         self.err_pid.fill(-1)
+        self.fault[None] = 0
 
     @ti.func
     def gravity64(self):

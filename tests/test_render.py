@@ -127,31 +127,92 @@ def test_hydrostatic_field_renders_its_colour_between_the_particles():
     assert max(abs(e) for e in errors) <= 1, errors
 
 
-def test_zone_particles_drawn_at_their_own_size():
-    """A fine block (spacing 5 mm) beside a coarse one (20 mm), both with a free surface at
-    y = 0.2 m, drawn with the scene's dx = 20 mm: each ends within a quarter of its own
-    spacing (and a pixel) of the surface; sized by dx the fine block would reach 12 mm over."""
-    fine, coarse = 0.005, 0.02
-    a = lattice(0, 60, 0, 40, fine)                     # x 0 .. 0.3
-    b = lattice(0, 15, 0, 10, coarse, x0=0.3)           # x 0.3 .. 0.6
-    pos = np.concatenate([a, b])
-    s = np.concatenate([np.full(len(a), fine), np.full(len(b), coarse)])
+def zone_blocks(fine=0.005, coarse=0.02):
+    """A fine block (spacing 5 mm, x 0 .. 0.3, y 0 .. 0.2) beside a coarse one (20 mm,
+    x 0.3 .. 0.6, y 0 .. 0.2) and a thin sheet of two fine rows (x 0.05 .. 0.25,
+    y 0.25 .. 0.26) above the fine block; every particle of volume s^2 and smoothing length
+    1.5 s of its own spacing s; the field 1 on 0.15 < x < 0.45, else 0 (a step inside each
+    block)."""
+    a = lattice(0, 60, 0, 40, fine)
+    b = lattice(0, 15, 0, 10, coarse, x0=0.3)
+    sheet = lattice(10, 50, 50, 52, fine)
+    pos = np.concatenate([a, b, sheet])
+    s = np.concatenate([np.full(len(a), fine), np.full(len(b), coarse),
+                        np.full(len(sheet), fine)])
     n = len(pos)
-    p = dict(position=pos, kind=np.zeros(n, np.int32), phase=np.zeros(n, np.int32),
-             pressure=pos[:, 1] * 0 + 1.0, density=np.full(n, 1000.0), volume=s * s,
-             smoothing_length=1.5 * s, mass=1000.0 * s * s)
+    x = pos[:, 0]
+    return dict(position=pos, kind=np.zeros(n, np.int32), phase=np.zeros(n, np.int32),
+                pressure=((x > 0.15) & (x < 0.45)).astype(float), density=np.full(n, 1000.0),
+                volume=s * s, smoothing_length=1.5 * s, mass=1000.0 * s * s)
+
+
+def fluid_runs(cv, roi, x):
+    """[(y_bottom, y_top)] of the runs of fluid pixels in the pixel column at x (the centres
+    of their end pixels), top to bottom."""
+    _, c = pixel(cv, roi, (x, roi[1]))
+    col = cv.last_categories[:, c - cv.last_box[0]] >= 0
+    d = np.diff(np.concatenate([[0], col.astype(int), [0]]))
+    out = []
+    for r0, r1 in zip(np.nonzero(d == 1)[0], np.nonzero(d == -1)[0]):
+        _, y_top = pixel_world(cv, roi, r0 + cv.last_box[1], c)
+        _, y_bot = pixel_world(cv, roi, r1 - 1 + cv.last_box[1], c)
+        out.append((float(y_bot), float(y_top)))
+    return out
+
+
+def test_zone_particles_drawn_at_their_own_size():
+    """zone_blocks, drawn with the coarse spacing as the scene's dx (as render_run passes the
+    run's far-field dx): each particle is drawn with its own volume and smoothing length.
+
+    * The volume sets where the fluid ends (the Shepard sum reaches 1/2 half a spacing past
+      the last particles): each block's top within 1/4 of its own spacing (+ 1 px) of
+      y = 0.2, and the two-row fine sheet from 0.25 to 0.26 m to the same tolerance (drawn
+      0.2506 .. 0.2594).  With the fine particles' volume 2x, 4x or 16x too large the sheet
+      is drawn 2.3, 3.8 or 6.7 mm beyond 0.25 (tolerance 2.0 mm) and the block 2.2, 3.7 or
+      6.6 mm over 0.2.
+    * The smoothing length sets the width of the field's step (and a two-row sheet
+      vanishes under a too-wide kernel): a pixel row across the steps (y = 0.15) is the
+      Shepard interpolate f(x) = sum f_j V_j W(|x - x_j|, h_j) / sum V_j W computed in
+      NumPy from each particle's own V_j, h_j, to 0.01 (it is 2e-8 off); the 10 .. 90 % ramp
+      is 1.17 h_fine (8.8 mm) and 1.25 h_coarse (37 mm) wide.  With the
+      fine h 1.25x, 2x or 4x too large (right volume) the row is 0.06, 0.17 or 0.30 off and
+      the ramp 1.56, 2.5 or 5.3 h_fine wide; 0.75x or 0.5x too small: 0.08 or 0.22 off,
+      0.78 or 0.39 h_fine; at 2x and more the sheet is not drawn at all.
+    * The scene's dx changes nothing: the frame is the same bytes without it."""
+    from taichi_sph.core.kernel import w_np_wendland
+    fine, coarse = 0.005, 0.02
+    p = zone_blocks(fine, coarse)
     roi = (0.0, 0.1, 0.6, 0.3)
-    cv = R.Canvas((960, 420), "pressure", roi=roi, dx=coarse, interface="none")
+    kw = dict(roi=roi, interface="none", scale="linear", vrange=(0.0, 1.0))
+    cv = R.Canvas((960, 420), "pressure", dx=coarse, **kw)
     img = cv.render(p)
+    assert (R.Canvas((960, 420), "pressure", **kw).render(p) == img).all()
     sc = cv.viewport(roi)[0]
-    for x, spacing in ((0.15, fine), (0.45, coarse)):
-        r, c = pixel(cv, roi, (x, 0.15))
-        col = (img[:, c] != R.WHITE).any(axis=1)
-        top = r
-        while top > 0 and col[top - 1] and tuple(img[top - 1, c]) != (200, 200, 200):
-            top -= 1
-        _, y_edge = pixel_world(cv, roi, top, c)
-        assert abs(y_edge - 0.2) <= 0.25 * spacing + 1.0 / sc, (x, y_edge)
+    tol = 0.25 * fine + 1.0 / sc
+    runs = fluid_runs(cv, roi, 0.15)
+    assert len(runs) == 2, runs                    # the sheet, then the block
+    (sheet_lo, sheet_hi), (_, top) = runs
+    assert abs(sheet_lo - 0.25) <= tol and abs(sheet_hi - 0.26) <= tol, (sheet_lo, sheet_hi)
+    assert abs(top - 0.2) <= tol, top
+    runs = fluid_runs(cv, roi, 0.45)
+    assert len(runs) == 1 and abs(runs[0][1] - 0.2) <= 0.25 * coarse + 1.0 / sc, runs
+    # the field along the pixel row at y = 0.15: the Shepard interpolate, each particle
+    # with its own h and V
+    r, _ = pixel(cv, roi, (0.0, 0.15))
+    i0, j0 = cv.last_box[:2]
+    cols = np.arange(cv.last_box[2] - i0) + i0
+    xs, ys = pixel_world(cv, roi, r, cols)
+    got = cv.last_values[r - j0]
+    pos, h, vol = p["position"], p["smoothing_length"], p["volume"]
+    for lo, hi, s in ((0.12, 0.18, fine), (0.35, 0.55, coarse)):
+        m = (xs > lo) & (xs < hi)
+        rr = np.hypot(xs[m, None] - pos[None, :, 0], ys - pos[None, :, 1])
+        w = vol * w_np_wendland(rr, h)
+        want = (w * p["pressure"]).sum(axis=1) / w.sum(axis=1)
+        assert np.abs(got[m] - want).max() <= 0.01, (s, np.abs(got[m] - want).max())
+        ramp = xs[m][(got[m] > 0.1) & (got[m] < 0.9)]
+        width = (ramp.max() - ramp.min()) / (1.5 * s)          # in units of the zone's h
+        assert 1.0 <= width <= 1.35, (s, width)
 
 
 def oger_initial(dx=0.04):

@@ -310,9 +310,47 @@ def test_interface_particles_free_surface():
     assert m[fluid & np.isclose(y, 11.5 * DX)].all()              # the surface row
     assert not m[fluid & (y < 10.0 * DX)].any()                  # the bulk
     assert not m[~fluid].any()
-    s = np.where(p["kind"] == 0, DX, DX)                          # per-particle spacing
+    s = np.full(len(y), DX)                                       # spacings as an array
     assert (R.detect_interface(p["position"], p["phase"], p["kind"], s,
                                density=p["density"]) == m).all()
+
+
+def mixed_tank(ny=8):
+    """A fine block (spacing DX/2, x 0 .. 8 DX) beside a coarse one (DX, x 8 DX .. 16 DX),
+    both ny DX deep, on walls of 3 layers (left wall and floor under the fine block at the
+    fine spacing, the rest at the coarse one: a zoned scene's walls follow its zones).
+    Returns position, spacing, kind, phase."""
+    d = DX / 2
+    fine, coarse = lattice(0, 16, 0, 2 * ny, d), lattice(0, 8, 0, ny, DX, x0=8 * DX)
+    wf = np.concatenate([lattice(-6, 16, -6, 0, d), lattice(-6, 0, 0, 2 * ny + 4, d)])
+    wc = np.concatenate([lattice(0, 11, -3, 0, DX, x0=8 * DX), lattice(0, 3, 0, ny + 2, DX,
+                                                                       x0=16 * DX)])
+    parts = (fine, coarse, wf, wc)
+    pos = np.concatenate(parts)
+    s = np.concatenate([np.full(len(a), sp) for a, sp in zip(parts, (d, DX, d, DX))])
+    kind = np.repeat(np.array([0, 0, 1, 1], np.int32), [len(a) for a in parts])
+    return pos, s, kind, np.where(kind == 0, 0, -1).astype(np.int32)
+
+
+def test_interface_particles_with_mixed_spacings():
+    """mixed_tank: with each particle's own spacing the free-surface particles are exactly
+    the top row of each block (16 fine, 8 coarse), none at the seam between the blocks nor
+    in the bulk.  One spacing for all is wrong on one side: DX marks 0 of the fine block's
+    16 (its sums read 4x too full) and 7 of the coarse block's 8; DX/2 marks all 64 coarse
+    particles (4x too empty) and 31 fine ones.  One h for all (spacings right): 1.33 DX
+    marks the fine block's second row too, 1.33 DX/2 none of the coarse block's top row;
+    neighbours counted at the particle's own volume V_i instead of V_j: 15 fine particles
+    along the seam marked, 1 of the top row missed."""
+    pos, s, kind, phase = mixed_tank()
+    rho = np.where(kind == 0, 1000.0, 0.0)
+    fluid, y = kind == 0, pos[:, 1]
+    top = fluid & np.isclose(y, 8 * DX - 0.5 * s)
+    assert top.sum() == 24
+    m = R.detect_interface(pos, phase, kind, s, density=rho)
+    assert (m == top).all(), (np.round(pos[m & ~top] / DX, 2), np.round(pos[top & ~m] / DX, 2))
+    assert (R.detect_interface(pos, phase, kind, s, h=1.33 * s, density=rho) == m).all()
+    one = R.detect_interface(pos, phase, kind, DX, density=rho)      # the far field's dx
+    assert not one[top & (s < DX)].any()
 
 
 def test_interface_particles_two_phases():

@@ -287,6 +287,57 @@ def test_zoned_scene_frame_thin_interface_and_body_inside_its_outline():
         assert np.all(np.abs(y_line - lvl) <= 0.5 * 0.04 + 2.0 / sc), y_line
 
 
+def wavy(p, scene, amplitude=0.02, wavelength=0.25, depth=0.2):
+    """The oger2005 particles p with the water surface and the air over it moved to a sine:
+    every fluid particle up by eta(x) (1 - |y - level| / depth) (zero beyond `depth`),
+    eta = amplitude sin(2 pi (x - x_keel) / wavelength).  Returns the moved particles and
+    the interface y(x) = level + (1 - s / (2 depth)) eta(x) at local spacing s (midway
+    between the first water and air rows, each half a spacing off the level)."""
+    x0, lvl = scene.tank.width / 2, scene.info["water_level"]
+    x, y = p["position"].T
+
+    def eta(x):
+        return amplitude * np.sin(2 * np.pi * (np.asarray(x) - x0) / wavelength)
+    move = np.where(p["kind"] == 0, eta(x) * np.clip(1 - np.abs(y - lvl) / depth, 0, None), 0)
+    q = dict(p, position=np.stack([x, y + move], 1))
+    return q, lambda x, s: lvl + (1 - s / (2 * depth)) * eta(x)
+
+
+def test_zoned_scene_frame_thin_interface_on_a_wavy_surface():
+    """The zoned oger2005 scene (dx = 0.04) with its water surface a sine (wavy: 2 cm, 0.25 m
+    long, slopes up to 0.5), drawn in the demo's view (all at the 4 cm spacing, under the
+    hull) and in a view across the zone edge at x = 0.8 m (8 cm spacing to its left): the
+    black pixels off the hull's outline are under 2 % of the view (0.60 % and 0.56 %), all
+    the frame's black pixels (text and outline too) under 3 % of the frame; every 4 cm
+    across the view the column crosses one black run, at most 1.5 local spacings thick
+    (2-3 px; up to 0.075 spacing) and within half a local spacing + 2 px of the sine.  With
+    line_width=16 the black is 4.8 % and 4.5 % of the views."""
+    scene, p, poly = oger_initial()
+    x0, lvl = scene.tank.width / 2, scene.info["water_level"]
+    q, surface = wavy(p, scene)
+    fluid = p["kind"] == 0
+    spacing = np.sqrt(p["mass"] / np.where(fluid, p["density"], 1.0))
+    for roi in ((x0 - 0.5, lvl - 0.16, x0 + 0.5, lvl + 0.24), (0.3, lvl - 0.2, 1.3, lvl + 0.2)):
+        cv = R.Canvas((1280, 540), "pressure", roi=roi, phase_names=["water", "air"])
+        img = cv.render(q, time=0.0, polygons=[poly])
+        assert (img == 0).all(axis=2).mean() < 0.03
+        sc, _, _, (i0, j0, i1, j1) = cv.viewport(roi)
+        wx, wy = pixel_world(cv, roi, *np.mgrid[j0:j1, i0:i1])
+        black = (img[j0:j1, i0:i1] == 0).all(axis=2) & (edge_distance(wx, wy, poly) > 2.0 / sc)
+        assert black.mean() < 0.02, (roi, black.mean())
+        for x in np.arange(roi[0] + 0.02, roi[2] - 0.01, 0.04):
+            near = np.argsort(np.where(fluid, np.hypot(q["position"][:, 0] - x,
+                                                       q["position"][:, 1] - lvl), np.inf))
+            s = float(np.median(spacing[near[:4]]))               # the local spacing
+            _, c = pixel(cv, roi, (x, lvl))
+            run = np.nonzero(black[:, c - i0])[0]
+            assert len(run) >= 1 and (np.diff(run) == 1).all(), (x, run)   # one line
+            assert len(run) <= 1.5 * s * sc, (x, len(run), s)
+            _, y_line = pixel_world(cv, roi, run + j0, c)
+            off = np.abs(y_line - surface(x, s)).max()
+            assert off <= 0.5 * s + 2.0 / sc, (x, off, s)
+
+
 def test_interface_line_on_the_water_side_only():
     """Water under air (lid on top): the line is line_width pixels on the water side of
     y = ny dx, none in the bulk of either phase; side by side with the free surface of a

@@ -53,7 +53,7 @@ def main():
                  else "   closed")
         print(f"{os.path.basename(rec.paths[-1])}  {s.time:.4f}  {bars['air'].hi:12.0f}"
               f"  {bars['water'].hi / 1e3:15.2f}  {shown:>26}  "
-              f"{water.max() / 1e3:15.1f}  {np.mean(np.abs(water) > bars['water'].hi):13.1%}",
+              f"{water.max() / 1e3:15.1f}  {demo.beyond_bar(cv, 0):13.1%}",
               flush=True)
 
     sim.run(frames=frames)

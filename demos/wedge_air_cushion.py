@@ -297,6 +297,21 @@ def cushion_contrast(canvas, polygons, scene):
             "gap_pixels": int(gap.sum()), "far_pixels": int(far.sum())}
 
 
+def beyond_bar(canvas, phase=0):
+    """The share of the visible pixels of fluid phase `phase` in the frame just drawn by
+    `canvas` (render.Canvas) whose value lies beyond the ends of that phase's colour bar
+    (drawn in the bar's end colour: saturated).  With the demo's ranges, set on each frame
+    from its pixels, it is about the canvas's clip (1 %); a fixed range shows as more
+    (after contact, the -2 .. +10 kPa the demo had before issue 14: 86 % of the water)."""
+    scales = canvas.last_scales
+    names = canvas.phase_names or []
+    label = names[phase] if len(scales) > 1 and phase < len(names) else None
+    scale = dict(scales).get(label, scales[min(phase, len(scales) - 1)][1])
+    v = canvas.last_values[canvas.last_categories == phase]
+    t = scale.t(v[np.isfinite(v)])
+    return float(np.mean((t < 0) | (t > 1))) if t.size else 0.0
+
+
 class Grab:
     """Keeps the particles (each with its volume and smoothing length), the time and the
     body outlines of the first step at or after time t (a Simulation.run frames= callable)."""

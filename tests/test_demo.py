@@ -1,7 +1,8 @@
 """The README's main demo, demos/wedge_air_cushion.py, end to end at a tiny resolution
 (dx = 0.04 m, to 1.5 ms after keel contact): both runs, the frames and the movie, the
-side-by-side frame at 0.35 s, the air cushion visible before contact, the acceleration plot,
-the summary; the sensor plot from a small synthetic run.h5; bad input stops before anything
+side-by-side frame at 0.35 s, the air cushion visible before contact, the water's bar not
+saturated after it, the acceleration plot, the hull sensors' plot, the summary, contact no
+earlier with air; the sensor plot from a small synthetic run.h5; bad input stops before anything
 is written; a missing matplotlib says how to install it.  The demo's main(argv) runs in this
 process (the session's Taichi)."""
 import builtins
@@ -45,11 +46,20 @@ def test_demo_end_to_end_tiny(tmp_path, capsys):
     assert n_frames >= int((t_end - t0) / demo.FRAME_INTERVAL), frames
     from taichi_sph.render import have_ffmpeg
     assert ("movie.mp4" if have_ffmpeg() else "movie.gif") in frames
+    if have_ffmpeg():                                  # every frame in the movie
+        import imageio.v2 as iio2
+        movie = iio2.mimread(os.path.join(out, "frames", "movie.mp4"), format="FFMPEG")
+        assert len(movie) == n_frames
     img = iio.imread(os.path.join(out, "frames", "frame_00005.png"))
     assert img.shape == (demo.FRAME_SIZE[1], demo.FRAME_SIZE[0], 3)
     black = (img == 0).all(axis=2).sum()
     assert 100 < black < 0.03 * img.shape[0] * img.shape[1]   # a thin interface line
     check_cushion_visible(demo, os.path.join(out, "air", "run.h5"))
+    check_water_not_saturated(demo, out, frames)
+    # oger2005's hull records sensors: they are read and plotted
+    assert demo.read_sensors(os.path.join(out, "air", "run.h5"))
+    assert "sensors.png" in files
+    assert iio.imread(os.path.join(out, "sensors.png")).ndim == 3
     both = iio.imread(os.path.join(out, f"compare_{demo.COMPARE_TIME:.4f}.png"))
     assert both.shape == (demo.COMPARE_SIZE[1], 2 * demo.COMPARE_SIZE[0], 3)
     plot = iio.imread(os.path.join(out, "accelerations.png"))
@@ -58,7 +68,7 @@ def test_demo_end_to_end_tiny(tmp_path, capsys):
     assert text in printed
     assert len(text.splitlines()) <= 25                # one screen
     for word in ("keel contact", "0.3527", "peak", "air-cushion delay", "von Karman",
-                 "Wagner", "air ", "no_air "):
+                 "Wagner", "air ", "no_air ", "sensors.png"):
         assert word in text, word
     summ = json.load(open(os.path.join(out, "summary.json")))
     for run in ("air", "no_air"):
@@ -72,7 +82,12 @@ def test_demo_end_to_end_tiny(tmp_path, capsys):
         assert np.isfinite(s["peak"]) and s["peak"] > 0
         assert t0 < s["peak_time"] <= t_end + 1e-3
         assert t0 < s["half_time"] <= s["peak_time"]
-        assert s["contact"] == pytest.approx(0.3527, abs=1e-3)   # free fall to the water
+    # keel contact: both runs start from the analytic free fall 4 cm above the water, so
+    # contact ~ 0.3527 s holds by construction; what can differ is the air: the cushion can
+    # only slow the wedge, so the air run reaches the water no earlier (+18.3 us at
+    # dx = 0.04: 55 um higher at contact), and not a millisecond later
+    delay = summ["air"]["contact"] - summ["no_air"]["contact"]
+    assert 0.0 <= delay < 1e-3, delay
 
 
 def test_demo_bad_input_writes_nothing(tmp_path, capsys):
@@ -129,6 +144,44 @@ def check_cushion_visible(demo, h5_path):
     assert got is not None and got["gap_pixels"] > 1000 and got["far_pixels"] > 1000, got
     assert got["over"] > 200.0 and got["fraction"] > 0.25, (t, got)
     return t, got["over"], got["fraction"]
+
+
+def check_water_not_saturated(demo, out, frames):
+    """After keel contact (the last frame, 1.2 ms after it, and the last snapshot, 1.5 ms)
+    the water's colour bar is not saturated over most of the water: under 5 % of the
+    water's pixels in the view lie beyond the bar.  In the frame written, that is the share
+    of the water's pixels (colours of its map, blue_red) in the map's end colours; in the
+    snapshot drawn again as the demo draws it, demo.beyond_bar.  The demo ranges each frame
+    on its pixels (1 % may saturate: 1.06 % and 1.00 % here), so this guards that choice:
+    the fixed -2 .. +10 kPa of the demo before issue 14 leaves 86 % of the water beyond it
+    at this instant, a fixed +-20 kPa 74 %.  Returns the two shares."""
+    import imageio.v3 as iio
+    from taichi_sph.render import MAPS, Canvas, h5_body_polygons, open_run
+    scene = library.oger2005(dx=0.04)
+    view = demo.frame_view(scene)
+    last = [f for f in frames if f.startswith("frame_")][-1]
+    img = iio.imread(os.path.join(out, "frames", last))
+    cv = Canvas(demo.FRAME_SIZE, phase_names=["water", "air"], **view)
+    i0, j0, i1, j1 = cv.viewport(cv.roi)[3]
+    lut = MAPS["blue_red"]
+
+    def code(a):
+        a = np.asarray(a, np.int64).reshape(-1, 3)
+        return (a[:, 0] << 16) | (a[:, 1] << 8) | a[:, 2]
+    px = code(img[j0:j1, i0:i1])
+    water = np.isin(px, code(lut))
+    in_png = np.isin(px[water], code(lut[[0, 255]])).mean()
+    with open_run(os.path.join(out, "air", "run.h5")) as f:
+        k = max(f["particles"].keys(), key=int)
+        g = f["particles"][k]
+        t = float(g.attrs["time"])
+        parts = {n: g[n][()] for n in g.keys()}
+        polys = h5_body_polygons(f, t)
+    assert t > scene.info["contact_time"] + 1e-3
+    cv.render(parts, time=t, polygons=polys)
+    drawn = demo.beyond_bar(cv, 0)
+    assert in_png < 0.05 and drawn < 0.05, (last, in_png, t, drawn)
+    return in_png, drawn
 
 
 def test_sensor_plot_from_a_synthetic_run(tmp_path):

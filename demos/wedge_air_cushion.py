@@ -2,6 +2,8 @@
 
     python demos/wedge_air_cushion.py [--dx 0.02] [--t-end 0.40] [--out out/wedge_air_cushion]
                                       [--arch cpu] [--no-frames]
+                                      [--scale symmetric|log|linear]
+                                      [--phases auto|separate|together]
 
 The heeled wedge of Oger, Ferrant & Alessandrini falls 0.61 m onto still water (it starts
 `gap` = 4 cm above the water with the free-fall speed, the clock counting from the release),
@@ -66,6 +68,12 @@ def parse(argv):
     ap.add_argument("--arch", default="cpu", choices=["cpu", "cuda", "vulkan"])
     ap.add_argument("--no-frames", action="store_true",
                     help="skip the PNG frames, the movie and the side-by-side frame")
+    ap.add_argument("--scale", metavar="symmetric|log|linear",
+                    help="the frames' colour scale (default symmetric about the atmosphere's "
+                         "pressure; log: a symmetric logarithm, linear: min to max)")
+    ap.add_argument("--phases", default="auto", metavar="auto|separate|together",
+                    help="a colour bar per phase (auto, separate: air and water each ranged on "
+                         "its own) or one for both (together)")
     return ap.parse_args(argv)
 
 
@@ -262,11 +270,13 @@ def summary_text(results, th, info, args, wall, sensors=False):
     return "\n".join(L) + "\n"
 
 
-def frame_view(scene):
+def frame_view(scene, scale=None, phases="auto"):
     """The frames' view (render.Canvas keywords): 1 m x 0.4 m around the keel, pressure per
-    phase (the defaults: symmetric about the background pressure, ranged on each frame)."""
+    phase (the defaults: symmetric about the background pressure, ranged on each frame);
+    scale and phases as --scale and --phases (render.Canvas checks them)."""
     x0, lvl = scene.tank.width / 2, scene.info["water_level"]
-    return dict(field="pressure", roi=(x0 - 0.5, lvl - 0.16, x0 + 0.5, lvl + 0.24))
+    return dict(field="pressure", roi=(x0 - 0.5, lvl - 0.16, x0 + 0.5, lvl + 0.24),
+                scale=scale, phases=phases)
 
 
 def cushion_contrast(canvas, polygons, scene):
@@ -291,7 +301,7 @@ def cushion_contrast(canvas, polygons, scene):
     if gap.sum() < 100 or far.sum() < 100:
         return None
     p_gap, p_far = np.median(canvas.last_values[gap]), np.median(canvas.last_values[far])
-    bar = dict(canvas.last_scales)["air"]
+    bar = dict(canvas.last_scales).get("air", canvas.last_scales[-1][1])  # (or the one bar)
     return {"gap": float(p_gap), "far": float(p_far), "over": float(p_gap - p_far),
             "fraction": float(bar.t(p_gap) - bar.t(p_far)), "bar": float(bar.hi),
             "gap_pixels": int(gap.sum()), "far_pixels": int(far.sum())}
@@ -354,28 +364,29 @@ class Both:
                 p.finish()
 
 
-def compare_frame(out, grabs, made):
+def compare_frame(out, grabs, made, scale=None, phases="auto"):
     """compare_<t>.png: the grabbed instant with air (left) and without (right), side by
-    side, the water on one colour scale (the wider of the two automatic ranges)."""
+    side, the water on one colour scale (the wider of the two automatic ranges; with
+    phases='together', the one bar)."""
     from taichi_sph.render import Canvas, save_png
     panels, states = [], {k: g.state for k, g in grabs.items() if g.state is not None}
     if not states:
         return None
     names = {k: [p.name for p in made[k].phases] for k in states}
-    water = None
+    lo, hi = np.inf, -np.inf
     for key, (parts, t, polys) in states.items():   # first pass: each run's water range
-        cv = Canvas(COMPARE_SIZE, phase_names=names[key], **frame_view(made[key]))
+        cv = Canvas(COMPARE_SIZE, phase_names=names[key],
+                    **frame_view(made[key], scale, phases))
         cv.render(parts, time=t, polygons=polys)
-        a = dict(cv.last_scales)[names[key][0] if len(names[key]) > 1 else ""]
-        water = max(water or 0.0, a.hi - a.centre)
+        a = cv.last_scales[0][1]                     # the water's (the first phase's) bar
+        lo, hi = min(lo, a.lo), max(hi, a.hi)
     for key in ("air", "no_air"):
         if key not in states:
             continue
         parts, t, polys = states[key]
-        label = names[key][0] if len(names[key]) > 1 else ""
-        cv = Canvas(COMPARE_SIZE, phase_names=names[key], vrange={label: (-water, water)},
+        cv = Canvas(COMPARE_SIZE, phase_names=names[key], vrange={0: (lo, hi)},
                     title="pressure, with air" if key == "air" else "pressure, without air",
-                    **frame_view(made[key]))
+                    **frame_view(made[key], scale, phases))
         panels.append(cv.render(parts, time=t, polygons=polys))
     path = os.path.join(out, f"compare_{COMPARE_TIME:.4f}.png")
     save_png(np.concatenate(panels, axis=1), path)
@@ -439,6 +450,8 @@ def main(argv=None):
                 raise ts.SceneError("--t-end", args.t_end, f"a time after the start "
                                     f"t0 = {sc.info['t0']:.4f} s")
             sc.validate()
+        from taichi_sph.render import Canvas
+        Canvas(FRAME_SIZE, **frame_view(made["air"], args.scale, args.phases))  # checks them
         prepare_folder(args.out, "--out")
     except ts.SceneError as e:
         print(f"wedge_air_cushion: error: {e}", file=sys.stderr)
@@ -454,7 +467,7 @@ def main(argv=None):
             grab = Grab(COMPARE_TIME)
             frames = grab if not air else Both(grab, FrameRecorder(
                 os.path.join(args.out, "frames"), FRAME_INTERVAL, size=FRAME_SIZE,
-                **frame_view(scene)))
+                **frame_view(scene, args.scale, args.phases)))
             grabs[key] = grab
         print(f"{key}: {sim.solver.n} particles "
               f"({', '.join(f'{v} {k}' for k, v in sim.info['per_phase'].items())}), "
@@ -474,7 +487,7 @@ def main(argv=None):
                 start_velocity=-made["air"].bodies[0].velocity[1])
     th = theory_curves(info)
     if grabs:
-        compare_frame(args.out, grabs, made)
+        compare_frame(args.out, grabs, made, args.scale, args.phases)
     sensors = {key: read_sensors(os.path.join(args.out, key, "run.h5")) for key, _ in RUNS}
     if any(sensors.values()):
         plot_sensors(os.path.join(args.out, "sensors.png"), sensors, info, plt)

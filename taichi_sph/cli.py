@@ -4,6 +4,7 @@
     taichi-sph run SCENE [--set key=value ...] --out DIR [--overwrite] [--arch cpu] [--quiet]
     taichi-sph run --restart DIR [--set t_end=T] [--out DIR2]     (continue a run)
     taichi-sph render DIR [--field pressure] [--roi x0 y0 x1 y1] [--size W H] [--every K]
+                          [--range VMIN VMAX | --range PHASE=VMIN:VMAX ...] [--scale log ...]
     taichi-sph status DIR                     (where a run stands, running or not)
     taichi-sph export DIR --csv [--out FOLDER]   (body series and sensors as CSV)
     taichi-sph study SCENE --sweep KEY=V1,V2,... [--set KEY=VALUE] --out DIR  (error vs cost)
@@ -207,9 +208,14 @@ def _progress(args):
 def cmd_render(args):
     from .render import check_movie, render_run
     movie = check_movie(args.movie)
-    paths = render_run(args.dir, field=args.field, roi=args.roi, size=tuple(args.size),
-                       every=args.every, vrange=args.range, movie=movie, fps=args.fps,
-                       out=args.out, **render_view_options(args))
+    view = render_view_options(args)
+    try:
+        paths = render_run(args.dir, field=args.field, roi=args.roi, size=tuple(args.size),
+                           every=args.every, movie=movie, fps=args.fps, out=args.out, **view)
+    except SceneError as e:
+        if e.parameter == "vrange":  # render_run's name for what --range gave
+            raise SceneError("range", e.value, e.allowed) from None
+        raise
     if not args.quiet:
         folder = os.path.dirname(paths[0]) if paths else args.out
         movie = "" if movie == "none" else f" and movie.{movie}"
@@ -217,20 +223,94 @@ def cmd_render(args):
     return 0
 
 
+RANGE_FORMS = ("VMIN VMAX (every colour bar) or PHASE=VMIN:VMAX (one phase's bar, "
+               "repeatable; PHASE a phase name such as water or air, or its index), "
+               "finite numbers with VMIN < VMAX")
+
+
+def _number(name, text, allowed):
+    try:
+        v = float(text)
+    except (TypeError, ValueError):
+        raise SceneError(name, text, allowed) from None
+    if v != v or v in (float("inf"), float("-inf")):
+        raise SceneError(name, text, allowed)
+    return v
+
+
+def _pair(name, shown, lo, hi):
+    """(lo, hi) of two numbers with lo < hi; SceneError naming `shown` (what was given)."""
+    try:
+        lo, hi = _number(name, lo, RANGE_FORMS), _number(name, hi, RANGE_FORMS)
+    except SceneError:
+        raise SceneError(name, shown, RANGE_FORMS) from None
+    if not hi > lo:
+        raise SceneError(name, shown, RANGE_FORMS)
+    return lo, hi
+
+
+def parse_ranges(groups):
+    """--range as given (a list per use of the flag) -> render's vrange: None, (vmin, vmax)
+    for every colour bar, or {phase name or index: (vmin, vmax)}; SceneError('range')."""
+    if not groups:
+        return None
+    tokens = [t for g in groups for t in g]
+    if not any("=" in t for t in tokens):
+        if len(groups) != 1 or len(tokens) != 2:
+            raise SceneError("range", " ".join(tokens), RANGE_FORMS)
+        return _pair("range", " ".join(tokens), *tokens)
+    out = {}
+    for t in tokens:
+        key, _, value = t.partition("=")
+        key = key.strip()
+        if not key or ":" not in value:
+            raise SceneError("range", t, RANGE_FORMS)
+        lo, _, hi = value.partition(":")
+        out[int(key) if key.isdigit() else key] = _pair("range", t, lo, hi)
+    return out
+
+
 def add_render_view_options(d):
-    """The render command's colour-scale and interface options (render.Canvas)."""
-    d.add_argument("--scale", choices=["linear", "symmetric", "log"],
+    """The render command's colour-scale and interface options (render.Canvas); their
+    values are checked by render_view_options and Canvas (one line, exit code 2)."""
+    d.add_argument("--range", nargs="+", action="append", metavar="RANGE",
+                   help="colour range, fixed over the frames: VMIN VMAX for every bar, or "
+                        "PHASE=VMIN:VMAX for one phase's bar (repeatable, e.g. --range "
+                        "water=-2e5:3e5 --range air=-3000:3000; PHASE a phase name or index; "
+                        "the other bars stay automatic); automatic: per bar, the widest over "
+                        "the frames of each snapshot's range that leaves --clip of its "
+                        "particles in view outside (symmetric for pressure)")
+    d.add_argument("--scale", metavar="linear|symmetric|log",
                    help="colour scale (default: symmetric about the background pressure for "
                         "pressure, else linear)")
-    d.add_argument("--phases", default="auto", choices=["auto", "separate", "together"],
+    d.add_argument("--linthresh", metavar="VALUE",
+                   help="with --scale log: the width of its linear part about the centre, in "
+                        "the field's unit (default: 1/100 of the range)")
+    d.add_argument("--clip", metavar="FRACTION",
+                   help="the fraction of a phase's particles in view an automatic range "
+                        "leaves beyond its bar, per snapshot (0 <= FRACTION < 0.5; "
+                        "default 0.01)")
+    d.add_argument("--phases", default="auto", metavar="auto|separate|together",
                    help="a colour bar per fluid phase (separate; auto: for pressure with "
                         "several phases) or one for all")
-    d.add_argument("--interface", default="line", choices=["line", "particles", "none"],
+    d.add_argument("--interface", default="line", metavar="line|particles|none",
                    help="free surface / interface: a thin line, the particles, or nothing")
 
 
 def render_view_options(args):
-    return {"scale": args.scale, "phases": args.phases, "interface": args.interface}
+    """render_run keywords from the render options; SceneError naming the option."""
+    view = {"vrange": parse_ranges(args.range), "scale": args.scale, "phases": args.phases,
+            "interface": args.interface}
+    if args.clip is not None:
+        view["clip"] = _number("clip", args.clip, "a fraction in [0, 0.5) of the particles in "
+                               "view allowed outside an automatic colour range")
+    if args.linthresh is not None:
+        v = _number("linthresh", args.linthresh, "a value > 0 (the log scale's linear part)")
+        if args.scale != "log":
+            raise SceneError("linthresh", v, "a value with --scale log (the log scale's "
+                             "linear part; the other scales have none)")
+        view["linthresh"] = v
+    return view
 
 
 def cmd_study(args):
@@ -321,10 +401,9 @@ def main(argv=None):
                    help="region of interest [m] (default: all particles)")
     d.add_argument("--size", type=int, nargs=2, metavar=("W", "H"), default=[1280, 720])
     d.add_argument("--every", type=int, default=1, metavar="K", help="every K-th snapshot")
-    d.add_argument("--range", type=float, nargs=2, metavar=("VMIN", "VMAX"),
-                   help="colour range (default: min..max over the frames, per phase)")
     d.add_argument("--movie", default="auto", choices=["auto", "gif", "mp4", "none"],
-                   help="movie of the frames (auto: mp4 with imageio-ffmpeg, else gif)")
+                   help="movie of the frames (auto, the default: mp4 with imageio-ffmpeg, "
+                        "else gif)")
     add_render_view_options(d)
     d.add_argument("--fps", type=float, default=10.0)
     d.add_argument("--out", metavar="FOLDER", help="frames folder (default DIR/frames)")

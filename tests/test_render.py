@@ -297,10 +297,15 @@ def test_movie_falls_back_to_gif_without_imageio_ffmpeg(monkeypatch, tmp_path):
         "frame_00000.png", "frame_00001.png", "movie.gif"]
 
 
-def saved_run(folder, n_snap=2):
+def saved_run(folder, n_snap=2, air=False):
+    """A run.h5 of n_snap snapshots of tank() (air: water under air with a lid, phases named
+    water and air), the pressure scaled by 1, 2, ... from one to the next."""
     os.makedirs(folder, exist_ok=True)
-    w = RunWriter(os.path.join(folder, "run.h5"), {"dx": DX, "h_factor": 1.33})
-    p = tank()
+    cfg = {"dx": DX, "h_factor": 1.33}
+    if air:
+        cfg["phases"] = [{"name": "water"}, {"name": "air"}]
+    w = RunWriter(os.path.join(folder, "run.h5"), cfg)
+    p = tank(air_rows=8, lid=True) if air else tank()
     for k in range(n_snap):
         q = {key: (v.astype(np.float32) if v.dtype == np.float64 else v) for key, v in p.items()}
         q["pressure"] = q["pressure"] * (1 + k)
@@ -373,13 +378,82 @@ def test_cli_render_bad_input_writes_nothing(tmp_path, capsys):
     for argv, word in ((["--roi", "0", "0", "0", "1"], "roi"),
                        (["--roi", "5", "5", "6", "6"], "roi"),
                        (["--field", "nope"], "field"),
-                       (["--out", str(tmp_path / "afile" / "frames")], "out")):
+                       (["--out", str(tmp_path / "afile" / "frames")], "out"),
+                       (["--scale", "cubic"], "scale"), (["--phases", "some"], "phases"),
+                       (["--interface", "dots"], "interface")):
         assert main(["render", d, "--size", "320", "180"] + argv) == 2
-        assert f"error: {word} = " in capsys.readouterr().err
+        err = capsys.readouterr().err
+        assert f"error: {word} = " in err and len(err.strip().splitlines()) == 1, err
         assert sorted(os.listdir(d)) == before
     assert sorted(os.listdir(tmp_path)) == ["afile", "run"]
     assert main(["render", str(tmp_path / "empty")]) == 2
     assert "DIR" in capsys.readouterr().err
+
+
+BAD_VIEW = [  # render options: (argv, the error line's start, a word of what is allowed)
+    (["--range", "5", "1"], "range = '5 1'", "VMIN < VMAX"),
+    (["--range", "0", "abc"], "range = '0 abc'", "VMIN VMAX"),
+    (["--range", "0", "1", "2"], "range = '0 1 2'", "PHASE=VMIN:VMAX"),
+    (["--range", "0", "1", "--range", "2", "3"], "range = '0 1 2 3'", "VMIN VMAX"),
+    (["--range", "water=5:1"], "range = 'water=5:1'", "VMIN < VMAX"),
+    (["--range", "water=-1e3"], "range = 'water=-1e3'", "PHASE=VMIN:VMAX"),
+    (["--range", "water=0:1", "2", "3"], "range = '2'", "PHASE=VMIN:VMAX"),
+    (["--range", "oil=0:1"], "range = 'oil'", "water (0), air (1)"),
+    (["--range", "7=0:1"], "range = 7", "water (0), air (1)"),
+    (["--range", "water=0:1", "--phases", "together"], "range = ", "a bar per phase"),
+    (["--clip", "0.7"], "clip = 0.7", "[0, 0.5)"),
+    (["--clip", "abc"], "clip = 'abc'", "[0, 0.5)"),
+    (["--clip", "nan"], "clip = 'nan'", "[0, 0.5)"),
+    (["--linthresh", "-1", "--scale", "log"], "linthresh = -1.0", "> 0"),
+    (["--linthresh", "abc", "--scale", "log"], "linthresh = 'abc'", "> 0"),
+    (["--linthresh", "100"], "linthresh = 100.0", "--scale log"),
+]
+
+
+@pytest.mark.parametrize("argv,line,word", BAD_VIEW, ids=[" ".join(a) for a, _, _ in BAD_VIEW])
+def test_cli_render_bad_view_options_exit_2(tmp_path, capsys, argv, line, word):
+    """A bad --range, --clip, --linthresh: exit code 2, one line naming the option, its value
+    and what is allowed, nothing written (the run folder as it was)."""
+    d = saved_run(str(tmp_path / "run"), n_snap=1, air=True)
+    before = sorted(os.listdir(d))
+    assert main(["render", d, "--size", "320", "180"] + argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"taichi-sph: error: {line}") and word in err, err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert sorted(os.listdir(d)) == before
+
+
+def test_cli_render_view_options_reach_the_renderer(tmp_path, capsys, monkeypatch):
+    """--range PHASE=VMIN:VMAX sets that phase's bar in every frame, the other bar keeps its
+    automatic range over the run (render.frames.run_ranges); --range VMIN VMAX sets every
+    bar; --scale log --linthresh and --clip reach the Canvas."""
+    from taichi_sph.render import frames
+    seen = []
+
+    class Spy(R.Canvas):
+        def render(self, *a, **k):
+            img = super().render(*a, **k)
+            seen.append((self, dict(self.last_scales)))
+            return img
+    monkeypatch.setattr(frames, "Canvas", Spy)
+    d = saved_run(str(tmp_path / "run"), n_snap=2, air=True)
+    base = ["render", d, "--size", "320", "180", "--movie", "none", "--quiet"]
+    assert main(base + ["--range", "water=-500:2000"]) == 0, capsys.readouterr().err
+    assert len(seen) == 2
+    with h5py.File(os.path.join(d, "run.h5"), "r") as f:
+        auto = frames.run_ranges(f, sorted(f["particles"].keys()), seen[0][0], "pressure")
+    for cv, bars in seen:
+        assert (bars["water"].lo, bars["water"].hi) == (-2000.0, 2000.0)  # symmetric about 0
+        assert (bars["air"].lo, bars["air"].hi) == pytest.approx(auto["air"])
+    seen.clear()
+    assert main(base + ["--range", "1=-3:3", "--range", "water=-1e4:1e4"]) == 0
+    assert [(b["water"].hi, b["air"].hi) for _, b in seen] == [(1e4, 3.0)] * 2
+    seen.clear()
+    assert main(base + ["--range", "-50", "50", "--scale", "log", "--linthresh", "5",
+                        "--clip", "0.2", "--phases", "together"]) == 0
+    cv, bars = seen[0]
+    assert list(bars) == [""] and (bars[""].lo, bars[""].hi) == (-50.0, 50.0)
+    assert bars[""].kind == "log" and bars[""].linthresh == 5.0 and cv.clip == 0.2
 
 
 def test_bad_input_api(tmp_path):

@@ -252,12 +252,35 @@ def run_ranges(f, keys, canvas, field):
     return {k: (lo, hi) if hi > lo else (lo - 0.5, lo + 0.5) for k, (lo, hi) in out.items()}
 
 
+def _phase_ranges(vrange, canvas, ids):
+    """{phase id: (vmin, vmax)} of a per-phase vrange {phase name or index: range}, each key
+    one of the run's fluid phases `ids` (by the canvas's label or index); SceneError if not,
+    or if one colour bar covers several phases (phases='together': one range for it)."""
+    labels = {canvas._name(p): p for p in ids}
+    out = {}
+    for k, v in vrange.items():
+        p = labels.get(k, k if isinstance(k, int) and not isinstance(k, bool) and k in ids
+                       else None)
+        if p is None:
+            raise SceneError("vrange", k, "a phase of this run: " + ", ".join(
+                f"{name} ({p})" for name, p in labels.items()) + " (name or index)")
+        out[p] = v
+    if out and len(ids) > 1 and len(canvas._groups(ids)) == 1:
+        raise SceneError("vrange", vrange, "one (vmin, vmax) for the one colour bar of all "
+                         "phases (phases='together'); a range per phase needs a bar per phase")
+    return out
+
+
 def render_run(run_dir, field="pressure", roi=None, size=(1280, 720), every=1, vrange=None,
                movie="auto", fps=10, out=None, polygons="bodies", interface=True, **canvas_kw):
     """Frames of every `every`-th snapshot of run_dir/run.h5 into out (default
     run_dir/frames): frame_00000.png ... and movie.mp4 (or .gif, see FrameRecorder).  The
-    colour ranges default to min..max over all those frames (fluid in the roi; per phase
-    where the canvas draws a colour bar per phase), so colours mean the same in every frame.
+    colour ranges are fixed over all those frames, so a colour means the same value in every
+    frame: vrange (vmin, vmax) for every bar, {phase name or index: (vmin, vmax)} for those
+    phases' bars, and for the bars it leaves out (vrange None: all) run_ranges: per bar (per
+    phase where the canvas draws a bar per phase) the widest over the snapshots of each
+    snapshot's range of its fluid in the roi that leaves the fraction `clip` (default 1 %)
+    of those particles outside (symmetric about the centre for the symmetric and log scales).
     polygons: "bodies" (outlines of the run's bodies, from its config and body series), a
     list of outlines, a function (snapshot index, time) -> list, or None.  Other keywords go
     to Canvas (scale, centre, phases, ...).  All input is checked before anything is written;
@@ -304,8 +327,15 @@ def render_run(run_dir, field="pressure", roi=None, size=(1280, 720), every=1, v
         dx = cfg.get("dx")
         if canvas.dx is None and isinstance(dx, (int, float)) and dx > 0:
             canvas.dx = float(dx)  # only for particles without a volume
-        if canvas.vrange is None:
-            canvas.vrange = run_ranges(f, keys, canvas, field)
+        if canvas.vrange is None or isinstance(canvas.vrange, dict):
+            kind0 = first["kind"][()]
+            ph0 = first["phase"][()] if "phase" in first else np.where(kind0 == FLUID, 0, -1)
+            ids = sorted(int(p) for p in np.unique(ph0[(kind0 == FLUID) & (ph0 >= 0)]))
+            given = _phase_ranges(canvas.vrange or {}, canvas, ids)
+            auto = run_ranges(f, keys, canvas, field)
+            canvas.vrange = {label: given[g[0]] if g and g[0] in given else auto[label]
+                             for label, g in canvas._groups(ids) if label in auto
+                             or (g and g[0] in given)}
         ensure_taichi()
         try:
             tmp = tempfile.mkdtemp(prefix=".frames-partial-", dir=parent)

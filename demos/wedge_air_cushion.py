@@ -16,7 +16,10 @@ once through air (biphasic, the paper's run) and once without air (monophasic). 
                                   own colour bar, symmetric about the atmosphere's (red /
                                   purple above it, blue / green below) and ranged on the
                                   frame (1 % of each phase's visible pixels may saturate;
-                                  the air the hull covers is not counted); the
+                                  the air the hull covers is not counted; so a colour is
+                                  not the same pressure from frame to frame: docs/frames.md
+                                  says how to fix the range; --scale and --phases change
+                                  the scale and the bars); the
                                   interface as a thin black line, the body filled inside its
                                   outline; movie.gif where imageio-ffmpeg is missing
     compare_0.3500.png            the same instant (t = 0.35 s, before contact, or the last
@@ -32,7 +35,8 @@ once through air (biphasic, the paper's run) and once without air (monophasic). 
     summary.txt                   the summary printed at the end
 
 The default (dx = 0.02 m zoned, to t = 0.40 s: 4771 particles and 896 steps with air, 2765
-and 438 without; air's sound speed sets the step; 61 frames) took 52 s on 2 CPU cores.
+and 438 without; air's sound speed sets the step; 60 frames, at 0.3409 s and every 1 ms to
+0.3999 s) took 52 s on 2 CPU cores.
 Plotting needs matplotlib: pip install -e '.[plot]'.  Exit code 0; 2 for bad input; 3 if a
 run went unstable (what it produced up to then is still plotted and summarised).
 """

@@ -9,6 +9,7 @@ console script itself runs twice in a subprocess.
 import inspect
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -225,3 +226,21 @@ def test_docs_scenes_md_is_current_and_every_key_in_it_is_accepted(capsys):
         table = {r["key"] for r in parameter_table(name)}
         for k in COMMON:
             assert k in table, (name, k)
+
+
+def test_docs_cli_md_solver_fields_are_the_settable_ones():
+    """The solver fields docs/cli.md lists by hand for `--set` are exactly model.COMMON
+    (what `--set` accepts besides scene parameters and phase constants): a key documented
+    there and refused, or accepted and not documented, fails here."""
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    with open(os.path.join(here, "docs", "cli.md"), encoding="utf-8") as f:
+        doc = f.read()
+    m = re.search(r"^- a \*\*solver field\*\*:(.*?)^- a \*\*", doc, re.S | re.M)
+    assert m, "docs/cli.md: the '- a **solver field**:' item of `--set` is missing"
+    item = " ".join(m.group(1).split())
+    item = re.sub(r"\([^()]*\)", "", item)         # allowed values, ranges: not keys
+    keys = re.findall(r"`([^`]+)`", item)
+    from taichi_sph.scenes.model import COMMON
+    assert len(keys) == len(set(keys)), keys
+    assert set(keys) == set(COMMON), (sorted(set(keys) - set(COMMON)),
+                                      sorted(set(COMMON) - set(keys)))

@@ -6,8 +6,20 @@ import math
 import numpy as np
 
 from taichi_sph.core.solver import FLUID, Solver
+from taichi_sph.scenes.model import DEFAULTS
 
 PAD = 0.1  # the grid and the domain reach this far beyond the unit box
+
+
+def solver_params(**given):
+    """Solver.load's runtime parameters for a prepared set: the Scene defaults
+    (scenes/model.py, as Simulation passes them for a default scene) with no gravity,
+    `given` (alpha, delta, background_pressure, ...) over them."""
+    p = dict(gravity=(0.0, 0.0), gravity_ramp=DEFAULTS["gravity_ramp"],
+             alpha=DEFAULTS["viscosity"], delta=DEFAULTS["delta"], cfl=DEFAULTS["cfl"],
+             background_pressure=DEFAULTS["background_pressure"])
+    p.update(given)
+    return p
 
 
 def fluid_arrays(x, v, rho, mass, h, phase):
@@ -50,7 +62,7 @@ def rates_once(arrays, phases, formulation, cell, params, solver=None, n_cells=1
     if s is None:
         s = Solver(max(1024, 1 << int(math.ceil(math.log2(n)))), n_cells, precision="f64",
                    formulation=formulation, **options)
-    s.load(arrays, phases, [], lo, hi, cell, (lo, hi), dict(gravity=(0.0, 0.0), **params))
+    s.load(arrays, phases, [], lo, hi, cell, (lo, hi), solver_params(**params))
     s.rebuild_grid()
     s.equation_of_state(n)
     s.fluid_rates(n, True, True)

@@ -13,6 +13,8 @@ import taichi as ti
 from taichi_sph.core.eos import water
 from taichi_sph.core.solver import FLUID, WALL, Solver
 
+from helpers import solver_params
+
 LO = (-0.5, -0.25)
 CELL = 0.125          # a power of two: cell borders are exact in float32 and float64
 NX, NY = 16, 10
@@ -145,7 +147,7 @@ def test_grid_finds_brute_force_neighbours(precision):
         x = x.astype(np.float32).astype(np.float64)
     n = len(x)
     s = Solver(1024, 256, precision=precision, formulation="multiphase")
-    s.load(_arrays(x), [water()], [], LO, HI, CELL, (LO, HI), dict(gravity=(0.0, 0.0)))
+    s.load(_arrays(x), [water()], [], LO, HI, CELL, (LO, HI), solver_params())
     assert (s.grid.nx, s.grid.ny) == (NX, NY)
     s.rebuild_grid()
     _check(s, x)
@@ -173,7 +175,7 @@ def test_neighbour_overflow_is_a_fault():
     clump = np.array([0.3, 0.3]) + rng.uniform(-0.01, 0.01, (60, 2))  # 60 within 0.03 < 2h
     for x, faulty in ((spread, False), (np.concatenate([spread, clump]), True)):
         s = Solver(1024, 256, precision="f64", formulation="multiphase", max_neighbours=48)
-        s.load(_arrays(x), [water()], [], LO, HI, CELL, (LO, HI), dict(gravity=(0.0, 0.0)))
+        s.load(_arrays(x), [water()], [], LO, HI, CELL, (LO, HI), solver_params())
         s.rebuild_grid()
         err, pid = s.err.to_numpy(), s.err_pid.to_numpy()
         assert bool(err[ERR_NEIGHBOURS]) == faulty

@@ -248,8 +248,10 @@ class Solver(NeighbourPasses, FluidPasses, BodyPasses):
                 self.ph_zw[a, b] = 1.0 if a == b else 2.0 * z[b] / (z[a] + z[b])
         self._own_pb = [getattr(ph, "background_pressure", None) for ph in phases]
 
-    def set_params(self, gravity=(0.0, -9.81), gravity_ramp=0.0, alpha=0.02, delta=0.0,
-                   cfl=0.25, background_pressure=0.0, **_ignored):
+    def set_params(self, *, gravity, gravity_ramp, alpha, delta, cfl, background_pressure,
+                   **_ignored):
+        """The runtime parameters, every one given: their defaults are the Scene's
+        (scenes/model.py SPECS, which Simulation passes), not repeated here."""
         self.prm.gravity[None] = gravity
         self.prm.gravity_ramp[None] = gravity_ramp
         self.prm.alpha[None] = alpha

@@ -13,13 +13,16 @@ def _box(w, h):
 
 
 def _momentum(sim):
-    """Fluid momentum, body momentum, and the contact impulse the body has still to take."""
-    s = sim.solver
-    n = s.n
-    fl = s.phase.to_numpy()[:n] >= 0
-    m = s.mass.to_numpy()[:n].astype(np.float64)[fl]
-    v = s.v.to_numpy()[:n].astype(np.float64)[fl]
-    return (m[:, None] * v).sum(0), 4.0 * np.array(s.bvel[0]), np.array(s.bimp[0])
+    """Fluid momentum and body momentum (Simulation.particles and .bodies: the body's
+    velocity at the end of the last step, its initial one before any), and the contact
+    impulse the body has still to take (Solver.bimp: it has no public equivalent)."""
+    p = sim.particles()
+    fl = p["phase"] >= 0
+    fluid = (p["mass"][fl, None] * p["velocity"][fl]).sum(0)
+    body = sim.scene.bodies[0]
+    v = sim.bodies()[body.name]["velocity"]
+    v = v[-1] if len(v) else np.asarray(body.velocity, np.float64)
+    return fluid, body.mass * v, np.array(sim.solver.bimp[0])
 
 
 def _one_particle_and_a_box(dx):
@@ -54,7 +57,8 @@ def test_particle_driven_into_a_body_is_put_back_and_momentum_kept():
     x, v = np.array(s.x[i]), np.array(s.v[i])
     assert x[1] == pytest.approx(top + 0.5 * dx, abs=1e-9)
     assert x[0] == pytest.approx(0.52 + 0.3 * dt0, abs=1e-9)  # moved along the normal only
-    assert 0.0 <= v[1] - s.bvel[0][1] < 0.02  # from -1 m/s (then half a kick of pressure)
+    vb = sim.bodies()["box"]["velocity"][-1]
+    assert 0.0 <= v[1] - vb[1] < 0.02  # from -1 m/s (then half a kick of pressure)
     assert v[0] == pytest.approx(0.3, abs=1e-6)
     assert sim.corrections["kept_out"] == {"water": 1}
     lost = 0.4 * 1.0  # m (1000 dx^2) times the 1 m/s it may no longer have

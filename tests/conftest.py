@@ -1,10 +1,9 @@
 """One Taichi initialisation per test session (ti.cpu), shared by every test.  Under
 pytest-xdist (pyproject's addopts, one worker process per core) each worker runs Taichi on
-one thread, so the workers do not compete for the cores: on 2 cores the suite took 3.6-4.1
-min this way against 9.3 min in one two-thread process (192 tests, 2026-12-14:
-docs/validation.md; most scenes here are small, and a step of a small scene gains less than
-2x from a second thread: 1.4x at 736 particles).  A run without xdist (-n 0) uses every
-core."""
+one thread, so the workers do not compete for the cores: most scenes here are small, and a
+step of a small scene gains less than 2x from a second thread, so one process per core
+runs the suite faster than one process on every core (the timings: docs/validation.md, "The
+test suite").  A run without xdist (-n 0) uses every core."""
 import os
 
 import pytest

@@ -171,9 +171,10 @@ def test_density_ratio_sweep(ratio):
 @pytest.mark.parametrize("ratio", (775, 1000))
 def test_still_air_holds_its_own_hydrostatic_column(ratio):
     """The air's pressure error against its own column rho_a g H_a (6.3 Pa at 775:1), not
-    the water's scale: under the default formulation within half a column (measured
-    2026-12-18 at 08d55b6: 0.20 at 775:1 and 0.08 at 1000:1, 0.5 s); under eqs. 16-17 for
-    every pair the water's noise puts it at 4.5-4.8 columns."""
+    the water's scale (245 Pa, which any air error passes): under the default formulation
+    within half a column; under eqs. 16-17 for every pair the water's noise puts it at
+    4.5-4.8 columns, so the bound separates the two (the measured errors: docs/design.md,
+    the cfl choice)."""
     metrics, peak, err, wall, t, sc = run_still(ratio)
     assert err is None
     assert metrics["p_err_air_own_column"] < 0.5, metrics["p_err_air_own_column"]

@@ -298,10 +298,9 @@ def test_oger2005_air_cushion_delays_and_softens_the_impact():
 def test_oger2005_default_with_air_runs_to_0_40_s():
     """The paper's case as the benchmark runs it (default: zoned coarse, with air) goes from
     release to t = 0.40 s without a fault and no fluid inside the body; the load peak against
-    theory for the section simulated and the wedge righted (_check_oger_peak).  Measured
-    2026-12-18 at 08d55b6 (one thread): 64.2 m/s^2 (bounds 55.2 .. 117.3) 6.37 ms after
-    contact (bounds 4.78 .. 13.94 ms), 1,445 steps.
-    The paper's 0.365 s is printed for reference, not judged: its section is not known."""
+    theory for the section simulated and the wedge righted (_check_oger_peak; the measured
+    peak and its time: docs/validation-cases.md, oger2005).  The paper's 0.365 s is printed
+    for reference, not judged: its section is not known."""
     scene = scenes.oger2005()
     sim = run_keeping_fluid_out(scene, 0.40, every=100)  # a SimulationError fails the test
     m = _check_oger_peak(scene, sim.bodies()["wedge"], "oger2005 default with air")

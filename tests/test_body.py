@@ -1,6 +1,8 @@
 """Free rigid bodies (issue 4): free fall, flotation, wedge entry against theory, the Zhao
 drop, the heeled oger2005 wedge, and bad input.  Tolerances from docs/theory.md section 14."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -152,8 +154,9 @@ def _check_oger_peak(scene, h, label):
     theory for the section simulated, per side at its deadrise under the heel
     (impact.section_theory, impact.peak_bounds: [0.85 von Karman, 1.15 Wagner] and
     [0.7 t_Wagner, 1.3 t_von_Karman]); the fluid rights the wedge (angular impulse, angular
-    velocity and heel from contact on: impact.rights_the_wedge).  Keel contact itself is set
-    by the free-fall start (gap 0.04 m) and is not checked here."""
+    velocity and heel from contact on: impact.rights_the_wedge).  Keel contact is set here
+    by the free-fall start (gap 0.04 m); test_oger2005_keel_contact_after_an_integrated_fall
+    judges it after a fall the code integrates."""
     m = impact.impact_metrics(h, scene.bodies[0], scene.info)
     th = impact.section_theory(scene.info, 0.5 * scene.info["breadth"])
     (alo, ahi), (tlo, thi) = impact.peak_bounds(th)
@@ -175,6 +178,37 @@ def test_oger2005_monophasic_peak_and_self_righting():
     scene = scenes.oger2005(air=False, t_end=0.39)
     sim = run_keeping_fluid_out(scene)
     _check_oger_peak(scene, sim.bodies()["wedge"], "oger2005 coarse, water only")
+
+
+# keel contact of an integrated fall: within KEEL_CONTACT_TOL of free fall (docs/validation-cases.md,
+# oger2005).  Kick-drift-kick integrates a constant g exactly; the contact, interpolated
+# between steps (dt = 0.094 ms), errs by (a dt^2 / 8) / v ~ 1e-8 s; the one real departure
+# is the water's load on the body particles within the kernel support (2h = 0.0375 m)
+# before the keel arrives (F/M 16.8 m/s^2 at contact): ~0.005 ms.  A constant error da in
+# the body's acceleration over the 0.3 m fall moves contact by 1.5 ms per m/s^2 (10 % of g:
+# 1.5 ms, 1 %: 0.15 ms), so 0.05 ms catches one of 0.034 m/s^2 (0.35 % of g).
+KEEL_CONTACT_TOL = 5e-5  # s
+
+
+@pytest.mark.slow
+def test_oger2005_keel_contact_after_an_integrated_fall():
+    """Keel contact when the code integrates the fall itself.  The scene starts the wedge
+    `gap` above the water in the analytic free-fall state of the 0.61 m drop, so at the
+    default gap (0.04 m) contact holds by construction; here gap = 0.3 m without air, so
+    the solver integrates a 0.3 m fall (0.101 s, ~1,100 steps, the water's load included),
+    and keel contact as validate measures it (impact.impact_metrics: the lowest point at the
+    still water level) must be free fall's sqrt(2 drop / g) within KEEL_CONTACT_TOL."""
+    from taichi_sph import data
+    drop = data.load("oger2005_wedge")["from_paper"]["drop_height_m"]
+    t_free = math.sqrt(2.0 * drop / 9.81)
+    scene = scenes.oger2005(resolution="coarse", air=False, gap=0.3)
+    assert t_free - scene.info["t0"] > 0.1  # the fall is integrated, not set
+    sim = ts.Simulation(scene)
+    sim.advance_to(t_free + 0.002)
+    m = impact.impact_metrics(sim.bodies()["wedge"], scene.bodies[0], scene.info)
+    print(f"keel contact {m['contact_time']:.6f} s, free fall {t_free:.6f} s: "
+          f"{(m['contact_time'] - t_free) * 1e3:+.4f} ms ({sim.steps} steps)")
+    assert abs(m["contact_time"] - t_free) < KEEL_CONTACT_TOL
 
 
 # ------------------------------------------------------------------------------ bad input

@@ -251,8 +251,9 @@ def case_zhao(lv, out, arch):
 
 def case_oger(lv, out, arch):
     """The paper's heeled wedge, judged against momentum theory for the section simulated
-    (analysis/impact.py: per side at deadrise 10 -/+ 5 deg); keel contact (set by the
-    free-fall start) and the paper's 0.365 s are reported, not judged."""
+    (analysis/impact.py: per side at deadrise 10 -/+ 5 deg); keel contact (set here by the
+    free-fall start 0.04 m above the water; judged after an integrated 0.3 m fall by
+    tests/test_body.py, docs/validation-cases.md) and the paper's 0.365 s are reported."""
     from ..simulation import Simulation
     sc = scenes.oger2005(dx=lv["dx"], air=lv["air"], t_end=lv["t_end"])
     sim = Simulation(sc, arch=arch)
@@ -304,7 +305,8 @@ def case_oger(lv, out, arch):
                              "and heel from contact to the end)", m["rights"], "true",
                              m["rights"]),
                        Check("keel contact time (set by the free-fall start)", tc,
-                             f"reported (free fall: {sc.info['contact_time']:.4f} s)", None,
+                             f"reported (free fall: {sc.info['contact_time']:.4f} s; judged "
+                             "after an integrated 0.3 m fall in tests/test_body.py)", None,
                              "s"),
                        Check(f"peak time - the paper's {impact.PAPER_PEAK_TIME} s",
                              (m["peak_time"] - impact.PAPER_PEAK_TIME) * 1e3,

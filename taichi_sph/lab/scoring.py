@@ -132,7 +132,7 @@ class _BodyMetric(Metric):
 
 class ZhaoMetric(_BodyMetric):
     scene = "zhao1996"
-    error_label = "peak deceleration outside [von Karman, Wagner], relative (0 inside)"
+    error_label = "|peak deceleration - converged| / converged"
     quantity_label = "peak deceleration [m/s^2]"
     convergence_keys = ("quantity", "velocity_drop")
     converged = True
@@ -152,7 +152,7 @@ class ZhaoMetric(_BodyMetric):
 
 class WedgeEntryMetric(_BodyMetric):
     scene = "wedge_entry"
-    error_label = "max distance of F outside [F_von_Karman, F_Wagner] over the window, relative"
+    error_label = "|mean F / F_Wagner - converged| / converged"
     quantity_label = "mean F / F_Wagner over the window"
     band = (4.0 / math.pi**2, 1.0)
     converged = True

@@ -285,7 +285,8 @@ def _progress_line(r, total, keys):
     what = " ".join(f"{k}={r[k]}" for k in keys)
     msg = f"  [{r['run'] + 1}/{total}] {what}: {r['status']}, {r.get('particles')} particles, " \
           f"{r['steps']} steps, {r['step_s']:.1f} s, {r['psps'] / 1e6:.2f} M p-steps/s, " \
-          f"error {r['error']:.4g}, quantity {r['quantity']:.5g}"
+          f"{'theory error' if 'theory_error' in r else 'error'} {r['error']:.4g}, " \
+          f"quantity {r['quantity']:.5g}"
     if r["status"] != "ok":
         msg += f" ({r.get('message', '')})"
     return msg

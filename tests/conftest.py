@@ -3,8 +3,10 @@ pytest-xdist (pyproject's addopts, one worker process per core) each worker runs
 one thread, so the workers do not compete for the cores: most scenes here are small, and a
 step of a small scene gains less than 2x from a second thread, so one process per core
 runs the suite faster than one process on every core (the timings: docs/validation.md, "The
-test suite").  A run without xdist (-n 0) uses every core."""
-import os
+test suite").  A run without xdist (-n 0) runs Taichi on one thread too: with two threads the
+order of the particles within a cell varies from run to run, and the tests that compare two
+computations bit for bit (test_interface, test_restart, test_zones, ...) would then differ in
+the last digits."""
 
 import pytest
 
@@ -14,7 +16,7 @@ from taichi_sph import simulation as simulation_module
 
 @pytest.fixture(scope="session", autouse=True)
 def taichi_cpu():
-    taichi_sph.init("cpu", threads=1 if os.environ.get("PYTEST_XDIST_WORKER") else None)
+    taichi_sph.init("cpu", threads=1)
     yield
 
 

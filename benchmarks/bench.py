@@ -3,7 +3,7 @@
     python benchmarks/bench.py [--sizes 10000 50000 230000] [--steps 40] [--precisions f32 f64]
                                [--integrators symplectic predictor_corrector] [--arch cpu]
                                [--scene dam_break|air_water_tank] [--threads N]
-                               [--neighbour-skin S] [--warm 5]
+                               [--neighbour-skin S] [--warm 5] [--repeats 1]
 
 For each case: particles, steps, wall seconds, particle-steps/s and neighbour interactions/s
 (pairs within the kernel support evaluated per step: two fluid passes for the symplectic
@@ -11,7 +11,9 @@ scheme (density, forces), one for the predictor-corrector, plus the wall extrapo
 excluding the first steps (compilation and warm-up), the neighbour-list builds among the
 timed steps (with the scene's neighbour skin, or --neighbour-skin), and the cost per
 particle-step in ns; at the end, per integrator and precision, the spread of that cost over
-the sizes (largest / smallest - 1: the scaling).  Figures, not tests.
+the sizes (largest / smallest, and the extremes against their mean: the scaling).  With
+--repeats N each case runs N times, in turn over the cases, and its row is the run of
+median wall time (the range of all N after it).  Figures, not tests.
 """
 import argparse
 import math
@@ -86,6 +88,9 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--neighbour-skin", type=float, default=None)
     ap.add_argument("--warm", type=int, default=5)
+    ap.add_argument("--repeats", type=int, default=1,
+                    help="runs of each case (fresh simulations, in turn over the cases); the "
+                         "row is the run of median cost, with the range of the others")
     a = ap.parse_args(argv)
     ts.init(a.arch, threads=a.threads)
     print(f"# taichi-sph {ts.__version__} benchmark: {a.scene}, arch={a.arch}, "
@@ -94,23 +99,32 @@ def main(argv=None):
     print(f"{'particles':>9} {'fluid':>7} {'prec':>4} {'integrator':>19} {'steps':>5} "
           f"{'wall s':>7} {'M p-steps/s':>11} {'M nbr-int/s':>11} {'nbrs':>5} {'cand/nbr':>8} "
           f"{'builds':>6} {'ns/p-step':>9}")
+    cases = [(n_target, prec, integ) for n_target in a.sizes for prec in a.precisions
+             for integ in a.integrators]
+    runs = {c: [] for c in cases}
+    for _ in range(a.repeats):  # in turn over the cases, so that a slow spell hits them all
+        for c in cases:
+            runs[c].append(run_case(a.scene, c[0], c[1], c[2], a.steps, a.arch, a.warm,
+                                    a.neighbour_skin))
     cost = {}
-    for n_target in a.sizes:
-        for prec in a.precisions:
-            for integ in a.integrators:
-                r = run_case(a.scene, n_target, prec, integ, a.steps, a.arch, a.warm,
-                             a.neighbour_skin)
-                ns = 1e9 / r["psps"]
-                cost.setdefault((prec, integ), []).append(ns)
-                print(f"{r['particles']:>9} {r['fluid']:>7} {prec:>4} {integ:>19} "
-                      f"{r['steps']:>5} {r['wall_s']:>7.2f} {r['psps'] / 1e6:>11.2f} "
-                      f"{r['nips'] / 1e6:>11.1f} {r['neighbours']:>5.1f} "
-                      f"{r['candidates_per_neighbour']:>8.2f} {r['builds']:>6} {ns:>9.1f}")
-                sys.stdout.flush()
+    for (n_target, prec, integ) in cases:
+        rs = sorted(runs[(n_target, prec, integ)], key=lambda r: r["wall_s"])
+        r = rs[len(rs) // 2]
+        ns = 1e9 / r["psps"]
+        cost.setdefault((prec, integ), []).append(ns)
+        spread = (f"  ({1e9 / rs[-1]['psps']:.1f}-{1e9 / rs[0]['psps']:.1f} ns over "
+                  f"{len(rs)} runs)" if len(rs) > 1 else "")
+        print(f"{r['particles']:>9} {r['fluid']:>7} {prec:>4} {integ:>19} "
+              f"{r['steps']:>5} {r['wall_s']:>7.2f} {r['psps'] / 1e6:>11.2f} "
+              f"{r['nips'] / 1e6:>11.1f} {r['neighbours']:>5.1f} "
+              f"{r['candidates_per_neighbour']:>8.2f} {r['builds']:>6} {ns:>9.1f}{spread}")
+        sys.stdout.flush()
     for (prec, integ), c in cost.items():
         if len(c) > 1:
+            mean = sum(c) / len(c)
             print(f"# {prec} {integ}: cost per particle-step {min(c):.1f}-{max(c):.1f} ns over "
-                  f"the sizes, spread {max(c) / min(c) - 1:+.0%}")
+                  f"the sizes, largest / smallest {max(c) / min(c):.2f}, "
+                  f"{min(c) / mean - 1:+.0%} .. {max(c) / mean - 1:+.0%} of their mean")
 
 
 if __name__ == "__main__":

@@ -173,7 +173,8 @@ class Simulation:
                 "slot": slot.astype(np.int32)}
         nb = len(self.scene.bodies)
         attrs = {"dt": float(s.dt[None]), "grid_cell": float(s.grid.cell),
-                 "list_builds": s.list_builds, "restart_version": RESTART_VERSION}
+                 "list_builds": s.list_builds, "look_spent": int(s.look_spent[None]),
+                 "restart_version": RESTART_VERSION}
         for key, fld in _BODY_FIELDS:
             attrs["body_" + key] = fld(s).to_numpy()[:nb].astype(np.float64)
         c = self.corrections
@@ -214,6 +215,7 @@ class Simulation:
         # the builds so far, which time the re-orderings (neighbours.REORDER_EVERY); a file
         # without the count (version 3) was re-ordered by step number or at every build
         s.builds[None] = int(st.get("list_builds", st["step"]))
+        s.look_spent[None] = int(st.get("look_spent", 0))  # the looks' spending since that build
         # the cell list and neighbour lists of the run's last build, from where it was made
         # (the fields are in that build's order): the next step is the one the run would take
         s.rebuild_grid(from_reference=True)
@@ -501,10 +503,11 @@ def restart(run_dir, arch="cpu", progress=None, t_end=None, output_interval=None
 
 
 # ------------------------------------------------------------------------ restart data
-RESTART_VERSION = 4
+RESTART_VERSION = 5
 # neighbour_reference: where the neighbour lists were last built (neighbours.py x_ref); a
 # file without it (version 2) restarts from lists rebuilt at the saved positions.  The
-# attribute list_builds (version 4): the builds so far, which time the re-orderings
+# attribute list_builds (version 4): the builds so far, which time the re-orderings;
+# look_spent (version 5): what the missing-pair looks spent since that build (neighbours.py)
 OPTIONAL_RESTART = ("neighbour_reference",)
 RESTART_DATASETS = ("position", "velocity", "density", "pressure", "mass", "phase", "kind",
                     "acceleration", "density_rate", "volume", "smoothing_length", "body_id",
@@ -581,6 +584,7 @@ def read_snapshot(path, snapshot=None):
         time, step, dt = float(g.attrs["time"]), int(g.attrs["step"]), float(g.attrs["dt"])
         grid_cell = float(g.attrs["grid_cell"])
         builds = int(g.attrs.get("list_builds", step))
+        look_spent = int(g.attrs.get("look_spent", 0))
         later = [k for k in keys if int(k) > int(key)]
         info = cfg.get("particles")
     slot = data["slot"].astype(np.int64)
@@ -595,5 +599,5 @@ def read_snapshot(path, snapshot=None):
               "local": data["body_offset"]}
     return {"scene": scene, "arrays": arrays, "info": info, "data": data, "bodies": bodies,
             "slot": slot, "time": time, "step": step, "dt": dt, "grid_cell": grid_cell,
-            "list_builds": builds, "index": int(key),
+            "list_builds": builds, "look_spent": look_spent, "index": int(key),
             "last": key == ready[-1], "later": len(later), "path": os.path.abspath(h5)}

@@ -230,6 +230,34 @@ def test_lists_kept_over_steps_still_hold_every_pair(zoned, integrator):
     assert kept >= 120 and builds[-1] >= 2 and checked >= 5
 
 
+def test_the_looks_spend_at_most_a_build_between_builds():
+    """The missing-pair look's rent-or-buy rule (core/neighbours.py): a step looks only while
+    the looks since the last build have evaluated fewer distances than that build did.  A
+    dam break (uniform h, symplectic, the default skin) looks on most steps once its front
+    particles are past S/2; step by step, every look comes after a spending below the build's,
+    and the cap is reached (the rule acts), while the lists are still kept over most steps.
+    Wrong spending (never reset at a build, or not counted) fails one of the two."""
+    sc = ts.dam_break(dx=0.02)
+    sc.t_end = 1e9
+    sim = ts.Simulation(sc)
+    s = sim.solver
+    prev = (int(s.look_spent[None]), int(s.build_spent[None]), s.list_builds)
+    looked = capped = kept = 0
+    for _ in range(600):
+        sim.step()
+        now = (int(s.look_spent[None]), int(s.build_spent[None]), s.list_builds)
+        if now[2] == prev[2]:
+            kept += 1
+            if now[0] > prev[0]:  # this step looked: the spending before it was below a build
+                looked += 1
+                assert prev[0] < prev[1], (prev, now)
+        else:
+            assert now[0] == 0  # a build resets the spending
+            capped += prev[0] >= prev[1]
+        prev = now
+    assert looked >= 20 and capped >= 1 and kept >= 400, (looked, capped, kept)
+
+
 # ------------------------------------------------------------------------------ conservation
 def _fluid_set(rng, spacing):
     """Fluid particles on the lattices of a zoned unit box (spacings 0.04 / 0.02 / 0.01,

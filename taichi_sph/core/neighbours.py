@@ -26,6 +26,16 @@ for the symplectic density pass x - dt/2 v):
     the first missing pair comes 3.8 steps after a build against 1.2 steps for S/2
     (cfl 0.25);
   * further still: rebuilt without looking (the look's reach grows with the motion).
+  * and a look costs: once the looks since the last build have evaluated as many distances
+    as that build did (its candidates; a look evaluates three per candidate: at the build,
+    now and dt/2 back), the lists are rebuilt instead of looked at again.  This is the
+    rent-or-buy rule of online algorithms (keep renting until the rent paid equals the
+    price, then buy): whatever the flow, the looks never cost more than about the builds
+    they replace.  Where the fast particles close on their neighbours slowly (the paper's
+    air after contact) the looks keep lists for several steps at a few % of a build each,
+    and the rule never bites; where a few particles past S/2 keep the look going for
+    many steps (the dam break: 10 % of a step for each look, ~100 steps between builds) it
+    caps the looks at one build's worth.
 The predictor-corrector keeps the S/2 rule (f_decide_rebuild).
 The cell sort, the reach bound and the lists are rebuilt together.  This is the neighbour
 skin of molecular dynamics; SPHinXsys's dual time stepping likewise keeps its cell-linked
@@ -129,7 +139,9 @@ class NeighbourPasses:
         density pass's midpoint), moved is the largest.  The predictor-corrector does not
         look (look = False, back = 0): its rates are taken at the predicted positions but
         its step ends at the corrected ones, where the hull sensors read the cell list, and
-        only the S/2 rule leaves room for that.  reorder_now: this build is the
+        only the S/2 rule leaves room for that.  No look once the looks since the last build
+        have evaluated as many distances as that build (look_spent, build_spent: the
+        rent-or-buy rule of the module docstring).  reorder_now: this build is the
         REORDER_EVERY-th since the last re-ordering.  builds counts the builds of the run
         (Solver.list_builds)."""
         skin = self.prm.skin_length[None]
@@ -146,7 +158,8 @@ class NeighbourPasses:
                     self.far[ti.atomic_add(self.n_far[None], 1)] = i
         moved = self.moved[None]
         check = ti.select(on == 1 and moved > 0.5 * skin
-                          and moved <= ti.static(CHECK_UP_TO) * skin, 1, 0)
+                          and moved <= ti.static(CHECK_UP_TO) * skin
+                          and self.look_spent[None] < self.build_spent[None], 1, 0)
         if ti.static(not look):
             check = 0
         self.missing[None] = 0
@@ -154,6 +167,8 @@ class NeighbourPasses:
             self.f_find_missing_pair(self.far[k], skin, moved, back)
         rebuild = ti.select(on == 0 or moved > 0.5 * skin, 1, 0)
         rebuild = ti.select(check == 1 and self.missing[None] == 0, 0, rebuild)
+        if rebuild == 1:
+            self.look_spent[None] = 0
         self.rebuild_now[None] = rebuild
         due = ti.select((self.builds[None] + 1) % REORDER_EVERY == 0, 1, 0)
         self.reorder_now[None] = rebuild * due
@@ -180,8 +195,10 @@ class NeighbourPasses:
             skin_r = ti.cast(skin, self.real)
             cx, cy = self.grid.cell_xy(xr)
             kr = self.grid.reach_beyond(cx, cy, hi, skin, 2.0 * ti.cast(moved, ti.f64))
+            spent = 0
             for dy in range(-kr, kr + 1):
                 begin, end = self.grid.row_range_k(cx, cy + dy, kr)
+                spent += 3 * (end - begin)  # three distances per candidate
                 for kk in range(begin, end):
                     j = self.grid.perm[kk]
                     s = 2.0 * self.pair_h(hi, j)
@@ -192,6 +209,7 @@ class NeighbourPasses:
                     listed = r0.dot(r0) < (s + skin_r) * (s + skin_r) * (1.0 - 1e-4)
                     if inside and not listed and j != i and (fluid_i or self.phase[j] >= 0):
                         self.missing[None] = 1
+            self.look_spent[None] += spent
 
     @ti.func
     def f_build_neighbours(self, n):
@@ -204,9 +222,12 @@ class NeighbourPasses:
         itself an instability -- overflows.  ncand: candidates scanned."""
         K = ti.static(self.K)
         skin = ti.cast(self.prm.skin_length[None], self.real)
+        if n > 0:
+            self.build_spent[None] = 0
         for i in range(n):
             nf, nb, nc = scan_cells(self.grid, self.x_ref, self.h, self.phase, self.nbr,
                                     K, self.variable_h, i, skin)
+            self.build_spent[None] += nc
             if nf + nb > K:
                 self.err[ERR_NEIGHBOURS] = 1
                 self.err_pid[ERR_NEIGHBOURS] = self.pid[i]

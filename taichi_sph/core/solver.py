@@ -90,6 +90,10 @@ class Solver(NeighbourPasses, FluidPasses, BodyPasses):
         self.missing = ti.field(ti.i32, ())  # a pair the lists lack is inside the support
         self.far = ti.field(ti.i32, N)       # the particles past S/2, which look for one
         self.n_far = ti.field(ti.i32, ())
+        # distances the looks evaluated since the last build, and the last build's
+        # (its candidates): a step looks only while the first is below the second
+        self.look_spent = ti.field(ti.i64, ())
+        self.build_spent = ti.field(ti.i64, ())
         self.rebuild_now = ti.field(ti.i32, ())  # this step rebuilds the lists (1) or not
         self.reorder_now = ti.field(ti.i32, ())  # ... and re-orders the fields
         self.builds = ti.field(ti.i64, ())  # list builds by the steps of the run
@@ -222,6 +226,7 @@ class Solver(NeighbourPasses, FluidPasses, BodyPasses):
         self.prm.contact_release_time[None] = params.get("contact_release_time", 0.0)
         self.prm.skin_length[None] = params.get("skin_length", 0.0)
         self.builds[None] = 0
+        self.look_spent[None] = 0
         self.n_kept_out.fill(0)
         self.bimp.fill(0.0)
         self.bimp_t.fill(0.0)

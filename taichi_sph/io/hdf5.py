@@ -39,7 +39,7 @@ Restart data (Simulation.run writes it into every snapshot; Simulation.from_snap
                             smoothing_length, body_id, body_offset (N x 2, body frame),
                             neighbour_reference (N x 2, where the lists were last built),
                             slot (the particle's index in the solver's cell-sorted arrays);
-                            attrs dt, grid_cell, list_builds, restart_version, kept_out
+                            attrs dt, grid_cell, list_builds, look_spent, restart_version, kept_out
                             (JSON, per phase) and, per body (B rows, f8), body_position
                             (B x 2), body_angle, body_velocity (B x 2),
                             body_angular_velocity, body_acceleration (B x 2),

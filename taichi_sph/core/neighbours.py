@@ -176,40 +176,39 @@ class NeighbourPasses:
 
     @ti.func
     def f_find_missing_pair(self, i, skin, moved, back):
-        """missing = 1 if particle i, when it has moved more than S/2 from x_ref (at x or at
-        x - back v), is in a pair the lists lack that is now inside the support: j not
-        listed at the build (|x_ref,i - x_ref,j| >= 2 h_ij + S) but |x_i - x_j| < 2 h_ij, or
-        the same at the positions back v earlier.  Only such a pair needs a rebuild, and
+        """missing = 1 if particle i, one that has moved more than S/2 from x_ref (at x or at
+        x - back v: f_decide_rebuild lists those in `far` and calls this for them only), is
+        in a pair the lists lack that is now inside the support: j not listed at the build
+        (|x_ref,i - x_ref,j| >= 2 h_ij + S) but |x_i - x_j| < 2 h_ij, or the same at the
+        positions back v earlier.  Only such a pair needs a rebuild, and
         only a particle that moved more than S/2 can be in one (two that moved less close
         by less than S).  The candidates: the cells of x_ref,i within 2 h_ij + S + 2 moved
         (grid.reach_beyond).  The listed test is taken a little inside the build's (1e-4 of
         r^2) and the support test a little outside, so that rounding can only ask for a
         rebuild."""
         xr = self.x_ref[i]
-        d = self.x[i] - xr
         vi = self.v[i]
         back_r = ti.cast(back, self.real)
-        if ti.max(d.norm(), (d - back_r * vi).norm()) > 0.5 * skin:
-            hi, xi = self.h[i], self.x[i]
-            fluid_i = self.phase[i] >= 0
-            skin_r = ti.cast(skin, self.real)
-            cx, cy = self.grid.cell_xy(xr)
-            kr = self.grid.reach_beyond(cx, cy, hi, skin, 2.0 * ti.cast(moved, ti.f64))
-            spent = 0
-            for dy in range(-kr, kr + 1):
-                begin, end = self.grid.row_range_k(cx, cy + dy, kr)
-                spent += 3 * (end - begin)  # three distances per candidate
-                for kk in range(begin, end):
-                    j = self.grid.perm[kk]
-                    s = 2.0 * self.pair_h(hi, j)
-                    r0 = xr - self.x_ref[j]
-                    r = xi - self.x[j]
-                    rm = r - back_r * (vi - self.v[j])
-                    inside = ti.min(r.dot(r), rm.dot(rm)) < s * s * (1.0 + 1e-4)
-                    listed = r0.dot(r0) < (s + skin_r) * (s + skin_r) * (1.0 - 1e-4)
-                    if inside and not listed and j != i and (fluid_i or self.phase[j] >= 0):
-                        self.missing[None] = 1
-            self.look_spent[None] += spent
+        hi, xi = self.h[i], self.x[i]
+        fluid_i = self.phase[i] >= 0
+        skin_r = ti.cast(skin, self.real)
+        cx, cy = self.grid.cell_xy(xr)
+        kr = self.grid.reach_beyond(cx, cy, hi, skin, 2.0 * ti.cast(moved, ti.f64))
+        spent = 0
+        for dy in range(-kr, kr + 1):
+            begin, end = self.grid.row_range_k(cx, cy + dy, kr)
+            spent += 3 * (end - begin)  # three distances per candidate
+            for kk in range(begin, end):
+                j = self.grid.perm[kk]
+                s = 2.0 * self.pair_h(hi, j)
+                r0 = xr - self.x_ref[j]
+                r = xi - self.x[j]
+                rm = r - back_r * (vi - self.v[j])
+                inside = ti.min(r.dot(r), rm.dot(rm)) < s * s * (1.0 + 1e-4)
+                listed = r0.dot(r0) < (s + skin_r) * (s + skin_r) * (1.0 - 1e-4)
+                if inside and not listed and j != i and (fluid_i or self.phase[j] >= 0):
+                    self.missing[None] = 1
+        self.look_spent[None] += spent
 
     @ti.func
     def f_build_neighbours(self, n):

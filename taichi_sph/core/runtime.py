@@ -38,7 +38,8 @@ def init(arch="cpu", threads=None, **kwargs):
     if got != opts["arch"] and arch != "gpu":  # Taichi falls back to the CPU without a word
         raise SceneError("arch", arch, f"an arch this machine has (Taichi found no {arch} "
                                        f"device and fell back to {got.name}): cpu")
-    ti.set_logging_level(ti.WARN)
+    if arch != "cpu" and "log_level" not in kwargs:
+        ti.set_logging_level(ti.WARN)  # back to the level of a CPU start
     _state["arch"] = arch
     return arch
 

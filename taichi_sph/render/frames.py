@@ -228,6 +228,15 @@ def _snapshot(group):
     return {k: group[k][()] for k in group.keys()}
 
 
+def fluid_phases(kind, phase=None):
+    """(phase per particle, mask of the fluid particles, their phase ids sorted) of a
+    snapshot's kind and phase arrays (no phase: one fluid phase, 0)."""
+    if phase is None:
+        phase = np.where(kind == FLUID, 0, -1)
+    fluid = (kind == FLUID) & (phase >= 0)
+    return phase, fluid, sorted(int(p) for p in np.unique(phase[fluid]))
+
+
 def run_ranges(f, keys, canvas, field):
     """{colour-bar label: (min, max)} over the snapshots `keys` of an open run.h5 (fluid in
     the roi; in each snapshot the fraction canvas.clip of the particles may lie outside),
@@ -237,10 +246,7 @@ def run_ranges(f, keys, canvas, field):
     for k in keys:
         g = f["particles"][k]
         part = {n: g[n][()] for n in src if n in g}
-        kind = part["kind"]
-        phase = part.get("phase", np.where(kind == FLUID, 0, -1))
-        fluid = (kind == FLUID) & (phase >= 0)
-        ids = sorted(int(p) for p in np.unique(phase[fluid]))
+        phase, fluid, ids = fluid_phases(part["kind"], part.get("phase"))
         vals = field_values(part, field)
         kind, centre = canvas.kind_and_centre()
         for label, g_ids in canvas._groups(ids):
@@ -328,9 +334,8 @@ def render_run(run_dir, field="pressure", roi=None, size=(1280, 720), every=1, v
         if canvas.dx is None and isinstance(dx, (int, float)) and dx > 0:
             canvas.dx = float(dx)  # only for particles without a volume
         if canvas.vrange is None or isinstance(canvas.vrange, dict):
-            kind0 = first["kind"][()]
-            ph0 = first["phase"][()] if "phase" in first else np.where(kind0 == FLUID, 0, -1)
-            ids = sorted(int(p) for p in np.unique(ph0[(kind0 == FLUID) & (ph0 >= 0)]))
+            _, _, ids = fluid_phases(first["kind"][()],
+                                     first["phase"][()] if "phase" in first else None)
             given = _phase_ranges(canvas.vrange or {}, canvas, ids)
             auto = run_ranges(f, keys, canvas, field)
             canvas.vrange = {label: given[g[0]] if g and g[0] in given else auto[label]

@@ -3,6 +3,7 @@ smoothing length and volume, the free-surface detection with mixed spacings, and
 oger2005 scene's frame (flat as seeded, and with a wavy surface): a thin interface line,
 the body inside its outline.  Helpers from test_render."""
 import numpy as np
+import pytest
 
 from taichi_sph import render as R
 from test_render import DX, edge_distance, inside_polygon, lattice, pixel, pixel_world
@@ -49,8 +50,8 @@ def test_zone_particles_drawn_at_their_own_size():
       the last particles): each block's top within 1/4 of its own spacing (+ 1 px) of
       y = 0.2, and the two-row fine sheet from 0.25 to 0.26 m to the same tolerance (drawn
       0.2506 .. 0.2594).  With the fine particles' volume 2x, 4x or 16x too large the sheet
-      is drawn 2.3, 3.8 or 6.7 mm beyond 0.25 (tolerance 2.0 mm) and the block 2.2, 3.7 or
-      6.6 mm over 0.2.
+      is drawn 2.3, 3.8 or 8.2 mm beyond 0.25 (tolerance 2.0 mm) and the block 2.2, 3.7 or
+      8.1 mm over 0.2.
     * The smoothing length sets the width of the field's step (and a two-row sheet
       vanishes under a too-wide kernel): a pixel row across the steps (y = 0.15) is the
       Shepard interpolate f(x) = sum f_j V_j W(|x - x_j|, h_j) / sum V_j W computed in
@@ -58,7 +59,9 @@ def test_zone_particles_drawn_at_their_own_size():
       is 1.17 h_fine (8.8 mm) and 1.25 h_coarse (37 mm) wide.  With the
       fine h 1.25x, 2x or 4x too large (right volume) the row is 0.06, 0.17 or 0.30 off and
       the ramp 1.56, 2.5 or 5.3 h_fine wide; 0.75x or 0.5x too small: 0.08 or 0.22 off,
-      0.78 or 0.39 h_fine; at 2x and more the sheet is not drawn at all.
+      0.78 or 0.39 h_fine; at 2x and 4x the sheet's Shepard sum stays under 1/2, only the
+      particles' own discs are drawn and its two rows come apart (three runs of fluid
+      pixels in the column, not two).
     * The scene's dx changes nothing: the frame is the same bytes without it."""
     from taichi_sph.core.kernel import w_np_wendland
     fine, coarse = 0.005, 0.02
@@ -94,6 +97,46 @@ def test_zone_particles_drawn_at_their_own_size():
         ramp = xs[m][(got[m] > 0.1) & (got[m] < 0.9)]
         width = (ramp.max() - ramp.min()) / (1.5 * s)          # in units of the zone's h
         assert 1.0 <= width <= 1.35, (s, width)
+
+
+def test_lone_drops_and_one_particle_sheets_drawn_at_their_own_area():
+    """Spray: a sheet one particle thick (40 particles, 5 mm, h = 1.5 s), a lone 5 mm drop
+    and a lone 20 mm drop (h = 1.33 s).  Their Shepard sums peak at 0.50, 0.32 and 0.32,
+    under the 1/2 that makes a pixel fluid in the bulk, so before the particles' own discs
+    (area V, kernels.splat_rows) nothing of them was drawn (0 fluid pixels).  Now each drop
+    covers its own area V to 5 % (measured 1.01 and 1.01 V; the fine V of the coarse drop,
+    or the coarse V of a fine one, is 16x off), the sheet 40 V to 5 % (0.97) in one run
+    per pixel column, and a lone drop's pixels take its own value (the interpolate of one
+    particle)."""
+    fine, coarse = 0.005, 0.02
+    xs = 0.05 + (np.arange(40) + 0.5) * fine
+    pos = np.concatenate([np.stack([xs, np.full(40, 0.1)], 1), [[0.35, 0.1], [0.5, 0.1]]])
+    s = np.concatenate([np.full(41, fine), [coarse]])
+    n = len(pos)
+    p = dict(position=pos, kind=np.zeros(n, np.int32), phase=np.zeros(n, np.int32),
+             pressure=np.linspace(0.0, 1.0, n), volume=s * s, density=np.full(n, 1000.0),
+             smoothing_length=np.concatenate([np.full(41, 1.5 * fine), [1.33 * coarse]]))
+    roi = (0.0, 0.05, 0.6, 0.15)
+    cv = R.Canvas((1280, 300), "pressure", roi=roi, interface="none", scale="linear",
+                  vrange=(0.0, 1.0))
+    cv.render(p)
+    sc = cv.viewport(roi)[0]
+    fluid = cv.last_categories >= 0
+    i0, j0 = cv.last_box[:2]
+
+    def cols(x0, x1):
+        return slice(pixel(cv, roi, (x0, 0.1))[1] - i0, pixel(cv, roi, (x1, 0.1))[1] - i0 + 1)
+
+    for (x0, x1), area in (((0.045, 0.255), 40 * fine ** 2), ((0.34, 0.36), fine ** 2),
+                           ((0.47, 0.53), coarse ** 2)):
+        got = fluid[:, cols(x0, x1)].sum() / (area * sc * sc)
+        assert abs(got - 1.0) <= 0.05, ((x0, x1), got)
+    sheet = fluid[:, cols(xs[0], xs[-1])]
+    starts = (np.diff(sheet.astype(int), axis=0) == 1).sum(axis=0) + sheet[0]
+    assert (starts == 1).all(), starts
+    for x, k in ((0.35, 40), (0.5, 41)):
+        r, c = pixel(cv, roi, (x, 0.1))
+        assert cv.last_values[r - j0, c - i0] == pytest.approx(p["pressure"][k], abs=1e-9)
 
 
 def oger_initial(dx=0.04):

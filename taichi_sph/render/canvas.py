@@ -28,11 +28,11 @@ import math
 import numpy as np
 
 from ..core.errors import SceneError
-from ..core.kinds import BODY, FLUID, WALL
+from ..core.kinds import BODY, WALL
 from . import kernels as K
 from .colour import SCALES, Scale, colormap, map_for
 from .fields import (FIELDS, UNITS, check_roi, check_size, check_vrange, field_values,
-                     fluid_range, particle_sizes)
+                     fluid_phases, fluid_range, particle_sizes)
 from .interface import detect_interface, ensure_taichi
 from .text import GLYPH_H, GLYPH_W, draw_text, format_value
 
@@ -243,15 +243,14 @@ class Canvas:
         pos = np.asarray(particles["position"], dtype=np.float64).reshape(-1, 2)
         n = len(pos)
         kind = np.asarray(particles.get("kind", np.zeros(n, np.int32))).astype(np.int32)
-        phase = np.asarray(particles.get("phase", np.where(kind == FLUID, 0, -1))).astype(np.int32)
+        phase, fluid, ids = fluid_phases(kind, particles.get("phase"))
+        phase = np.asarray(phase).astype(np.int32)
         values = field_values(particles, self.field)
         roi = check_roi(roi) if roi is not None else (self.roi or self.auto_roi(pos))
         vrange = self._check_ranges(vrange) if vrange is not None else self.vrange
-        fluid = (kind == FLUID) & (phase >= 0)
         s, h = particle_sizes(particles, self.dx, self.h_factor)
         if self.h is not None and "smoothing_length" not in particles:
             h[:] = float(self.h)
-        ids = sorted(int(p) for p in np.unique(phase[fluid]))
         n_ph = (max(ids) + 1) if ids else 0
         groups = self._groups(ids)
         made = [self._scale_for(lab, g, values, pos, fluid, phase, roi, vrange)
@@ -289,12 +288,13 @@ class Canvas:
         fsum = np.zeros((max(n_ph, 1), bh, bw))
         cat = np.full((bh, bw), K.EMPTY, np.int32)
         val = np.zeros((bh, bw))
+        own = np.zeros((bh, bw), np.int32)
         draw_bodies = int(not polygons)
         if n and bw > 0 and bh > 0:
             start, items = row_lists(py, reach, chan >= 0, bh)
             K.splat_rows(px, py, hpx, (s * sc) ** 2, chan, norm, start, items, wsum, fsum,
-                         n_ph, bw)
-            K.classify(wsum, fsum, n_ph, self.coverage, draw_bodies, cat, val)
+                         own, n_ph, bw)
+            K.classify(wsum, fsum, own, n_ph, self.coverage, draw_bodies, cat, val)
         segments = self._segments(polygons, roi, box) if polygons else []
         if segments and bw > 0 and bh > 0:     # what a body hides is the body's
             cat[self._covered(segments, box)] = K.BODY_CAT

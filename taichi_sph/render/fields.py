@@ -117,6 +117,15 @@ def check_vrange(vrange):
     return lo, hi
 
 
+def fluid_phases(kind, phase=None):
+    """(phase per particle, mask of the fluid particles, their phase ids sorted) of a
+    snapshot's kind and phase arrays (no phase: one fluid phase, 0)."""
+    if phase is None:
+        phase = np.where(kind == FLUID, 0, -1)
+    fluid = (kind == FLUID) & (phase >= 0)
+    return phase, fluid, sorted(int(p) for p in np.unique(phase[fluid]))
+
+
 def fluid_range(values, position, fluid, roi, clip=0.0, centre=None):
     """(min, max) of the finite values of fluid particles inside roi; None if there are none.
     clip > 0 leaves that fraction of them outside the range (a few spikes of a slamming

@@ -20,9 +20,8 @@ import time as _time
 import numpy as np
 
 from ..core.errors import SceneError
-from ..core.kinds import FLUID
 from .canvas import Canvas
-from .fields import check_field, check_roi, field_values, fluid_range, sources
+from .fields import check_field, check_roi, field_values, fluid_phases, fluid_range, sources
 from .images import MOVIES, assemble_movie, check_movie, save_png
 from .interface import ensure_taichi
 
@@ -226,15 +225,6 @@ def h5_body_polygons(f, t):
 
 def _snapshot(group):
     return {k: group[k][()] for k in group.keys()}
-
-
-def fluid_phases(kind, phase=None):
-    """(phase per particle, mask of the fluid particles, their phase ids sorted) of a
-    snapshot's kind and phase arrays (no phase: one fluid phase, 0)."""
-    if phase is None:
-        phase = np.where(kind == FLUID, 0, -1)
-    fluid = (kind == FLUID) & (phase >= 0)
-    return phase, fluid, sorted(int(p) for p in np.unique(phase[fluid]))
 
 
 def run_ranges(f, keys, canvas, field):

@@ -9,8 +9,9 @@ import taichi as ti
 
 from ..core import kernel, runtime
 from ..core.errors import SceneError
-from ..core.kinds import BODY, FLUID
+from ..core.kinds import BODY
 from ..core.point_lists import lists_for
+from .fields import fluid_phases
 
 
 def ensure_taichi():
@@ -106,7 +107,7 @@ def detect_interface(position, phase, kind, dx, h=None, density=None,
         raise SceneError("side", side, "'heavier' or 'both'")
     if n == 0:
         return np.zeros(0, bool)
-    fluid = (kind == FLUID) & (phase >= 0)
+    fluid = fluid_phases(kind, phase)[1]
     phase = np.where(fluid, phase, -1).astype(np.int32)
     vol = s * s
     rho = np.zeros(n)

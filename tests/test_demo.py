@@ -85,7 +85,9 @@ def test_demo_end_to_end_tiny(tmp_path, capsys):
     # keel contact: both runs start from the analytic free fall 4 cm above the water, so
     # contact ~ 0.3527 s holds by construction; what can differ is the air: the cushion can
     # only slow the wedge, so the air run reaches the water no earlier (+18.3 us at
-    # dx = 0.04: 55 um higher at contact), and not a millisecond later
+    # dx = 0.04: 55 um higher at contact), and not a millisecond later.  With the air's
+    # pressure on the hull reversed (bodies.f_body_loads, air pairs' sign flipped: the air
+    # pulls the wedge down) the air run touches 21.8 us earlier and this fails.
     delay = summ["air"]["contact"] - summ["no_air"]["contact"]
     assert 0.0 <= delay < 1e-3, delay
 

@@ -1,0 +1,31 @@
+#!/bin/sh
+# Issue 17's GPU figures in one command, for a session lent a GPU machine (device tool):
+# the dam break's whole step at 1M and 2M particles (both integrators, f32) and the
+# paper's case at `paper` resolution with air, release -> 0.40 s.  About 5 minutes on an
+# H100 by estimate (Taichi's CUDA compilation included); never run by the tests.
+#
+#   OUT=/path sh benchmarks/gpu.sh                 # on the GPU machine (ARCH=cuda)
+#   ARCH=cpu SIZES=5000 RESOLUTION=coarse T_END=0.345 OUT=/tmp/g sh benchmarks/gpu.sh
+#                                                  # the same script as a dry run here
+#
+# Taichi is not on the GPU machine's image: carry its wheel (device README, "a Python
+# package missing there"; taichi 1.7.4 for CPython 3.12, manylinux2014_x86_64, and
+# dill, colorama, rich) in .whl/ and install it with
+# `pip install --no-index --no-deps --target /tmp/site .whl/*.whl` first.
+# Figures go to docs/performance.md with the card's name (nvidia-smi -L below).
+set -eu
+ARCH=${ARCH:-cuda}
+SIZES=${SIZES:-1000000 2000000}
+RESOLUTION=${RESOLUTION:-paper}
+T_END=${T_END:-0.40}
+OUT=${OUT:-out/gpu}
+PY=${PY:-python3}
+mkdir -p "$OUT"
+export PYTHONUNBUFFERED=1 ENABLE_TAICHI_HEADER_PRINT=0
+{ nvidia-smi -L 2>/dev/null || echo "no nvidia-smi"; git rev-parse --short HEAD 2>/dev/null || true; } \
+    | tee "$OUT/machine.txt"
+# shellcheck disable=SC2086  # SIZES is a list
+"$PY" benchmarks/bench.py --arch "$ARCH" --sizes $SIZES --steps 100 --warm 10 \
+    --precisions f32 --integrators symplectic predictor_corrector 2>&1 | tee "$OUT/bench.txt"
+"$PY" benchmarks/oger2005.py --arch "$ARCH" --resolution "$RESOLUTION" --air yes \
+    --t-end "$T_END" 2>&1 | tee "$OUT/oger2005.txt"

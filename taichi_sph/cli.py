@@ -278,8 +278,9 @@ def add_render_view_options(d):
                         "PHASE=VMIN:VMAX for one phase's bar (repeatable, e.g. --range "
                         "water=-2e5:3e5 --range air=-3000:3000; PHASE a phase name or index; "
                         "the other bars stay automatic); automatic: per bar, the widest over "
-                        "the frames of each snapshot's range that leaves --clip of its "
-                        "particles in view outside (symmetric for pressure)")
+                        "the frames of the range each frame would take alone (--clip of "
+                        "the phase's visible pixels outside it, the fluid a body covers not "
+                        "counted; symmetric for pressure)")
     d.add_argument("--scale", metavar="linear|symmetric|log",
                    help="colour scale (default: symmetric about the background pressure for "
                         "pressure, else linear)")
@@ -287,8 +288,8 @@ def add_render_view_options(d):
                    help="with --scale log: the width of its linear part about the centre, in "
                         "the field's unit (default: 1/100 of the range)")
     d.add_argument("--clip", metavar="FRACTION",
-                   help="the fraction of a phase's particles in view an automatic range "
-                        "leaves beyond its bar, per snapshot (0 <= FRACTION < 0.5; "
+                   help="the fraction of a phase's visible pixels an automatic range "
+                        "leaves beyond its bar, per frame (0 <= FRACTION < 0.5; "
                         "default 0.01)")
     d.add_argument("--phases", default="auto", metavar="auto|separate|together",
                    help="a colour bar per fluid phase (separate; auto: for pressure with "
@@ -302,8 +303,8 @@ def render_view_options(args):
     view = {"vrange": parse_ranges(args.range), "scale": args.scale, "phases": args.phases,
             "interface": args.interface}
     if args.clip is not None:
-        view["clip"] = _number("clip", args.clip, "a fraction in [0, 0.5) of the particles in "
-                               "view allowed outside an automatic colour range")
+        view["clip"] = _number("clip", args.clip, "a fraction in [0, 0.5) of the visible "
+                               "pixels allowed outside an automatic colour range")
     if args.linthresh is not None:
         v = _number("linthresh", args.linthresh, "a value > 0 (the log scale's linear part)")
         if args.scale != "log":

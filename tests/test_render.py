@@ -248,6 +248,30 @@ def test_automatic_range_ignores_the_fluid_a_body_hides():
     assert np.nanmax(cv.last_values[cv.last_categories == 1]) < 1e3   # no 20 kPa in sight
 
 
+def test_run_range_ignores_the_fluid_a_body_hides(tmp_path):
+    """The same tank in a run of two snapshots (visible air 300 and 600 Pa, the hidden air
+    20 and 40 kPa): the run's automatic air bar (frames.run_ranges, what `taichi-sph render`
+    fixes over the frames) is the widest frame's own, 600 Pa to 2 % (measured 600.0).  The
+    rule before (1 % of the air particles in view beyond the bar, hidden ones counted: the
+    hidden 3.75 % of the air) gave 40 kPa (measured at 460d0a8)."""
+    from taichi_sph.render import frames
+    p = tank(nx=20, ny=8, air_rows=8, lid=True)
+    x, ph = p["position"], p["phase"]
+    spike = (ph == 1) & (np.abs(x[:, 0] - 10 * DX) < 1.1 * DX) & (x[:, 1] > 13 * DX)
+    w = RunWriter(str(tmp_path / "run.h5"), {"dx": DX, "phases": [{"name": "water"},
+                                                                   {"name": "air"}]})
+    for k in (1, 2):
+        w.write_snapshot(0.1 * k, 10 * k, dict(p, pressure=k * np.where(
+            ph == 0, 1e4, np.where(spike, 2e4, np.where(ph == 1, 300.0, 0.0)))))
+    w.close()
+    poly = np.array([[6.0, 10.0], [14.0, 10.0], [14.0, 19.0], [6.0, 19.0]]) * DX
+    cv = R.Canvas((640, 400), "pressure", roi=(0.0, 0.0, 20 * DX, 16 * DX),
+                  phase_names=["water", "air"])
+    with h5py.File(tmp_path / "run.h5", "r") as f:
+        got = frames.run_ranges(f, sorted(f["particles"].keys()), cv, [poly])
+    assert got["air"][1] == pytest.approx(600.0, rel=0.02), got
+    assert got["air"][0] == pytest.approx(-got["air"][1])       # symmetric about 0
+
 def test_synthetic_frame_walls_body_background_and_text():
     body = np.array([[0.2, 0.32], [0.22, 0.32], [0.2, 0.34]])
     p = tank(body=body)
@@ -441,7 +465,7 @@ def test_cli_render_view_options_reach_the_renderer(tmp_path, capsys, monkeypatc
     assert main(base + ["--range", "water=-500:2000"]) == 0, capsys.readouterr().err
     assert len(seen) == 2
     with h5py.File(os.path.join(d, "run.h5"), "r") as f:
-        auto = frames.run_ranges(f, sorted(f["particles"].keys()), seen[0][0], "pressure")
+        auto = frames.run_ranges(f, sorted(f["particles"].keys()), seen[0][0])
     for cv, bars in seen:
         assert (bars["water"].lo, bars["water"].hi) == (-2000.0, 2000.0)  # symmetric about 0
         assert (bars["air"].lo, bars["air"].hi) == pytest.approx(auto["air"])

@@ -114,7 +114,7 @@ class Canvas:
             raise SceneError("coverage", coverage, "a Shepard sum in (0, 1)")
         self.coverage = float(coverage)
         if not (isinstance(clip, (int, float)) and 0 <= clip < 0.5):
-            raise SceneError("clip", clip, "a fraction in [0, 0.5) of the particles in view "
+            raise SceneError("clip", clip, "a fraction in [0, 0.5) of the visible pixels "
                              "allowed outside an automatic colour range")
         self.clip = float(clip)
         self.h_factor = float(h_factor)
@@ -138,6 +138,21 @@ class Canvas:
                              "the axes and the labels)")
         self.last_range = None
         self.last_scales = None
+
+    def ranging_copy(self):
+        """A Canvas that colours like this one (field, roi, scale, phases, sizes, clip) at half
+        its size where that leaves room for the bars and axes (else at its size), without
+        the interface line: it sets a run's automatic ranges ahead of its frames (a quarter
+        of the pixels to splat; frames.run_ranges)."""
+        kw = dict(field=self.field, roi=self.roi, dx=self.dx, h=self.h, interface="none",
+                  fill_bodies=self.fill_bodies, scale=self.scale, centre=self.centre,
+                  linthresh=self.linthresh, phases=self.phases, phase_names=self.phase_names,
+                  background_pressure=self.background_pressure, coverage=self.coverage,
+                  h_factor=self.h_factor, clip=self.clip)
+        try:
+            return Canvas((self.width // 2, self.height // 2), **kw)
+        except SceneError:
+            return Canvas((self.width, self.height), **kw)
 
     @staticmethod
     def _check_ranges(vrange):

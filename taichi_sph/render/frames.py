@@ -21,7 +21,7 @@ import numpy as np
 
 from ..core.errors import SceneError
 from .canvas import Canvas
-from .fields import check_field, check_roi, field_values, fluid_phases, fluid_range, sources
+from .fields import check_field, check_roi, fluid_phases
 from .images import MOVIES, assemble_movie, check_movie, save_png
 from .interface import ensure_taichi
 
@@ -227,25 +227,32 @@ def _snapshot(group):
     return {k: group[k][()] for k in group.keys()}
 
 
-def run_ranges(f, keys, canvas, field):
-    """{colour-bar label: (min, max)} over the snapshots `keys` of an open run.h5 (fluid in
-    the roi; in each snapshot the fraction canvas.clip of the particles may lie outside),
-    one per colour scale the canvas will draw, so colours mean the same in every frame."""
-    src = {"position", "kind", "phase"} | sources(field)
+def run_ranges(f, keys, canvas, polygons="bodies"):
+    """{colour-bar label: (min, max)} over the snapshots `keys` of an open run.h5, one per
+    colour scale the canvas draws, so that colours mean the same in every frame: the widest
+    over the snapshots of the automatic range each frame would take on its own (Canvas: on
+    the pixels one sees, the fluid a body covers left out, the fraction canvas.clip of the
+    phase's visible pixels beyond it), each snapshot drawn once at half the canvas's size
+    (Canvas.ranging_copy; the range then differs by 1-2 % from the full size's).  polygons
+    as render_run's."""
+    probe = canvas.ranging_copy()
     out = {}
     for k in keys:
         g = f["particles"][k]
-        part = {n: g[n][()] for n in src if n in g}
-        phase, fluid, ids = fluid_phases(part["kind"], part.get("phase"))
-        vals = field_values(part, field)
-        kind, centre = canvas.kind_and_centre()
-        for label, g_ids in canvas._groups(ids):
-            r = fluid_range(vals, part["position"], fluid & np.isin(phase, g_ids), canvas.roi,
-                            canvas.clip, None if kind == "linear" else centre)
-            if r is not None:
-                lo, hi = out.get(label, (math.inf, -math.inf))
-                out[label] = (min(lo, r[0]), max(hi, r[1]))
+        t = float(g.attrs.get("time", 0.0))
+        probe.vrange = None
+        probe.render(_snapshot(g), time=t, polygons=_frame_polygons(polygons, f, k, t))
+        for label, scale in probe.last_scales:
+            lo, hi = out.get(label, (math.inf, -math.inf))
+            out[label] = (min(lo, scale.lo), max(hi, scale.hi))
     return {k: (lo, hi) if hi > lo else (lo - 0.5, lo + 0.5) for k, (lo, hi) in out.items()}
+
+
+def _frame_polygons(polygons, f, key, t):
+    """The body outlines of snapshot `key` (time t) from render_run's polygons argument."""
+    if isinstance(polygons, str) and polygons == "bodies":
+        return h5_body_polygons(f, t)
+    return polygons(int(key), t) if callable(polygons) else polygons
 
 
 def _phase_ranges(vrange, canvas, ids):
@@ -274,9 +281,9 @@ def render_run(run_dir, field="pressure", roi=None, size=(1280, 720), every=1, v
     colour ranges are fixed over all those frames, so a colour means the same value in every
     frame: vrange (vmin, vmax) for every bar, {phase name or index: (vmin, vmax)} for those
     phases' bars, and for the bars it leaves out (vrange None: all) run_ranges: per bar (per
-    phase where the canvas draws a bar per phase) the widest over the snapshots of each
-    snapshot's range of its fluid in the roi that leaves the fraction `clip` (default 1 %)
-    of those particles outside (symmetric about the centre for the symmetric and log scales).
+    phase where the canvas draws a bar per phase) the widest over the snapshots of the range
+    each frame would take on its own (the fraction `clip`, default 1 %, of the phase's
+    visible pixels beyond it; symmetric about the centre for the symmetric and log scales).
     polygons: "bodies" (outlines of the run's bodies, from its config and body series), a
     list of outlines, a function (snapshot index, time) -> list, or None.  Other keywords go
     to Canvas (scale, centre, phases, ...).  All input is checked before anything is written;
@@ -327,7 +334,7 @@ def render_run(run_dir, field="pressure", roi=None, size=(1280, 720), every=1, v
             _, _, ids = fluid_phases(first["kind"][()],
                                      first["phase"][()] if "phase" in first else None)
             given = _phase_ranges(canvas.vrange or {}, canvas, ids)
-            auto = run_ranges(f, keys, canvas, field)
+            auto = run_ranges(f, keys, canvas, polygons)
             canvas.vrange = {label: given[g[0]] if g and g[0] in given else auto[label]
                              for label, g in canvas._groups(ids) if label in auto
                              or (g and g[0] in given)}
@@ -341,11 +348,8 @@ def render_run(run_dir, field="pressure", roi=None, size=(1280, 720), every=1, v
             for n, k in enumerate(keys):
                 g = f["particles"][k]
                 t = float(g.attrs.get("time", 0.0))
-                if isinstance(polygons, str) and polygons == "bodies":
-                    polys = h5_body_polygons(f, t)
-                else:
-                    polys = polygons(int(k), t) if callable(polygons) else polygons
-                img = canvas.render(_snapshot(g), time=t, polygons=polys)
+                img = canvas.render(_snapshot(g), time=t,
+                                    polygons=_frame_polygons(polygons, f, k, t))
                 p = os.path.join(tmp, f"frame_{n:05d}.png")
                 save_png(img, p)
                 paths.append(p)

@@ -50,8 +50,8 @@ def test_zone_particles_drawn_at_their_own_size():
       the last particles): each block's top within 1/4 of its own spacing (+ 1 px) of
       y = 0.2, and the two-row fine sheet from 0.25 to 0.26 m to the same tolerance (drawn
       0.2506 .. 0.2594).  With the fine particles' volume 2x, 4x or 16x too large the sheet
-      is drawn 2.3, 3.8 or 8.2 mm beyond 0.25 (tolerance 2.0 mm) and the block 2.2, 3.7 or
-      8.1 mm over 0.2.
+      is drawn 2.3, 3.8 or 6.7 mm beyond 0.25 (tolerance 2.0 mm) and the block 2.2, 3.7 or
+      6.6 mm over 0.2.
     * The smoothing length sets the width of the field's step (and a two-row sheet
       vanishes under a too-wide kernel): a pixel row across the steps (y = 0.15) is the
       Shepard interpolate f(x) = sum f_j V_j W(|x - x_j|, h_j) / sum V_j W computed in
@@ -102,8 +102,9 @@ def test_zone_particles_drawn_at_their_own_size():
 def test_lone_drops_and_one_particle_sheets_drawn_at_their_own_area():
     """Spray: a sheet one particle thick (40 particles, 5 mm, h = 1.5 s), a lone 5 mm drop
     and a lone 20 mm drop (h = 1.33 s).  Their Shepard sums peak at 0.50, 0.32 and 0.32,
-    under the 1/2 that makes a pixel fluid in the bulk, so before the particles' own discs
-    (area V, kernels.splat_rows) nothing of them was drawn (0 fluid pixels).  Now each drop
+    under the 1/2 that makes a pixel fluid in the bulk, so before the discs of area V of
+    the particles the sum leaves uncovered (kernels.own_discs) nothing of them was drawn
+    (0 fluid pixels).  Now each drop
     covers its own area V to 5 % (measured 1.01 and 1.01 V; the fine V of the coarse drop,
     or the coarse V of a fine one, is 16x off), the sheet 40 V to 5 % (0.97) in one run
     per pixel column, and a lone drop's pixels take its own value (the interpolate of one

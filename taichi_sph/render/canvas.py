@@ -308,7 +308,8 @@ class Canvas:
         if n and bw > 0 and bh > 0:
             start, items = row_lists(py, reach, chan >= 0, bh)
             K.splat_rows(px, py, hpx, (s * sc) ** 2, chan, norm, start, items, wsum, fsum,
-                         own, n_ph, bw)
+                         n_ph, bw)
+            K.own_discs(px, py, (s * sc) ** 2, chan, wsum, n_ph, self.coverage, own)
             K.classify(wsum, fsum, own, n_ph, self.coverage, draw_bodies, cat, val)
         segments = self._segments(polygons, roi, box) if polygons else []
         if segments and bw > 0 and bh > 0:     # what a body hides is the body's

@@ -13,7 +13,8 @@ formula is the solver's, core.kernel.wendland_w, evaluated in float32 on pixel d
 and summed in float64).  The
 denominator, the Shepard sum, is ~1 inside the fluid and falls to 1/2 at its edge: a pixel
 belongs to the fluid (or a wall) where the sum over all particles reaches `coverage` (1/2),
-or inside a particle's own disc of area V_j (spray: a lone drop's sum peaks at 0.32).
+or inside the disc of area V_j of a fluid particle that the sum leaves uncovered (spray: a
+lone drop's sum peaks at 0.32; own_discs).
 Each pixel row is summed by one thread over the particles whose support crosses it, in a
 fixed order (a row list built in NumPy): no atomics, and the bytes of a frame do not depend
 on the order the threads run in.
@@ -39,16 +40,12 @@ def splat_rows(px: ti.types.ndarray(dtype=ti.f64, ndim=1),
                row_items: ti.types.ndarray(dtype=ti.i32, ndim=1),
                wsum: ti.types.ndarray(dtype=ti.f64, ndim=3),
                fsum: ti.types.ndarray(dtype=ti.f64, ndim=3),
-               own: ti.types.ndarray(dtype=ti.i32, ndim=2),
                n_values: ti.i32, bw: ti.i32):
     """Pixel row j (box-relative) gathers every particle k of row_items[row_start[j] ..
     row_start[j + 1]] (those whose support 2 h crosses the row, in index order): V W(r, h)
     into wsum[chan] and V W f into fsum[chan] (chan < n_values), along the row's pixels
     within 2h.  px, py: centre, hpx, vpx: smoothing length and volume, in pixel units; val:
-    the field.  own[j, i] = 1 where the pixel centre lies inside the disc of area V around a
-    fluid or wall particle (radius sqrt(V / pi); chan <= n_values): the particle's own
-    area, drawn even where the Shepard sum stays under `coverage` (a lone drop, whose sum
-    peaks at 0.32 for h = 1.33 s; a sheet one particle thick, 0.50 at h = 1.5 s).  One thread per row, particles in a fixed order: the same bytes whatever the
+    the field.  One thread per row, particles in a fixed order: the same bytes whatever the
     thread schedule, no atomics."""
     for j in range(row_start.shape[0] - 1):
         yc = ti.cast(j, ti.f64) + 0.5
@@ -72,20 +69,49 @@ def splat_rows(px: ti.types.ndarray(dtype=ti.f64, ndim=1),
                 cx32 = ti.cast(cx - ti.floor(cx), ti.f32)
                 base = ti.cast(ti.floor(cx), ti.i32)
                 fv = val[k]
-                # the particle's own disc (area V), its radius as q = r / h
-                q_own = ti.cast(ti.sqrt(vpx[k] / math.pi) / h, ti.f32)
-                if c > n_values:
-                    q_own = -1.0
                 for i in range(i0, i1 + 1):
                     ex = ti.cast(i - base, ti.f32) + 0.5 - cx32
                     q = ti.sqrt(ex * ex + ey2) * inv_h
-                    if q <= q_own:
-                        own[j, i] = 1
                     if q < 2.0:
                         w = ti.cast(kernel.wendland_w(q, a, ti.max), ti.f64)
                         wsum[c, j, i] += w
                         if c < n_values:
                             fsum[c, j, i] += w * fv
+
+
+@ti.kernel
+def own_discs(px: ti.types.ndarray(dtype=ti.f64, ndim=1),
+              py: ti.types.ndarray(dtype=ti.f64, ndim=1),
+              vpx: ti.types.ndarray(dtype=ti.f64, ndim=1),
+              chan: ti.types.ndarray(dtype=ti.i32, ndim=1),
+              wsum: ti.types.ndarray(dtype=ti.f64, ndim=3),
+              n_values: ti.i32, coverage: ti.f64,
+              own: ti.types.ndarray(dtype=ti.i32, ndim=2)):
+    """own[j, i] = 1 inside the disc of area V (radius sqrt(V / pi)) of each fluid particle
+    (chan < n_values) whose own pixel the Shepard sum of all channels leaves under
+    `coverage`: spray, which the sum alone would not draw (a lone drop's sum peaks at 0.32
+    for h = 1.33 s, a sheet one particle thick at 0.50 for h = 1.5 s).  A particle the sum
+    covers (a surface row: 0.76) keeps the sum's smooth edge.  Every write is a 1, so the
+    result does not depend on the thread schedule."""
+    for k in range(px.shape[0]):
+        c = chan[k]
+        ic = ti.cast(ti.floor(px[k]), ti.i32)
+        jc = ti.cast(ti.floor(py[k]), ti.i32)
+        if 0 <= c < n_values and 0 <= ic < own.shape[1] and 0 <= jc < own.shape[0]:
+            total = ti.cast(0.0, ti.f64)
+            for m in range(wsum.shape[0]):
+                total += wsum[m, jc, ic]
+            if total < coverage:
+                r = ti.sqrt(vpx[k] / math.pi)
+                for j in range(ti.max(ti.cast(ti.floor(py[k] - r), ti.i32), 0),
+                               ti.min(ti.cast(ti.floor(py[k] + r), ti.i32), own.shape[0] - 1) + 1):
+                    for i in range(ti.max(ti.cast(ti.floor(px[k] - r), ti.i32), 0),
+                                   ti.min(ti.cast(ti.floor(px[k] + r), ti.i32),
+                                          own.shape[1] - 1) + 1):
+                        ex = ti.cast(i, ti.f64) + 0.5 - px[k]
+                        ey = ti.cast(j, ti.f64) + 0.5 - py[k]
+                        if ex * ex + ey * ey <= r * r:
+                            own[j, i] = 1
 
 
 @ti.kernel
@@ -96,7 +122,7 @@ def classify(wsum: ti.types.ndarray(dtype=ti.f64, ndim=3),
              cat: ti.types.ndarray(dtype=ti.i32, ndim=2),
              value: ti.types.ndarray(dtype=ti.f64, ndim=2)):
     """Per pixel: EMPTY where the Shepard sum of all channels is below `coverage` and no
-    particle's own disc (splat_rows' `own`) covers it; else the
+    particle's own disc (own_discs) covers it; else the
     channel of largest sum among the fluid phases (0 .. n_values - 1) and the wall (next
     channel), or the body (last channel, when draw_bodies; else its pixels are COVERED unless
     a fluid or wall sum is there); value = fsum / wsum of the phase (the Shepard

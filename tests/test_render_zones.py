@@ -62,6 +62,7 @@ def test_zone_particles_drawn_at_their_own_size():
       0.78 or 0.39 h_fine; at 2x and 4x the sheet's Shepard sum stays under 1/2, only the
       particles' own discs are drawn and its two rows come apart (three runs of fluid
       pixels in the column, not two).
+    * Each block's top is flat (one pixel row within 1 px over its interior).
     * The scene's dx changes nothing: the frame is the same bytes without it."""
     from taichi_sph.core.kernel import w_np_wendland
     fine, coarse = 0.005, 0.02
@@ -80,6 +81,15 @@ def test_zone_particles_drawn_at_their_own_size():
     assert abs(top - 0.2) <= tol, top
     runs = fluid_runs(cv, roi, 0.45)
     assert len(runs) == 1 and abs(runs[0][1] - 0.2) <= 0.25 * coarse + 1.0 / sc, runs
+    # each block's top is flat: the same pixel row within 1 px over its interior (0 px
+    # here; a disc of area V drawn on every particle, as at 48fa727, scallops it: 1 and 2 px)
+    fl = cv.last_categories >= 0
+    i0, j0 = cv.last_box[:2]
+    r_gap = pixel(cv, roi, (0.0, 0.235))[0] - j0      # between the blocks and the sheet
+    for lo, hi in ((0.05, 0.25), (0.36, 0.54)):
+        tops = [np.argmax(fl[r_gap:, c]) for c in range(pixel(cv, roi, (lo, 0.15))[1] - i0,
+                                                          pixel(cv, roi, (hi, 0.15))[1] - i0)]
+        assert max(tops) - min(tops) <= 1, (lo, hi, max(tops) - min(tops))
     # the field along the pixel row at y = 0.15: the Shepard interpolate, each particle
     # with its own h and V
     r, _ = pixel(cv, roi, (0.0, 0.15))

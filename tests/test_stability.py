@@ -64,19 +64,18 @@ def _mach_warnings(scene):
     return [str(x.message) for x in w if "Mach" in str(x.message)]
 
 
-# wedge_drop's default (gap = 0: the whole 0.61 m drop) puts the wedge closer than 2 h to
-# the tank's lid (SceneError): a gap makes it a valid scene with the same entry speed
-ARGS = {"wedge_drop": {"gap": 0.04}}
-
-
 @pytest.mark.parametrize("name", sorted(scenes.SCENES))
 def test_low_sound_speed_warns_with_phase_and_mach(name):
-    base = scenes.SCENES[name](**ARGS.get(name, {}))
+    """Every scene's defaults make a valid scene (Scene.validate; wedge_drop's put the wedge
+    within 2 h of the lid until its air_height followed the start height) without a Mach
+    warning; a phase's sound speed at 5x the scene's speed scale (Mach 0.2) warns once,
+    naming the phase."""
+    base = scenes.SCENES[name]()
     vmax = base.info.get("max_speed", 0.0)
     assert vmax > 0, f"scene {name} sets no info['max_speed']"
     assert _mach_warnings(base) == [], "a default scene is weakly compressible"
     for k, ph in enumerate(base.phases):
-        sc = scenes.SCENES[name](**ARGS.get(name, {}))
+        sc = scenes.SCENES[name]()
         sc.phases[k].c0 = vmax / 0.2  # Mach 0.2 in this phase
         msgs = _mach_warnings(sc)
         assert len(msgs) == 1, msgs

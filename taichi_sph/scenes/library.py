@@ -139,14 +139,16 @@ def wedge_drop(breadth: float = 0.8, deadrise_deg: float = 10.0, side_height: fl
                mass: float = 990.0, inertia: float = 60.0, cog_height: float = 0.12,
                heel_deg: float = 0.0, drop_height: float = 0.61, entry_velocity: float = 0.0,
                gap: float = 0.0, air: bool = False, water_depth: float = 1.0,
-               tank_half_width: float = 1.6, air_height: float = 0.9, dx: float = 0.01,
+               tank_half_width: float = 1.6, air_height: float = 0.0, dx: float = 0.01,
                t_end: float = 0.0, motion: str = "free") -> Scene:
     """A free wedge released above still water (heel_deg > 0: clockwise heel, as the paper).
 
     Released `drop_height` above the water (or with `entry_velocity` at contact, which sets
     drop_height = v^2 / 2g).  With `gap` > 0 the wedge starts only `gap` above the water with
     the free-fall speed of the remaining height, and the clock is set so that t = 0 is still
-    the release (docs/theory.md section 13).  t_end (0: auto) is contact + 40 ms."""
+    the release (docs/theory.md section 13).  t_end (0: auto) is contact + 40 ms.
+    air_height (0: auto) is 0.9 m, or, where the wedge starts higher than that leaves room
+    for, its highest point at the start plus 0.1 m (the released wedge's 0.61 m)."""
     dx = _spacing(dx, 0.01)
     g = 9.81
     if entry_velocity:
@@ -160,11 +162,16 @@ def wedge_drop(breadth: float = 0.8, deadrise_deg: float = 10.0, side_height: fl
     v_start = math.sqrt(2 * g * fallen)
     t0 = math.sqrt(2 * fallen / g)
     t_contact = math.sqrt(2 * drop_height / g)
-    return _wedge_tank("wedge_drop", breadth, deadrise_deg, side_height, cog_height, heel_deg,
+    hc = 0.5 * breadth * math.tan(math.radians(deadrise_deg))
+    top = start + hc + side_height + 0.5 * breadth * abs(math.sin(math.radians(heel_deg)))
+    air_height = air_height or max(0.9, top + 0.1)
+    scene = _wedge_tank("wedge_drop", breadth, deadrise_deg, side_height, cog_height, heel_deg,
                        mass, inertia, motion, start, v_start, air, water_depth,
                        tank_half_width, air_height, dx, t0, t_end or t_contact + 0.04,
                        {"contact_time": t_contact, "entry_velocity": math.sqrt(2 * g * drop_height),
                         "drop_height": drop_height, "mass": mass, "heel_deg": heel_deg})
+    scene.info["auto"] = dict(scene.info.get("auto", {}), air_height=air_height)
+    return scene
 
 
 # finest spacing dx [m] of each oger2005 resolution (zones: dx, 2 dx, 4 dx; particles with

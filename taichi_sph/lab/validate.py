@@ -358,7 +358,7 @@ def case_air_water_tank(lv, out, arch):
     p1.line(yy, sc.background_pressure + np.where(yy < Hi, ra * g * (H - Hi) + rw * g * (Hi - yy),
                                                   ra * g * (H - yy)), "hydrostatic", "-", "k")
     fig = save_figure([p1], os.path.join(out, "air_water_tank.png"))
-    return {"title": "Still air-water tank, density ratio 775 (multiphase formulation)",
+    return {"title": "Still air-water tank, density ratio 775 (acoustic_interface formulation)",
             "figure": fig,
             "setup": f"0.25 m wide, 0.5 m water under 0.5 m air, dx = {sc.dx} m, to t = "
                      f"{sc.t_end} s; {sim.solver.n} particles, {sim.steps} steps",

@@ -345,6 +345,27 @@ def test_validation_report_smoke(tmp_path, monkeypatch):
         validate.run_validation("smoke", str(out), cases=["nope"])
 
 
+def test_still_air_check_tells_hydrostatic_air_from_flat_air():
+    """validate's air_water_tank air check on the quick level's seeded tank (dx = 0.025):
+    air at its hydrostatic pressure scores 0; air at one pressure, the column's mean (no
+    gradient at all), 0.475; at zero gauge 0.975; both above the bound (0.4) that the
+    default formulation meets with 0.20 at quick and full."""
+    from taichi_sph.scenes import library as scenes
+    from taichi_sph.scenes.seeding import build_particles
+    sc = scenes.air_water_tank(dx=0.025, width=0.25, water_depth=0.5, tank_height=1.0)
+    sc.validate()
+    a, _ = build_particles(sc)
+    x = a["x"][(a["kind"] == 0) & (a["phase"] == 1)]
+    H, Hi, ra = sc.tank.height, sc.info["interface"], sc.phases[1].rho0
+    col = ra * 9.81 * (H - Hi)
+
+    def score(p):
+        return validate.air_row_error(x, p, sc) / col
+    assert score(sc.background_pressure + ra * 9.81 * (H - x[:, 1])) < 1e-9
+    assert score(np.full(len(x), 0.5 * col)) == pytest.approx(0.475, abs=0.01)
+    assert score(np.zeros(len(x))) == pytest.approx(0.975, abs=0.01)
+    assert score(np.full(len(x), 0.5 * col)) > validate.AIR_COLUMN_BOUND
+
 # ------------------------------------------------------------------------------ impact metrics
 def test_reference_theory_numbers_are_the_theorys():
     """The theory numbers shipped with the reference data are what analysis/theory.py gives

@@ -317,6 +317,9 @@ def case_oger(lv, out, arch):
             "wall": sim.wall_seconds}
 
 
+AIR_COLUMN_BOUND = 0.4   # air_water_tank: worst row error / the air's own column rho_a g H_a
+
+
 def air_row_error(x, p, scene):
     """Worst |mean P - (P_b + rho_a g (H - y))| [Pa] over rows of height dx of the air
     particles (positions x, pressures p) of a still air-water tank (the row mean averages
@@ -367,9 +370,9 @@ def case_air_water_tank(lv, out, arch):
                        Check("air pressure, depth-binned (rows of dx): worst |mean P - (P_b + "
                              "rho_a g (H - y))| / (rho_a g H_a) (the air's own column, "
                              f"{air_col:.2f} Pa)", air_err,
-                             "< 1 (an error below the air's own column: its hydrostatics "
-                             "resolved at all; 5 % of the water's scale would be 39x that)",
-                             air_err < 1.0),
+                             f"< {AIR_COLUMN_BOUND} (air at one pressure, the column's mean, "
+                             "scores 0.48 and at zero gauge 0.98; 5 % of the water's scale "
+                             "would be 39 columns)", air_err < AIR_COLUMN_BOUND),
                        Check("deepest phase crossing of the interface", mix, "< 2 h", mix < 2),
                        Check("peak speed", peak.peak, "< 0.8 m/s (1 % of c_water)",
                              peak.peak < 0.8, "m/s")],

@@ -36,7 +36,7 @@ once through air (biphasic, the paper's run) and once without air (monophasic). 
 
 The default (dx = 0.02 m zoned, to t = 0.40 s: 4771 particles and 896 steps with air, 2765
 and 438 without; air's sound speed sets the step; 60 frames, at 0.3409 s and every 1 ms to
-0.3999 s) took 52 s on 2 CPU cores.
+0.3999 s) takes about a minute on 2 CPU cores (docs/frames.md, "Cost").
 Plotting needs matplotlib: pip install -e '.[plot]'.  Exit code 0; 2 for bad input; 3 if a
 run went unstable (what it produced up to then is still plotted and summarised).
 """
@@ -259,8 +259,12 @@ def summary_text(results, th, info, args, wall, sensors=False):
         L.append(f"air-cushion delay (time to half the peak deceleration, air minus no air): "
                  f"{d * 1e3:+.2f} ms   (paper: order 1 ms, load starts later and gentler)")
         if a.get("pre_contact_max") is not None and m.get("pre_contact_max") is not None:
-            L.append(f"largest load before keel contact: {a['pre_contact_max']:.2f} m/s^2 "
-                     f"with air, {m['pre_contact_max']:.2f} without (air cushion)")
+            pa, pm = a["pre_contact_max"], m["pre_contact_max"]
+            L.append(f"largest load before keel contact: {pa:.2f} m/s^2 with air, {pm:.2f} "
+                     f"without ({(pa / pm - 1) * 100:+.0f} % with air; in both the water "
+                     f"within 2h of the keel loads it)" if pm > 0 else
+                     f"largest load before keel contact: {pa:.2f} m/s^2 with air, "
+                     f"{pm:.2f} without")
         L.append(f"peak deceleration: {a['peak']:.1f} m/s^2 with air, {m['peak']:.1f} without "
                  f"({(a['peak'] / m['peak'] - 1) * 100:+.0f} %)")
     for key, r in results.items():

@@ -22,9 +22,7 @@ for the symplectic density pass x - dt/2 v):
     bounds, taken exactly: the rule is what a pair that closed by the sum of the two
     largest displacements would need, while the fastest particles after the paper's
     impact (the escaping air, 40-80 m/s) move with their neighbours and close on them
-    by much less.  On the paper's state 5 ms after contact, with its velocities held,
-    the first missing pair comes 3.8 steps after a build against 1.2 steps for S/2
-    (cfl 0.25);
+    by much less (the measurement: docs/design.md, "Neighbour lists kept over steps");
   * further still: rebuilt without looking (the look's reach grows with the motion).
   * and a look costs: once the looks since the last build have evaluated as many distances
     as that build did (its candidates; a look evaluates three per candidate: at the build,

@@ -198,8 +198,8 @@ def oger2005(dx: float = 0.0, resolution: str = "coarse", zones: bool = True,
     depth to 2 dx).  zones=false: one uniform spacing dx, cubic spline, h = 1.33 dx.
     cfl 0.40 with air too (the other air-water scenes keep 0.15): under the acoustic
     interface state it runs from release to 0.40 s at every preset with the peak unchanged
-    within the spread between runs (fine 66.14 m/s^2 against 66.05 at 0.35 and 66.15 at
-    0.25) in 0.37 of the steps of 0.15 (docs/design.md, "cfl in air-water scenes");
+    within the spread between runs, in about a third of the steps of 0.15 (the runs:
+    docs/design.md, "cfl in air-water scenes");
     predictor_corrector needs cfl <= 0.25 (set it with the integrator)."""
     if resolution not in OGER2005_RESOLUTIONS:
         raise SceneError("resolution", resolution, f"one of {sorted(OGER2005_RESOLUTIONS)}")

@@ -366,6 +366,26 @@ def test_still_air_check_tells_hydrostatic_air_from_flat_air():
     assert score(np.zeros(len(x))) == pytest.approx(0.975, abs=0.01)
     assert score(np.full(len(x), 0.5 * col)) > validate.AIR_COLUMN_BOUND
 
+def test_convergence_check_fails_a_drift_and_passes_an_order():
+    """validate's convergence check (change per e-fold of dx, finest pair / coarsest pair)
+    on the full level's dam-break spacings 0.05, 1/30, 0.025: q = ln dx never converges and
+    scores 1.0 (the raw changes, as the check compared them before, 0.71: passed); q = dx
+    (order 1) 0.70, q = dx^2 0.49; q = 1/dx, diverging, 1.41; the dam-break fronts of
+    docs/validation.md (2.006, 2.040, 2.058) 0.75; on equal ratios (Zhao's 0.02, 0.015,
+    0.01, 0.0075) it is the ratio of the raw changes."""
+    dx = [0.05, 1 / 30, 0.025]
+    ratio = validate.change_ratio
+    assert ratio(dx, [math.log(d) for d in dx]) == pytest.approx(1.0)
+    assert abs(math.log(dx[1] / dx[2])) / abs(math.log(dx[0] / dx[1])) == pytest.approx(0.71,
+                                                                                    abs=0.005)
+    assert ratio(dx, [2.0 + d for d in dx]) == pytest.approx(0.705, abs=0.005)
+    assert ratio(dx, [2.0 + d * d for d in dx]) == pytest.approx(0.493, abs=0.005)
+    assert ratio(dx, [1.0 / d for d in dx]) == pytest.approx(1.409, abs=0.005)
+    assert ratio(dx, [2.006, 2.040, 2.058]) < 1
+    z = [0.02, 0.015, 0.01, 0.0075]
+    q = [160.0, 134.7, 138.6, 132.0]
+    assert ratio(z, q) == pytest.approx(abs(q[3] - q[2]) / abs(q[1] - q[0]))
+
 # ------------------------------------------------------------------------------ impact metrics
 def test_reference_theory_numbers_are_the_theorys():
     """The theory numbers shipped with the reference data are what analysis/theory.py gives

@@ -398,11 +398,11 @@ def case_convergence(lv, out, arch):
                                 "all", False))
         q = [float(r["quantity"]) for r in ok]
         if len(q) >= 3:
-            d_coarse, d_fine = abs(q[1] - q[0]), abs(q[-1] - q[-2])
-            checks.append(Check(f"{scene}: {label}, change between the two finest / the two "
-                                f"coarsest runs ({', '.join(f'{v:.4g}' for v in q)})",
-                                d_fine / max(d_coarse, 1e-300), "< 1 (converging)",
-                                d_fine < d_coarse))
+            ratio = change_ratio([float(r["dx_fine"]) for r in ok], q)
+            checks.append(Check(f"{scene}: {label}, change per e-fold of dx between the two "
+                                f"finest / the two coarsest runs "
+                                f"({', '.join(f'{v:.4g}' for v in q)})", ratio,
+                                "< 1 (converging: faster than a drift like ln dx)", ratio < 1))
         if scene == "dam_break" and len(ok) >= 2:
             e0, e1 = float(ok[0]["error"]), float(ok[-1]["error"])
             checks.append(Check("dam_break: front error vs MPS, finest / coarsest run",
@@ -425,6 +425,17 @@ def case_convergence(lv, out, arch):
     return {"title": "Convergence with resolution", "figure": figs,
             "setup": "taichi_sph.lab.study.run_study over dx; Richardson extrapolation on the "
                      "three finest", "checks": checks, "wall": wall}
+
+
+def change_ratio(dx, q):
+    """|q change| per e-fold of dx between the two finest runs over the same between the two
+    coarsest (dx from coarse to fine): < 1 where q converges.  Dividing each change by
+    ln(dx_a / dx_b) makes unequal refinement steps comparable: a quantity drifting like
+    ln dx, which never converges, scores 1 (on dx 0.05, 1/30, 0.025 the raw changes give it
+    0.71), one converging at order p > 0 less than 1."""
+    d_coarse = abs(q[1] - q[0]) / math.log(dx[0] / dx[1])
+    d_fine = abs(q[-1] - q[-2]) / math.log(dx[-2] / dx[-1])
+    return d_fine / max(d_coarse, 1e-300)
 
 
 def case_oger_convergence(lv, out, arch):

@@ -1,5 +1,5 @@
-"""Conservation: the fluid-fluid pair forces sum to zero (momentum); each particle keeps its
-mass and the water its volume over a run.
+"""Conservation: the fluid-fluid pair forces sum to zero (momentum); the density rate is
+-rho div v (mass); each particle keeps its mass and the water its volume over a run.
 
 A fluid-only particle set (no walls) in a closed box without gravity, with a randomly
 perturbed lattice, random velocities and random densities (so pressures and the artificial
@@ -15,7 +15,7 @@ from taichi_sph.core.eos import Phase, water
 from taichi_sph.core import neighbours
 from taichi_sph.core.solver import FLUID
 
-from helpers import perturbed_lattice, random_fluid, rates_once
+from helpers import fluid_arrays, perturbed_lattice, random_fluid, rates_once
 
 BOX = 1.0
 DX = 0.04
@@ -58,6 +58,27 @@ def test_pair_forces_sum_to_zero(formulation, variable_h, two_phases):
     assert sv > 1e-3 * scale  # viscosity is active for these random velocities
     assert np.all(np.abs(fv.sum(axis=0)) <= 1e-12 * max(sv, scale))
 
+
+@pytest.mark.parametrize("formulation", ["standard", "multiphase", "acoustic_interface"])
+def test_density_rate_of_a_uniform_expansion(formulation):
+    """The continuity equation (eq. 12 / 17) on a square lattice (dx = 0.04, h = 1.33 dx,
+    cubic spline, rho = 1000) moving with v = eps (x - c), eps = 0.1 /s: div v = 2 eps, so
+    drho/dt = -2 eps rho at every particle whose support is full.  Measured 1.0145 times
+    that at all 289 of them: the lattice's kernel moment sum_j V_j r_ij . grad W_ij is
+    -2 x 1.0145; asserted to 2 %.  A density that the rates left alone (the volume check
+    of test_mass_and_volume_over_a_run cannot see one) gives 0, a sign error -1."""
+    x = perturbed_lattice(np.random.default_rng(1), BOX, DX, jitter=0.0)
+    n, eps = len(x), 0.1
+    arrays = fluid_arrays(x, eps * (x - 0.5 * BOX), np.full(n, 1000.0),
+                          np.full(n, 1000.0 * DX * DX), np.full(n, 1.33 * DX),
+                          np.zeros(n, np.int32))
+    s = rates_once(arrays, [water(40.0)], formulation, 2.66 * DX,
+                   dict(alpha=0.1, delta=0.1, background_pressure=0.0), delta_on=True)
+    xs, drho = s.x.to_numpy()[:n], s.drho.to_numpy()[:n]
+    full = np.all((xs > 3.66 * DX) & (xs < BOX - 3.66 * DX), axis=1)
+    assert full.sum() == 289
+    ratio = drho[full] / (-2.0 * eps * 1000.0)
+    assert np.abs(ratio - 1.0).max() < 0.02, (ratio.min(), ratio.max())
 
 def _fluid_volume(p, phase):
     f = (p["kind"] == FLUID) & (p["phase"] == phase)

@@ -319,9 +319,11 @@ def test_oger2005_air_cushion_delays_and_softens_the_impact():
     print(f"air under the keel: {p3:.0f} Pa 3 ms and {p1:.0f} Pa 1 ms before contact; "
           f"free stream {free:.0f} +- {std:.0f} Pa")
     assert p1 > free + 3 * std
-    # the build-up 3 -> 1 ms is read at the hull, by the keel sensor (the air particles'
-    # mean within 0.25 m goes 1368 -> 960 Pa at this dx under the interface state: the film
-    # near the keel empties below one particle spacing before contact)
+    # the keel sensor rises 3 -> 2 -> 1 ms (the air particles' mean within 0.25 m goes
+    # 1368 -> 960 Pa at this dx under the interface state: the film near the keel empties
+    # below one particle spacing before contact); at this dx the sensor's support reaches
+    # the water, which the hull loads through the kernel before contact, so the rise shows
+    # without air too (53/87/127 kPa against 39/75/116 with air): the cushion is p1 above
     ov = impact.sensor_overpressure(h["time"], h["sensor_pressure"][:, 0],
                                     scene_a.info["contact_time"])
     assert ov[3e-3] < ov[2e-3] < ov[1e-3], ov

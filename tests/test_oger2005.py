@@ -27,15 +27,18 @@ def _keel_series(out):
 
 
 @pytest.mark.slow
-def test_hull_sensors_are_written_and_read_the_cushion_building(tmp_path):
+def test_hull_sensors_are_written_and_read_the_keel_loading_before_contact(tmp_path):
     """oger2005 coarse with air to 1 ms after keel contact.  The sensors are written as
     /bodies/wedge/sensors/pressure (T x 9, one row per body row) with their body-frame
     positions (keel first, on the outline).  The keel's reading rises as the gap closes, 3,
     2 and 1 ms before contact, each above the one before, and 1 ms before contact the keel
     reads more than either chine (4-5 cm above the water then).  At coarse the sensor's
-    support (2h = 37 mm) already reaches the water, so these are not the air's values:
-    the air's own cushion (a few hundred Pa to a few kPa) shows from `fine` on
-    (docs/validation.md)."""
+    support (2h = 37 mm) already reaches the water, so these are not the air's values: the
+    same rise shows without air (20/47/103 kPa; 10/29/87 kPa with air), and taking only the
+    phase of the fluid particle nearest the sensor (tried 2026-12-24) still reads water 1 ms
+    before contact (87 kPa), the air film being thinner than a particle by then.  The air's
+    own cushion (a few hundred Pa to a few kPa) is checked on the air particles under the
+    keel (test_body.py) and shows at the sensor from `fine` on (docs/validation.md)."""
     sc = scenes.oger2005(resolution="coarse", air=True)
     tc = sc.info["contact_time"]
     sc.t_end = tc + 1e-3

@@ -1,6 +1,7 @@
-"""The package's layout (issue 15): imports point down only -- no import cycle among the
-package's modules, counting the imports inside functions too (a cycle hidden in a function
-is still two modules that need each other) -- and no module over 650 lines.  Both read the
+"""The package's layout (issue 15): imports point down only -- every import between
+sub-packages goes to a lower layer, and no import cycle among the package's modules,
+counting the imports inside functions too (a cycle hidden in a function is still two
+modules that need each other) -- and no module over 650 lines.  Both read the
 source files only (no import, no Taichi)."""
 import ast
 import os
@@ -91,6 +92,33 @@ def test_the_cycle_check_finds_a_cycle():
     edges = _imports(_modules())
     edges["taichi_sph.core.kernel"] = edges["taichi_sph.core.kernel"] | {"taichi_sph.cli"}
     assert any("taichi_sph.core.kernel" in c for c in _cycles(edges))
+
+
+# the layers, lowest first: a module may import from its own layer and the ones below
+LAYERS = [{"core", "version"}, {"data"}, {"scenes", "analysis"}, {"io", "progress", "preflight"},
+          {"render"}, {"simulation"}, {"(package)"}, {"lab"}, {"cli"}]
+
+
+def _layer(module):
+    part = module.split(".")[1] if "." in module else "(package)"
+    return next(k for k, names in enumerate(LAYERS) if part in names)
+
+
+def _upward(edges):
+    """The imports from a layer to a higher one: [(module, what it imports)]."""
+    return sorted((a, b) for a, deps in edges.items() for b in deps if _layer(b) > _layer(a))
+
+
+def test_imports_point_down():
+    """Every import between sub-packages goes to a lower layer (LAYERS: core; data; scenes
+    and analysis; io, progress and preflight; render; simulation; the package's front;
+    lab, the study and validate commands; cli), never up; one upward import (core.kernel
+    importing the command line) is found."""
+    edges = _imports(_modules())
+    assert {m.split(".")[1] for m in edges if "." in m} <= set().union(*LAYERS)
+    assert _upward(edges) == []
+    edges["taichi_sph.core.kernel"] = edges["taichi_sph.core.kernel"] | {"taichi_sph.cli"}
+    assert _upward(edges) == [("taichi_sph.core.kernel", "taichi_sph.cli")]
 
 
 def test_no_module_over_650_lines():

@@ -367,9 +367,10 @@ def test_still_air_check_tells_hydrostatic_air_from_flat_air():
     assert score(np.full(len(x), 0.5 * col)) > validate.AIR_COLUMN_BOUND
 
 def test_convergence_check_fails_a_drift_and_passes_an_order():
-    """validate's convergence check (change per e-fold of dx, finest pair / coarsest pair)
-    on the full level's dam-break spacings 0.05, 1/30, 0.025: q = ln dx never converges and
-    scores 1.0 (the raw changes, as the check compared them before, 0.71: passed); q = dx
+    """validate's convergence check (change per e-fold of dx, finest pair / coarsest pair,
+    under validate.CONVERGING_BELOW = 0.9) on the full level's dam-break spacings 0.05,
+    1/30, 0.025: q = ln dx never converges and scores 1.0, failing (the ratio of the raw
+    changes, which the check compared before, is 0.71 and passed); q = dx
     (order 1) 0.70, q = dx^2 0.49; q = 1/dx, diverging, 1.41; the dam-break fronts of
     docs/validation.md (2.006, 2.040, 2.058) 0.75; on equal ratios (Zhao's 0.02, 0.015,
     0.01, 0.0075) it is the ratio of the raw changes."""
@@ -381,7 +382,11 @@ def test_convergence_check_fails_a_drift_and_passes_an_order():
     assert ratio(dx, [2.0 + d for d in dx]) == pytest.approx(0.705, abs=0.005)
     assert ratio(dx, [2.0 + d * d for d in dx]) == pytest.approx(0.493, abs=0.005)
     assert ratio(dx, [1.0 / d for d in dx]) == pytest.approx(1.409, abs=0.005)
-    assert ratio(dx, [2.006, 2.040, 2.058]) < 1
+    bound = validate.CONVERGING_BELOW
+    assert not ratio(dx, [math.log(d) for d in dx]) < bound
+    assert not ratio(dx, [1.0 / d for d in dx]) < bound
+    assert ratio(dx, [2.0 + d for d in dx]) < bound
+    assert ratio(dx, [2.006, 2.040, 2.058]) < bound
     z = [0.02, 0.015, 0.01, 0.0075]
     q = [160.0, 134.7, 138.6, 132.0]
     assert ratio(z, q) == pytest.approx(abs(q[3] - q[2]) / abs(q[1] - q[0]))

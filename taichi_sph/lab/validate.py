@@ -402,7 +402,9 @@ def case_convergence(lv, out, arch):
             checks.append(Check(f"{scene}: {label}, change per e-fold of dx between the two "
                                 f"finest / the two coarsest runs "
                                 f"({', '.join(f'{v:.4g}' for v in q)})", ratio,
-                                "< 1 (converging: faster than a drift like ln dx)", ratio < 1))
+                                f"< {CONVERGING_BELOW} (converging: a drift like ln dx scores "
+                                "1, first order 0.70 on the dam break's steps)",
+                                ratio < CONVERGING_BELOW))
         if scene == "dam_break" and len(ok) >= 2:
             e0, e1 = float(ok[0]["error"]), float(ok[-1]["error"])
             checks.append(Check("dam_break: front error vs MPS, finest / coarsest run",
@@ -427,12 +429,17 @@ def case_convergence(lv, out, arch):
                      "three finest", "checks": checks, "wall": wall}
 
 
+CONVERGING_BELOW = 0.9   # change_ratio under this: converging (ln dx: 1; order 1: ~0.7)
+
+
 def change_ratio(dx, q):
     """|q change| per e-fold of dx between the two finest runs over the same between the two
     coarsest (dx from coarse to fine): < 1 where q converges.  Dividing each change by
     ln(dx_a / dx_b) makes unequal refinement steps comparable: a quantity drifting like
     ln dx, which never converges, scores 1 (on dx 0.05, 1/30, 0.025 the raw changes give it
-    0.71), one converging at order p > 0 less than 1."""
+    0.71), one converging at order p > 0 less than 1 (order 1 on those steps: 0.70); the
+    check asks for less than CONVERGING_BELOW, so that round-off and noise about a drift
+    do not pass."""
     d_coarse = abs(q[1] - q[0]) / math.log(dx[0] / dx[1])
     d_fine = abs(q[-1] - q[-2]) / math.log(dx[-2] / dx[-1])
     return d_fine / max(d_coarse, 1e-300)

@@ -120,8 +120,8 @@ def check_vrange(vrange):
 def fluid_phases(kind, phase=None):
     """(phase per particle, mask of the fluid particles, their phase ids sorted) of a
     snapshot's kind and phase arrays (no phase: one fluid phase, 0)."""
-    if phase is None:
-        phase = np.where(kind == FLUID, 0, -1)
+    kind = np.asarray(kind)
+    phase = np.where(kind == FLUID, 0, -1) if phase is None else np.asarray(phase)
     fluid = (kind == FLUID) & (phase >= 0)
     return phase, fluid, sorted(int(p) for p in np.unique(phase[fluid]))
 

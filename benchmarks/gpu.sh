@@ -1,11 +1,11 @@
-#!/bin/sh
+#!/bin/bash
 # Issue 17's GPU figures in one command, for a session lent a GPU machine (device tool):
 # the dam break's whole step at 1M and 2M particles (both integrators, f32) and the
 # paper's case at `paper` resolution with air, release -> 0.40 s.  About 5 minutes on an
 # H100 by estimate (Taichi's CUDA compilation included); never run by the tests.
 #
-#   OUT=/path sh benchmarks/gpu.sh                 # on the GPU machine (ARCH=cuda)
-#   ARCH=cpu SIZES=5000 RESOLUTION=coarse T_END=0.345 OUT=/tmp/g sh benchmarks/gpu.sh
+#   OUT=/path bash benchmarks/gpu.sh               # on the GPU machine (ARCH=cuda)
+#   ARCH=cpu SIZES=5000 RESOLUTION=coarse T_END=0.345 OUT=/tmp/g bash benchmarks/gpu.sh
 #                                                  # the same script as a dry run here
 #
 # Taichi is not on the GPU machine's image: carry its wheel (device README, "a Python
@@ -13,7 +13,10 @@
 # dill, colorama, rich) in .whl/ and install it with
 # `pip install --no-index --no-deps --target /tmp/site .whl/*.whl` first.
 # Figures go to docs/performance.md with the card's name (nvidia-smi -L below).
-set -eu
+set -euo pipefail     # a failed benchmark fails the script (not hidden by tee)
+cd "$(dirname "$0")/.."
+# the package from this checkout, and carried wheels from /tmp/site, whatever is installed
+export PYTHONPATH="$PWD:/tmp/site${PYTHONPATH:+:$PYTHONPATH}"
 ARCH=${ARCH:-cuda}
 SIZES=${SIZES:-1000000 2000000}
 RESOLUTION=${RESOLUTION:-paper}

@@ -82,6 +82,17 @@ def test_low_sound_speed_warns_with_phase_and_mach(name):
         assert f"phase {ph.name}: Mach number 0.20 > 0.1" in msgs[0], msgs[0]
 
 
+@pytest.mark.parametrize("kw", [dict(dx=0.04), dict(dx=0.05, air=True), dict(heel_deg=30.0),
+                                dict(heel_deg=-25.0, dx=0.03)])
+def test_released_wedge_fits_its_tank(kw):
+    """wedge_drop released from its full 0.61 m (gap 0) with a coarse dx or a large heel is
+    a valid scene: the auto air_height leaves room for the heeled wedge's top plus 0.1 m and
+    4 dx (a fixed 0.1 m refused dx = 0.04, where 2h = 0.106 m, and heels of 25 deg)."""
+    sc = scenes.wedge_drop(**kw)
+    sc.validate()
+    assert sc.tank.height - sc.info["water_level"] == pytest.approx(sc.info["auto"]["air_height"])
+    assert sc.info["auto"]["air_height"] > 0.9
+
 def test_free_drop_speed_scale_is_the_entry_speed():
     """A drop from rest (gap = 0) starts at zero speed: the speed scale is the entry speed."""
     for gap in (0.0, 0.04):

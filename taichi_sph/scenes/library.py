@@ -148,7 +148,8 @@ def wedge_drop(breadth: float = 0.8, deadrise_deg: float = 10.0, side_height: fl
     the free-fall speed of the remaining height, and the clock is set so that t = 0 is still
     the release (docs/theory.md section 13).  t_end (0: auto) is contact + 40 ms.
     air_height (0: auto) is 0.9 m, or, where the wedge starts higher than that leaves room
-    for, its highest point at the start plus 0.1 m (the released wedge's 0.61 m)."""
+    for, its highest point at the start (heeled) plus 0.1 m and 4 dx (the released wedge's
+    0.61 m)."""
     dx = _spacing(dx, 0.01)
     g = 9.81
     if entry_velocity:
@@ -162,9 +163,13 @@ def wedge_drop(breadth: float = 0.8, deadrise_deg: float = 10.0, side_height: fl
     v_start = math.sqrt(2 * g * fallen)
     t0 = math.sqrt(2 * fallen / g)
     t_contact = math.sqrt(2 * drop_height / g)
-    hc = 0.5 * breadth * math.tan(math.radians(deadrise_deg))
-    top = start + hc + side_height + 0.5 * breadth * abs(math.sin(math.radians(heel_deg)))
-    air_height = air_height or max(0.9, top + 0.1)
+    from .body import wedge
+    a = -math.radians(heel_deg)
+    ys = [x * math.sin(a) + y * math.cos(a)  # heeled, as _wedge_tank
+          for x, y in wedge(breadth, deadrise_deg, side_height, cog_height)]
+    # its highest point at the start (its lowest is `start` above the water), then 0.1 m
+    # and 4 dx: the body check asks 2h = 2 h_factor dx <= 4 dx of the lid
+    air_height = air_height or max(0.9, start + max(ys) - min(ys) + 0.1 + 4.0 * dx)
     scene = _wedge_tank("wedge_drop", breadth, deadrise_deg, side_height, cog_height, heel_deg,
                        mass, inertia, motion, start, v_start, air, water_depth,
                        tank_half_width, air_height, dx, t0, t_end or t_contact + 0.04,

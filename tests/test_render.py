@@ -272,6 +272,25 @@ def test_run_range_ignores_the_fluid_a_body_hides(tmp_path):
     assert got["air"][1] == pytest.approx(600.0, rel=0.02), got
     assert got["air"][0] == pytest.approx(-got["air"][1])       # symmetric about 0
 
+def test_run_range_skips_a_snapshot_with_nothing_in_view(tmp_path):
+    """A run whose second snapshot has left the view: its bars come from the first alone
+    (density, linear: water 999.5 .. 1000.5, all particles at 1000), not widened by the
+    fallback range of an empty frame (centre -+ 1: -1 .. 1000.5 before the fix)."""
+    from taichi_sph.render import frames
+    p = tank(nx=20, ny=8, air_rows=8, lid=True)
+    p["density"] = np.where(p["phase"] == 0, 1000.0, np.where(p["phase"] == 1, 1.2, 0.0))
+    w = RunWriter(str(tmp_path / "run.h5"), {"dx": DX, "phases": [{"name": "water"},
+                                                                   {"name": "air"}]})
+    w.write_snapshot(0.0, 0, p)
+    w.write_snapshot(0.1, 10, dict(p, position=p["position"] + 10.0))
+    w.close()
+    cv = R.Canvas((640, 400), "density", roi=(0.0, 0.0, 20 * DX, 16 * DX),
+                  phase_names=["water", "air"], phases="separate")
+    with h5py.File(tmp_path / "run.h5", "r") as f:
+        got = frames.run_ranges(f, sorted(f["particles"].keys()), cv, None)
+    assert got["water"] == pytest.approx((999.5, 1000.5)), got
+    assert got["air"] == pytest.approx((0.7, 1.7)), got
+
 def test_synthetic_frame_walls_body_background_and_text():
     body = np.array([[0.2, 0.32], [0.22, 0.32], [0.2, 0.34]])
     p = tank(body=body)

@@ -138,6 +138,7 @@ class Canvas:
                              "the axes and the labels)")
         self.last_range = None
         self.last_scales = None
+        self.last_seen = set()
 
     def ranging_copy(self):
         """A Canvas that colours like this one (field, roi, scale, phases, sizes, clip) at half
@@ -319,8 +320,11 @@ class Canvas:
         for p in ids:
             m = cat == p
             real[m] = val[m] * spans[p] + centres[p]
-        for k, (_, g) in enumerate(groups):
+        self.last_seen = set()  # the bars whose phases show at least one pixel
+        for k, (label, g) in enumerate(groups):
             mine = np.isin(cat, g)
+            if mine.any():
+                self.last_seen.add(label)
             if made[k][1]:  # automatic: ranged on the pixels seen (not under a body)
                 scales[k] = self._pixel_scale(scales[k], real[mine])
             view[mine] = colormap(scales[k].t(real[mine]), map_for(scales[k].kind, k))

@@ -233,8 +233,8 @@ def run_ranges(f, keys, canvas, polygons="bodies"):
     over the snapshots of the automatic range each frame would take on its own (Canvas: on
     the pixels one sees, the fluid a body covers left out, the fraction canvas.clip of the
     phase's visible pixels beyond it), each snapshot drawn once at half the canvas's size
-    (Canvas.ranging_copy; the range then differs by 1-2 % from the full size's).  polygons
-    as render_run's."""
+    (Canvas.ranging_copy; the range then differs by 1-2 % from the full size's); a snapshot
+    where a bar's phases show no pixel gives that bar nothing.  polygons as render_run's."""
     probe = canvas.ranging_copy()
     out = {}
     for k in keys:
@@ -243,6 +243,8 @@ def run_ranges(f, keys, canvas, polygons="bodies"):
         probe.vrange = None
         probe.render(_snapshot(g), time=t, polygons=_frame_polygons(polygons, f, k, t))
         for label, scale in probe.last_scales:
+            if label not in probe.last_seen:  # nothing of it in view: no range from here
+                continue
             lo, hi = out.get(label, (math.inf, -math.inf))
             out[label] = (min(lo, scale.lo), max(hi, scale.hi))
     return {k: (lo, hi) if hi > lo else (lo - 0.5, lo + 0.5) for k, (lo, hi) in out.items()}

@@ -2,6 +2,8 @@
 smoothing length and volume, the free-surface detection with mixed spacings, and the
 oger2005 scene's frame (flat as seeded, and with a wavy surface): a thin interface line,
 the body inside its outline.  Helpers from test_render."""
+import math
+
 import numpy as np
 import pytest
 
@@ -149,6 +151,50 @@ def test_lone_drops_and_one_particle_sheets_drawn_at_their_own_area():
         r, c = pixel(cv, roi, (x, 0.1))
         assert cv.last_values[r - j0, c - i0] == pytest.approx(p["pressure"][k], abs=1e-9)
 
+
+def test_drops_and_bubbles_in_another_phase_and_at_the_view_edge():
+    """A water drop in air and an air bubble in water (one particle of 5 mm replacing one of
+    a 30 x 10 lattice, h = 1.33 s): the surrounding phase's sum wins their pixels (0.68
+    against 0.32), so the sums alone drew neither (0 pixels, as at 14d70d5); now each is
+    the disc of its own area V to 5 % (0.997 V both).  The drop's 10 kPa in air at 300 Pa
+    does not set the air's automatic bar (300 Pa to 2 %: the discs, a few particles, are
+    left out of the range like the spikes `clip` leaves).  A lone 20 mm drop centred 1 mm
+    outside the view's left edge is drawn where its disc enters the view (the segment,
+    0.444 V, to 0.05 V: 0.443 measured; it was dropped whole)."""
+    s = 0.005
+    a = lattice(0, 30, 0, 10, s)
+    mid = np.argmin(np.hypot(a[:, 0] - 15.5 * s, a[:, 1] - 5.5 * s))
+    roi = (0.0, 0.0, 30 * s, 10 * s)
+    for inner, outer in ((0, 1), (1, 0)):
+        phase = np.full(len(a), outer, np.int32)
+        phase[mid] = inner
+        n = len(a)
+        p = dict(position=a, kind=np.zeros(n, np.int32), phase=phase,
+                 pressure=np.where(phase == 0, 1e4, 300.0), volume=np.full(n, s * s),
+                 smoothing_length=np.full(n, 1.33 * s),
+                 density=np.where(phase == 0, 1000.0, 1.2))
+        cv = R.Canvas((1280, 540), "pressure", roi=roi, interface="none",
+                      phase_names=["water", "air"])
+        cv.render(p)
+        sc = cv.viewport(roi)[0]
+        got = (cv.last_categories == inner).sum() / (s * s * sc * sc)
+        assert abs(got - 1.0) <= 0.05, (inner, got)
+        if inner == 0:
+            assert dict(cv.last_scales)["air"].hi == pytest.approx(300.0, rel=0.02)
+    d = 0.02
+    p = dict(position=np.array([[0.05 - 0.001, 0.05]]), kind=np.zeros(1, np.int32),
+             phase=np.zeros(1, np.int32), pressure=np.ones(1), volume=np.full(1, d * d),
+             smoothing_length=np.full(1, 1.33 * d), density=np.full(1, 1000.0))
+    roi = (0.05, 0.0, 0.15, 0.1)
+    cv = R.Canvas((1280, 540), "pressure", roi=roi, interface="none", scale="linear",
+                  vrange=(0.0, 2.0))
+    cv.render(p)
+    sc = cv.viewport(roi)[0]
+    r = d / math.sqrt(math.pi)
+    t = 0.001 / r
+    segment = (math.acos(t) - t * math.sqrt(1.0 - t * t)) / math.pi        # 0.44
+    got = (cv.last_categories == 0).sum() / (d * d * sc * sc)
+    assert abs(got - segment) <= 0.05, (got, segment)
 
 def oger_initial(dx=0.04):
     """The oger2005 scene's particles (zoned: 4 cm at the keel, 8 and 16 cm away) as seeded,

@@ -325,8 +325,9 @@ class Canvas:
             mine = np.isin(cat, g)
             if mine.any():
                 self.last_seen.add(label)
-            if made[k][1]:  # automatic: ranged on the pixels seen (not under a body)
-                scales[k] = self._pixel_scale(scales[k], real[mine])
+            if made[k][1]:  # automatic: ranged on the pixels seen (not under a body), the
+                # spray discs left out: a few particles' values, like the spikes `clip` leaves
+                scales[k] = self._pixel_scale(scales[k], real[mine & (own == 0)])
             view[mine] = colormap(scales[k].t(real[mine]), map_for(scales[k].kind, k))
         self.last_scales = list(zip([lab for lab, _ in groups], scales))
         self.last_range = (scales[0].lo, scales[0].hi)

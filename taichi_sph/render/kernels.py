@@ -87,22 +87,33 @@ def own_discs(px: ti.types.ndarray(dtype=ti.f64, ndim=1),
               wsum: ti.types.ndarray(dtype=ti.f64, ndim=3),
               n_values: ti.i32, coverage: ti.f64,
               own: ti.types.ndarray(dtype=ti.i32, ndim=2)):
-    """own[j, i] = 1 inside the disc of area V (radius sqrt(V / pi)) of each fluid particle
-    (chan < n_values) whose own pixel the Shepard sum of all channels leaves under
-    `coverage`: spray, which the sum alone would not draw (a lone drop's sum peaks at 0.32
-    for h = 1.33 s, a sheet one particle thick at 0.50 for h = 1.5 s).  A particle the sum
-    covers (a surface row: 0.76) keeps the sum's smooth edge.  Every write is a 1, so the
-    result does not depend on the thread schedule."""
+    """own[j, i] = 1 + the phase, inside the disc of area V (radius sqrt(V / pi)) of each
+    fluid particle (chan < n_values) whose own phase's Shepard sum at its pixel is under
+    `coverage` while the pixel would not be drawn (all sums under `coverage`) or would go
+    to another fluid phase: spray and bubbles, which the sums alone would not draw or would
+    give to the phase around them (a lone drop's sum peaks at 0.32 for h = 1.33 s, a sheet
+    one particle thick at 0.50 for h = 1.5 s; a water drop in air has the air's 0.68 around
+    it).  A particle its phase covers (a surface row: 0.76), or that wins its own pixel,
+    keeps the sums' smooth edge.  A particle centred
+    outside the view is judged at the nearest pixel of the view.  Where discs of two phases
+    meet, the higher phase index wins (atomic max: the same bytes whatever the thread
+    schedule)."""
+    bh, bw = own.shape[0], own.shape[1]
     for k in range(px.shape[0]):
         c = chan[k]
-        ic = ti.cast(ti.floor(px[k]), ti.i32)
-        jc = ti.cast(ti.floor(py[k]), ti.i32)
-        if 0 <= c < n_values and 0 <= ic < own.shape[1] and 0 <= jc < own.shape[0]:
+        r = ti.sqrt(vpx[k] / math.pi)
+        if (0 <= c < n_values and px[k] + r >= 0.0 and px[k] - r <= bw and py[k] + r >= 0.0
+                and py[k] - r <= bh):
+            ic = ti.min(ti.max(ti.cast(ti.floor(px[k]), ti.i32), 0), bw - 1)
+            jc = ti.min(ti.max(ti.cast(ti.floor(py[k]), ti.i32), 0), bh - 1)
+            own_w = wsum[c, jc, ic]
             total = ti.cast(0.0, ti.f64)
+            beaten = 0  # another fluid phase has more weight at the particle's pixel
             for m in range(wsum.shape[0]):
                 total += wsum[m, jc, ic]
-            if total < coverage:
-                r = ti.sqrt(vpx[k] / math.pi)
+                if m < n_values and m != c and wsum[m, jc, ic] > own_w:
+                    beaten = 1
+            if own_w < coverage and (total < coverage or beaten == 1):
                 for j in range(ti.max(ti.cast(ti.floor(py[k] - r), ti.i32), 0),
                                ti.min(ti.cast(ti.floor(py[k] + r), ti.i32), own.shape[0] - 1) + 1):
                     for i in range(ti.max(ti.cast(ti.floor(px[k] - r), ti.i32), 0),
@@ -111,7 +122,7 @@ def own_discs(px: ti.types.ndarray(dtype=ti.f64, ndim=1),
                         ex = ti.cast(i, ti.f64) + 0.5 - px[k]
                         ey = ti.cast(j, ti.f64) + 0.5 - py[k]
                         if ex * ex + ey * ey <= r * r:
-                            own[j, i] = 1
+                            ti.atomic_max(own[j, i], c + 1)
 
 
 @ti.kernel
@@ -121,8 +132,8 @@ def classify(wsum: ti.types.ndarray(dtype=ti.f64, ndim=3),
              n_values: ti.i32, coverage: ti.f64, draw_bodies: ti.i32,
              cat: ti.types.ndarray(dtype=ti.i32, ndim=2),
              value: ti.types.ndarray(dtype=ti.f64, ndim=2)):
-    """Per pixel: EMPTY where the Shepard sum of all channels is below `coverage` and no
-    particle's own disc (own_discs) covers it; else the
+    """Per pixel: inside a spray disc (own_discs) that disc's phase; else EMPTY where the
+    Shepard sum of all channels is below `coverage`; else the
     channel of largest sum among the fluid phases (0 .. n_values - 1) and the wall (next
     channel), or the body (last channel, when draw_bodies; else its pixels are COVERED unless
     a fluid or wall sum is there); value = fsum / wsum of the phase (the Shepard
@@ -140,7 +151,10 @@ def classify(wsum: ti.types.ndarray(dtype=ti.f64, ndim=3),
         body = wsum[n_values + 1, j, i]
         out = EMPTY
         v = ti.cast(0.0, ti.f64)
-        if total >= coverage or own[j, i] == 1:
+        if own[j, i] > 0:
+            out = own[j, i] - 1
+            v = fsum[out, j, i] / ti.max(wsum[out, j, i], 1e-300)
+        elif total >= coverage:
             if draw_bodies == 1 and body >= bestw:
                 out = BODY_CAT
             elif best < 0:

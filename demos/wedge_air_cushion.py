@@ -260,11 +260,11 @@ def summary_text(results, th, info, args, wall, sensors=False):
                  f"{d * 1e3:+.2f} ms   (paper: order 1 ms, load starts later and gentler)")
         if a.get("pre_contact_max") is not None and m.get("pre_contact_max") is not None:
             pa, pm = a["pre_contact_max"], m["pre_contact_max"]
-            L.append(f"largest load before keel contact: {pa:.2f} m/s^2 with air, {pm:.2f} "
-                     f"without ({(pa / pm - 1) * 100:+.0f} % with air; in both the water "
-                     f"within 2h of the keel loads it)" if pm > 0 else
-                     f"largest load before keel contact: {pa:.2f} m/s^2 with air, "
-                     f"{pm:.2f} without")
+            line = f"largest load before keel contact: {pa:.2f} m/s^2 with air, {pm:.2f} without"
+            if pm > 0:
+                line += (f" ({(pa / pm - 1) * 100:+.0f} % with air; in both the water within "
+                         f"2h of the keel loads it)")
+            L.append(line)
         L.append(f"peak deceleration: {a['peak']:.1f} m/s^2 with air, {m['peak']:.1f} without "
                  f"({(a['peak'] / m['peak'] - 1) * 100:+.0f} %)")
     for key, r in results.items():

@@ -260,7 +260,7 @@ class Canvas:
         n = len(pos)
         kind = np.asarray(particles.get("kind", np.zeros(n, np.int32))).astype(np.int32)
         phase, fluid, ids = fluid_phases(kind, particles.get("phase"))
-        phase = np.asarray(phase).astype(np.int32)
+        phase = phase.astype(np.int32)
         values = field_values(particles, self.field)
         roi = check_roi(roi) if roi is not None else (self.roi or self.auto_roi(pos))
         vrange = self._check_ranges(vrange) if vrange is not None else self.vrange

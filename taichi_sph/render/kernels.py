@@ -115,10 +115,9 @@ def own_discs(px: ti.types.ndarray(dtype=ti.f64, ndim=1),
                     beaten = 1
             if own_w < coverage and (total < coverage or beaten == 1):
                 for j in range(ti.max(ti.cast(ti.floor(py[k] - r), ti.i32), 0),
-                               ti.min(ti.cast(ti.floor(py[k] + r), ti.i32), own.shape[0] - 1) + 1):
+                               ti.min(ti.cast(ti.floor(py[k] + r), ti.i32), bh - 1) + 1):
                     for i in range(ti.max(ti.cast(ti.floor(px[k] - r), ti.i32), 0),
-                                   ti.min(ti.cast(ti.floor(px[k] + r), ti.i32),
-                                          own.shape[1] - 1) + 1):
+                                   ti.min(ti.cast(ti.floor(px[k] + r), ti.i32), bw - 1) + 1):
                         ex = ti.cast(i, ti.f64) + 0.5 - px[k]
                         ey = ti.cast(j, ti.f64) + 0.5 - py[k]
                         if ex * ex + ey * ey <= r * r:

@@ -90,9 +90,19 @@ def _wedge_tank(scene_name, breadth, deadrise_deg, side_height, cog_height, heel
                 inertia, motion, start_height, velocity, air, water_depth, tank_half_width,
                 air_height, dx, t0, t_end, info):
     """Water (and air) in a tank 2 tank_half_width wide, a wedge whose lowest point starts
-    `start_height` above the free surface, falling at `velocity`; clock starts at t0."""
+    `start_height` above the free surface, falling at `velocity`; clock starts at t0.
+    air_height 0: auto, 0.9 m or, where the wedge starts higher than that leaves room for,
+    its highest point at the start plus 0.1 m and 4 dx (the body check asks 2h = 2 h_factor
+    dx <= 4 dx of the lid)."""
     from .body import RigidBody, wedge
     W = 2.0 * tank_half_width
+    ring = wedge(breadth, deadrise_deg, side_height, cog_height)
+    body = RigidBody("wedge", ring, mass, inertia, (0.5 * W, 0.0),
+                     angle=-math.radians(heel_deg), velocity=(0.0, -velocity), motion=motion)
+    ys = body.world_vertices()[:, 1]
+    if not air_height:
+        air_height = max(0.9, start_height + float(ys.max() - ys.min()) + 0.1 + 4.0 * dx)
+        info = dict(info, auto={"air_height": air_height})
     H = water_depth + air_height
     phases = [water()]
     blocks = [Block("water", (0.0, 0.0), (W, water_depth))]
@@ -103,11 +113,7 @@ def _wedge_tank(scene_name, breadth, deadrise_deg, side_height, cog_height, heel
         # P_b = 0 (gauge) and cfl 0.15 with air, as the air-water scenes: any P_b > 0 makes
         # the air lattice unstable (with P_b = kappa_air this wedge's air goes faster than
         # sound at t = 0.3625 s, dx = 0.02), and cfl 0.25 is unstable at 775:1
-    ring = wedge(breadth, deadrise_deg, side_height, cog_height)
-    body = RigidBody("wedge", ring, mass, inertia, (0.5 * W, 0.0),
-                     angle=-math.radians(heel_deg), velocity=(0.0, -velocity), motion=motion)
-    low = body.lowest_point()
-    body.position = (0.5 * W, water_depth + start_height - low)
+    body.position = (0.5 * W, water_depth + start_height - float(ys.min()))
     info = dict(info, water_level=water_depth, breadth=breadth, deadrise_deg=deadrise_deg,
                 t0=t0, max_speed=1.2 * max(abs(velocity), info.get("entry_velocity", 0.0)))
     return Scene(name=scene_name, tank=Tank(W, H), blocks=blocks, phases=phases, dx=dx,
@@ -163,20 +169,11 @@ def wedge_drop(breadth: float = 0.8, deadrise_deg: float = 10.0, side_height: fl
     v_start = math.sqrt(2 * g * fallen)
     t0 = math.sqrt(2 * fallen / g)
     t_contact = math.sqrt(2 * drop_height / g)
-    from .body import wedge
-    a = -math.radians(heel_deg)
-    ys = [x * math.sin(a) + y * math.cos(a)  # heeled, as _wedge_tank
-          for x, y in wedge(breadth, deadrise_deg, side_height, cog_height)]
-    # its highest point at the start (its lowest is `start` above the water), then 0.1 m
-    # and 4 dx: the body check asks 2h = 2 h_factor dx <= 4 dx of the lid
-    air_height = air_height or max(0.9, start + max(ys) - min(ys) + 0.1 + 4.0 * dx)
-    scene = _wedge_tank("wedge_drop", breadth, deadrise_deg, side_height, cog_height, heel_deg,
+    return _wedge_tank("wedge_drop", breadth, deadrise_deg, side_height, cog_height, heel_deg,
                        mass, inertia, motion, start, v_start, air, water_depth,
                        tank_half_width, air_height, dx, t0, t_end or t_contact + 0.04,
                        {"contact_time": t_contact, "entry_velocity": math.sqrt(2 * g * drop_height),
                         "drop_height": drop_height, "mass": mass, "heel_deg": heel_deg})
-    scene.info["auto"] = dict(scene.info.get("auto", {}), air_height=air_height)
-    return scene
 
 
 # finest spacing dx [m] of each oger2005 resolution (zones: dx, 2 dx, 4 dx; particles with

@@ -5,7 +5,7 @@ import os
 import pytest
 
 import taichi_sph as ts
-from taichi_sph.scenes.library import Block
+from taichi_sph.scenes.library import Block, wedge_drop
 
 
 def _tank(**changes):
@@ -233,3 +233,40 @@ def test_a_gpu_arch_the_machine_lacks_is_refused_not_run_on_the_cpu(tmp_path):
         assert not out.exists()
     else:
         assert "running on cuda" in r.stdout
+
+
+def test_every_builder_parameter_is_checked_before_the_builder_runs(no_kernels):
+    """Each scene builder's numeric parameters (library.PARAMS) are refused just outside
+    their bounds, and as NaN or infinity, naming the parameter: NaN heel_deg crashed in the
+    zone layout, velocity = 0 divided by zero, and breadth = -1, side_height = -1,
+    heel_deg = 100 or deadrise_deg = -10 built and ran a body that is no wedge."""
+    import inspect
+    from taichi_sph.scenes.library import PARAMS, SCENES, SPECS
+    checked = 0
+    for scene, builder in SCENES.items():
+        for name in inspect.signature(builder).parameters:
+            s = PARAMS.get(name)
+            if name in SPECS or s is None or s.kind != "number":
+                continue
+            for value in (float("nan"), float("inf")):
+                with pytest.raises(ts.SceneError) as e:
+                    builder(**{name: value})
+                assert e.value.parameter == name, (scene, name, str(e.value))
+            for bound, step in ((s.low, -1e-3), (s.high, 1e-3)):
+                if bound is None:
+                    continue
+                with pytest.raises(ts.SceneError) as e:
+                    builder(**{name: bound + step})
+                assert e.value.parameter == name, (scene, name, str(e.value))
+                checked += 1
+    assert checked >= 40
+    # ranges over two parameters: the centre of gravity inside the section, the wedge
+    # inside its tank (a 0.8 m wedge at dx 0.01 needs a half width of 0.44 m)
+    with pytest.raises(ts.SceneError) as e:
+        wedge_drop(cog_height=0.3)  # the default section is 0.2705 m high
+    assert e.value.parameter == "cog_height"
+    wedge_drop(cog_height=0.27)
+    with pytest.raises(ts.SceneError) as e:
+        wedge_drop(tank_half_width=0.43)
+    assert e.value.parameter == "tank_half_width"
+    wedge_drop(tank_half_width=0.45)

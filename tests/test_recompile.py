@@ -2,6 +2,7 @@
 phase's sound speed between runs reuses the same (cached) Solver and compiles no kernel."""
 import taichi_sph as ts
 from taichi_sph import simulation
+from taichi_sph.core import integrator
 
 
 def _run_steps(scene, n=5):
@@ -16,14 +17,20 @@ def test_changing_runtime_parameters_compiles_nothing():
     first = _run_steps(scene)
     s = first.solver
     count = s.compiled_kernel_count()
-    assert count >= 5  # the counter sees the solver's kernels at all (the five that
-    # initialise compiles; more when earlier tests in the same process compiled others)
+    assert count >= 6  # the counter sees the solver's kernels at all (the five that
+    # initialise compiles and the step kernel; more when earlier tests in the same process
+    # compiled others), the step kernel among them (a module function, not a method)
+    step = integrator.STEPS[scene.integrator]._primal.compiled_kernels
+    assert len(step) >= 1
     n = s.n
 
     scene.viscosity = 0.05
     scene.cfl = 0.15
     scene.gravity = (0.5, -5.0)
     scene.phase("water").c0 = 1.2 * scene.phase("water").c0
+    scene.delta = 0.2
+    scene.background_pressure = 50.0
+    scene.gravity_ramp = 0.1
     second = _run_steps(scene)
     assert second.solver is s
     assert s.n == n
@@ -33,6 +40,7 @@ def test_changing_runtime_parameters_compiles_nothing():
     assert s.prm.cfl[None] == 0.15
     assert tuple(s.prm.gravity[None]) == (0.5, -5.0)
     assert abs(s.ph_c0[0] - scene.phase("water").c0) < 1e-4 * scene.phase("water").c0
+    assert abs(s.prm.delta[None] - 0.2) < 1e-6 and s.prm.gravity_ramp[None] == 0.1
 
     # a third run, back to the first parameters: still nothing compiled
     third = _run_steps(ts.dam_break(dx=0.1))

@@ -1,7 +1,10 @@
 """Taichi initialisation, once per process."""
+import contextlib
+import io
 import os
 
 os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
+
 import taichi as ti  # noqa: E402
 
 ARCHS = {"cpu": "cpu", "cuda": "cuda", "vulkan": "vulkan", "gpu": "gpu"}
@@ -33,7 +36,8 @@ def init(arch="cpu", threads=None, **kwargs):
     if threads and arch == "cpu":
         opts["cpu_max_num_threads"] = int(threads)
     opts.update(kwargs)
-    ti.init(**opts)
+    with contextlib.redirect_stdout(io.StringIO()):  # Taichi's own "Starting on arch=..."
+        ti.init(**opts)                               # line: the arch is the one asked for
     got = ti.lang.impl.current_cfg().arch
     if got != opts["arch"] and arch != "gpu":  # Taichi falls back to the CPU without a word
         raise SceneError("arch", arch, f"an arch this machine has (Taichi found no {arch} "

@@ -317,12 +317,14 @@ class Solver(NeighbourPasses, FluidPasses, BodyPasses):
         return res
 
     def compiled_kernel_count(self):
-        """How many kernel instantiations this class holds (for no-recompile tests)."""
+        """How many kernel instantiations the solver's kernels hold: its own methods, the
+        cell list's and the integrator's step kernels (for no-recompile tests)."""
+        from . import integrator
+        fns = [getattr(cls, name) for cls in (Solver, NeighbourGrid) for name in dir(cls)]
+        fns += list(integrator.STEPS.values())
         total = 0
-        for cls in (Solver, NeighbourGrid):
-            for name in dir(cls):
-                fn = getattr(cls, name)
-                prim = getattr(fn, "_primal", None)
-                if prim is not None and hasattr(prim, "compiled_kernels"):
-                    total += len(prim.compiled_kernels)
+        for fn in fns:
+            prim = getattr(fn, "_primal", None)
+            if prim is not None and hasattr(prim, "compiled_kernels"):
+                total += len(prim.compiled_kernels)
         return total

@@ -6,8 +6,9 @@ A script changes any field and re-runs:
     scene.viscosity = 0.05
     taichi_sph.run(scene)
 
-`SCENES` maps each scene name to its builder; `PARAMS` gives each builder parameter's unit
-and meaning (the Scene fields' are in model.SPECS).  In every builder dx = 0 means the
+`SCENES` maps each scene name to its builder; `PARAMS` (scenes/parameters.py) gives each
+builder parameter's unit, meaning and range, checked before the builder runs (the Scene
+fields' are in model.SPECS).  In every builder dx = 0 means the
 scene's own default spacing ("auto", shown by `taichi-sph scenes`).
 """
 import ast
@@ -20,6 +21,7 @@ from ..core.errors import SceneError
 from .model import (COMMON, DEFAULTS, FORMULATIONS, INTEGRATORS, KERNELS,  # noqa: F401
                     PC_CFL_STABLE, PHASE_SPECS, PRECISIONS, SPECS, Block, FluidRegion,
                     Scene, Tank, _positive)
+from .parameters import DAM_BREAK_VARIANTS, OGER2005_RESOLUTIONS, PARAMS, checked  # noqa: F401
 from .regions import Circle, Inside, Polygon  # noqa: F401
 from .zones import Zone  # noqa: F401  (refinement zones: Scene.zones)
 
@@ -33,6 +35,7 @@ def _spacing(dx, default):
 
 
 # ----------------------------------------------------------------------------- builders
+@checked
 def hydrostatic_tank(dx: float = 0.02, depth: float = 0.9, width: float = 2.0,
                      sound_speed: float = 80.0, t_end: float = 1.5,
                      gravity_ramp: float = 0.3) -> Scene:
@@ -41,22 +44,20 @@ def hydrostatic_tank(dx: float = 0.02, depth: float = 0.9, width: float = 2.0,
     Water starts at rest with uniform density and gravity is ramped in smoothly over
     `gravity_ramp` seconds; the pressure must settle to rho g (depth - y)."""
     dx = _spacing(dx, 0.02)
-    for name, value in (("depth", depth), ("width", width), ("sound_speed", sound_speed)):
-        _positive(name, value)
+    max_speed = math.sqrt(2 * 9.81 * depth)  # free fall over the depth
     return Scene(
         name="hydrostatic_tank", tank=Tank(width, 1.5 * depth),
-        blocks=[Block("water", (0.0, 0.0), (width, depth))], phases=[water(sound_speed)],
+        blocks=[Block("water", (0.0, 0.0), (width, depth))],
+        phases=[water(sound_speed or 10.0 * max_speed)],
         dx=dx, t_end=t_end, gravity_ramp=gravity_ramp, hydrostatic_init=False,
         output_interval=0.1, viscosity=0.05,
         info={"depth": depth, "width": width,
               # the speed scale that sets c0 (free fall over the depth): still water at
               # c0 < 10 sqrt(2 g H) is compressed by more than ~1 % (g H / c0^2)
-              "max_speed": math.sqrt(2 * 9.81 * depth)})
+              "max_speed": max_speed})
 
 
-DAM_BREAK_VARIANTS = ("koshizuka_oka", "martin_moyce")
-
-
+@checked
 def dam_break(variant: str = "koshizuka_oka", column_width: float = 0.0, dx: float = 0.0,
               sound_speed: float = 0.0, t_end: float = 0.0) -> Scene:
     """Collapse of a water column of width a and height 2a (Koshizuka & Oka, Martin & Moyce).
@@ -69,10 +70,7 @@ def dam_break(variant: str = "koshizuka_oka", column_width: float = 0.0, dx: flo
     if variant not in DAM_BREAK_VARIANTS:
         raise SceneError("variant", variant, f"one of {DAM_BREAK_VARIANTS}")
     a = column_width or (1.0 if variant == "koshizuka_oka" else 0.05715)
-    _positive("column_width", a)
     dx = _spacing(dx, a / 40.0)
-    if sound_speed:
-        _positive("sound_speed", sound_speed)
     length = 4.0 * a if variant == "koshizuka_oka" else 16.0 * a
     g = 9.81
     vmax = math.sqrt(2 * g * 2 * a)
@@ -83,7 +81,8 @@ def dam_break(variant: str = "koshizuka_oka", column_width: float = 0.0, dx: flo
         blocks=[Block("water", (0.0, 0.0), (a, 2.0 * a))], phases=[water(c0)],
         dx=dx, t_end=t_end or 6.0 * tscale, output_interval=0.25 * tscale,
         viscosity=0.02, delta=0.1,
-        info={"variant": variant, "column_width": a, "time_scale": tscale, "max_speed": vmax})
+        info={"variant": variant, "column_width": a, "time_scale": tscale, "max_speed": vmax,
+              "auto": {"column_width": a, "sound_speed": c0}})
 
 
 def _wedge_tank(scene_name, breadth, deadrise_deg, side_height, cog_height, heel_deg, mass,
@@ -99,7 +98,16 @@ def _wedge_tank(scene_name, breadth, deadrise_deg, side_height, cog_height, heel
     ring = wedge(breadth, deadrise_deg, side_height, cog_height)
     body = RigidBody("wedge", ring, mass, inertia, (0.5 * W, 0.0),
                      angle=-math.radians(heel_deg), velocity=(0.0, -velocity), motion=motion)
-    ys = body.world_vertices()[:, 1]
+    top = 0.5 * breadth * math.tan(math.radians(deadrise_deg)) + side_height
+    if cog_height > top:
+        raise SceneError("cog_height", cog_height, f"0 <= cog_height <= the section's height "
+                         f"{top:.4g} m (keel to the top of its sides)")
+    xs, ys = body.world_vertices().T
+    span = float(xs.max() - xs.min())
+    if span > W - 8.0 * dx:
+        raise SceneError("tank_half_width", tank_half_width,
+                         f"tank_half_width >= {0.5 * span + 4.0 * dx:.4g} m (half the heeled "
+                         f"wedge's width {span:.4g} m, plus 4 dx)")
     if not air_height:
         air_height = max(0.9, start_height + float(ys.max() - ys.min()) + 0.1 + 4.0 * dx)
         info = dict(info, auto={"air_height": air_height})
@@ -122,6 +130,7 @@ def _wedge_tank(scene_name, breadth, deadrise_deg, side_height, cog_height, heel
                  output_interval=0.002, info=info)
 
 
+@checked
 def wedge_entry(breadth: float = 0.5, deadrise_deg: float = 30.0, side_height: float = 0.1,
                 velocity: float = 5.0, air: bool = False, dx: float = 0.01,
                 t_end: float = 0.0, water_depth: float = 0.8, tank_half_width: float = 0.8,
@@ -141,6 +150,7 @@ def wedge_entry(breadth: float = 0.5, deadrise_deg: float = 30.0, side_height: f
                        {"velocity": velocity, "contact_time": 0.0, "chine_height": hc})
 
 
+@checked
 def wedge_drop(breadth: float = 0.8, deadrise_deg: float = 10.0, side_height: float = 0.2,
                mass: float = 990.0, inertia: float = 60.0, cog_height: float = 0.12,
                heel_deg: float = 0.0, drop_height: float = 0.61, entry_velocity: float = 0.0,
@@ -159,7 +169,6 @@ def wedge_drop(breadth: float = 0.8, deadrise_deg: float = 10.0, side_height: fl
     dx = _spacing(dx, 0.01)
     g = 9.81
     if entry_velocity:
-        _positive("entry_velocity", entry_velocity)
         drop_height = entry_velocity**2 / (2 * g)
     _positive("drop_height", drop_height)
     if gap < 0 or gap > drop_height:
@@ -176,14 +185,7 @@ def wedge_drop(breadth: float = 0.8, deadrise_deg: float = 10.0, side_height: fl
                         "drop_height": drop_height, "mass": mass, "heel_deg": heel_deg})
 
 
-# finest spacing dx [m] of each oger2005 resolution (zones: dx, 2 dx, 4 dx; particles with
-# air): "coarse" a CPU run (~11k, to t_end in under a minute), "medium" (~39k), "fine"
-# (~150k), "paper" the paper's ~230,000.  medium (with or without air) stops before t_end at
-# a jet tip or the chine (particle faster than sound / into the body) -- as the uniform run
-# at the coarse preset's finest spacing 0.0125 with air does: not a zone effect.
-OGER2005_RESOLUTIONS = {"coarse": 0.0125, "medium": 0.00625, "fine": 0.003125, "paper": 0.0025}
-
-
+@checked
 def oger2005(dx: float = 0.0, resolution: str = "coarse", zones: bool = True,
              air: bool = True, gap: float = 0.04, heel_deg: float = 5.0,
              t_end: float = 0.40) -> Scene:
@@ -237,6 +239,7 @@ def oger2005(dx: float = 0.0, resolution: str = "coarse", zones: bool = True,
     return scene
 
 
+@checked
 def zhao1996(dx: float = 0.01, air: bool = False, gap: float = 0.0, t_end: float = 0.0,
              motion: str = "vertical") -> Scene:
     """Zhao, Faltinsen & Aarsnes (1996) drop: 30 deg wedge, 241 kg/m, 6.15 m/s at contact.
@@ -276,6 +279,7 @@ def _snap(length, dx):
     return max(1, int(math.floor(length / dx + 0.5))) * dx
 
 
+@checked
 def air_water_tank(dx: float = 0.025, width: float = 1.0, water_depth: float = 0.5,
                    tank_height: float = 1.0, air_density: float = 1.29,
                    water_sound_speed: float = 80.0, air_sound_speed: float = 150.0,
@@ -316,6 +320,7 @@ def air_water_tank(dx: float = 0.025, width: float = 1.0, water_depth: float = 0
               "max_speed": math.sqrt(2 * 9.81 * water_depth)})  # c0 scale (hydrostatic_tank)
 
 
+@checked
 def air_water_dam_break(dx: float = 0.02, column_width: float = 1.2,
                         column_height: float = 0.6, tank_width: float = 3.22,
                         tank_height: float = 1.8, air: bool = True, air_density: float = 1.29,
@@ -376,41 +381,7 @@ SCENES = {
     "zhao1996": zhao1996,
 }
 
-# Each builder parameter's unit and meaning (a builder checks its own values; the Scene
-# fields' units, ranges and help are model.SPECS).
-PARAMS = {
-    "dx": ("m", "particle spacing"),
-    "t_end": ("s", "end time of the run"),
-    "depth": ("m", "water depth"), "width": ("m", "tank width"),
-    "column_width": ("m", "width a of the water column (0: the variant's)"),
-    "column_height": ("m", "height of the water column"),
-    "sound_speed": ("m/s", "water's numerical sound speed c0 (0: ten times the largest "
-                    "free-fall speed)"),
-    "gravity_ramp": ("s", "gravity ramped in smoothly over this time"),
-    "variant": ("-", "koshizuka_oka (a = 1 m, 4a x 4a tank) or martin_moyce "
-                "(a = 2.25 in, 16a x 4a)"),
-    "resolution": ("-", "finest spacing preset: coarse 0.0125, medium 0.00625, fine "
-                   "0.003125, paper 0.0025 m"),
-    "zones": ("-", "variable particle spacing around the impact (the paper's)"),
-    "tank_height": ("m", "tank height"), "tank_width": ("m", "tank width"),
-    "air_density": ("kg/m^3", "air's reference density rho0"),
-    "water_sound_speed": ("m/s", "water's numerical sound speed c0"),
-    "air_sound_speed": ("m/s", "air's numerical sound speed c0"),
-    "breadth": ("m", "wedge breadth"), "deadrise_deg": ("deg", "wedge deadrise angle"),
-    "side_height": ("m", "height of the wedge's vertical sides above the chine"),
-    "velocity": ("m/s", "constant entry velocity"), "air": ("-", "air above the water"),
-    "water_depth": ("m", "water depth"), "tank_half_width": ("m", "half the tank width"),
-    "gap": ("m", "keel height above the water at the start (0: 2 dx, or the full drop)"),
-    "mass": ("kg/m", "body mass per unit length"),
-    "inertia": ("kg m^2/m", "moment of inertia about the centre of gravity"),
-    "cog_height": ("m (above keel)", "centre of gravity above the keel"),
-    "heel_deg": ("deg (clockwise)", "heel angle at release"),
-    "drop_height": ("m", "keel height above the water at release"),
-    "entry_velocity": ("m/s", "speed at contact (sets drop_height = v^2 / 2g; 0: off)"),
-    "air_height": ("m", "air layer above the water"),
-    "motion": ("-", "free, vertical, fixed or velocity"),
-}
-UNITS = {**{k: s.unit for k, s in SPECS.items()}, **{k: u for k, (u, _) in PARAMS.items()},
+UNITS = {**{k: s.unit for k, s in SPECS.items()}, **{k: s.unit for k, s in PARAMS.items()},
          **{f"<phase>.{k}": s.unit for k, s in PHASE_SPECS.items()}}
 
 
@@ -444,11 +415,11 @@ def parameter_table(name):
         if is_auto:
             v = auto.get(p, getattr(base, p, None))
             d = f"auto ({v:.6g})" if isinstance(v, float) else f"auto ({v!r})"
-        unit, text = PARAMS.get(p, (SPECS[p].unit, SPECS[p].help) if p in SPECS
-                                else ("-", ""))
-        allowed = "checked by the scene's builder" if p not in SPECS else SPECS[p].allowed(p)
+        sp = SPECS[p] if p in SPECS else PARAMS[p]
+        unit, text = (PARAMS[p].unit, PARAMS[p].help) if p in PARAMS else (sp.unit, sp.help)
+        allowed = sp.allowed(p)
         if p == "dx" or (p in SPECS and is_auto):
-            allowed += ", or 0 for the scene's default"
+            allowed = SPECS[p].allowed(p) + ", or 0 for the scene's default"
         rows.append(dict(key=p, default=d, unit=unit, allowed=allowed, help=text,
                          where="scene", type_default=par.default))
     own = set(sig.parameters)

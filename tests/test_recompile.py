@@ -61,3 +61,19 @@ def test_layout_change_is_a_new_solver():
     assert b.solver is not a.solver
     if not any(b.solver is c for c in cached):
         assert b.solver.compiled_kernel_count() > count
+
+
+def test_neighbour_skin_is_runtime_within_the_solvers_sizes():
+    """neighbour_skin reaches the kernels as a field: a change the solver's list length and
+    cell grid hold (0.1 -> 0.12 at dx 0.1) compiles nothing; one that needs more slots
+    (0.3: 96 instead of 48) is another solver (docs/design.md, "Code structure")."""
+    scene = ts.dam_break(dx=0.1)
+    a = _run_steps(scene, 2)
+    s, count = a.solver, a.solver.compiled_kernel_count()
+    scene.neighbour_skin = 0.12
+    b = _run_steps(scene, 2)
+    assert b.solver is s and s.compiled_kernel_count() == count
+    assert abs(s.prm.skin_length[None] - 0.12 * 2.0 * float(b.arrays["h"].min())) < 1e-6
+    scene.neighbour_skin = 0.3
+    c = _run_steps(scene, 2)
+    assert c.solver is not s and c.solver.K > s.K

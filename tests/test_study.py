@@ -509,6 +509,43 @@ def test_rights_the_wedge_needs_the_heel_to_come_back():
     assert not ok and det["impulse"] < 0 and det["heel_change"] > 0
 
 
+def test_rights_the_wedge_needs_each_of_its_three_conditions():
+    """Each condition of rights_the_wedge on its own decides: a series that meets two of
+    the three is not righted (heel theta_0 = -5 deg, so the righting sense is +)."""
+    from taichi_sph.analysis import impact
+    t = np.linspace(0.35, 0.39, 401)
+    th0, inertia = -math.radians(5.0), 60.0
+
+    def series(torque, omega0):
+        om = omega0 + np.concatenate([[0.0], np.cumsum(0.5 * (torque[1:] + torque[:-1])
+                                                       * np.diff(t))]) / inertia
+        ang = th0 + np.concatenate([[0.0], np.cumsum(0.5 * (om[1:] + om[:-1]) * np.diff(t))])
+        return {"time": t, "angle": ang, "angular_velocity": om, "torque": torque}
+
+    righting = 3000.0 * np.exp(-0.5 * ((t - 0.36) / 3e-3) ** 2)
+    ok, det = impact.rights_the_wedge(series(righting, 0.0), 0.35)
+    assert ok and det["impulse"] > 0 and det["omega_change"] > 0 and det["heel_change"] < 0
+    # the righting impulse, but the wedge spins into the heel faster than it takes back
+    ok, det = impact.rights_the_wedge(series(righting, -2.0), 0.35)
+    assert not ok and det["impulse"] > 0 and det["omega_change"] > 0 and det["heel_change"] > 0
+    # the heel comes back (spinning upright already), but the fluid's impulse heels it
+    ok, det = impact.rights_the_wedge(series(-righting, 4.0), 0.35)
+    assert not ok and det["impulse"] < 0 and det["omega_change"] < 0 and det["heel_change"] < 0
+    # ... and with an angular velocity that something else turned the righting way: only
+    # the impulse condition fails
+    h = series(-righting, 4.0)
+    h["angular_velocity"] = series(righting, 4.0)["angular_velocity"]
+    ok, det = impact.rights_the_wedge(h, 0.35)
+    assert not ok and det["impulse"] < 0 and det["omega_change"] > 0 and det["heel_change"] < 0
+    # impulse and heel righting, the angular velocity's change not (a series in which
+    # something other than the fluid turned the body)
+    h = series(righting, 0.0)
+    h["angular_velocity"] = h["angular_velocity"][0] - (h["angular_velocity"]
+                                                        - h["angular_velocity"][0])
+    ok, det = impact.rights_the_wedge(h, 0.35)
+    assert not ok and det["impulse"] > 0 and det["omega_change"] < 0 and det["heel_change"] < 0
+
+
 def test_body_study_judged_against_the_converged_value():
     rows = [{"dx": d, "dx_fine": d, "status": "ok", "quantity": 100 - 2000 * d**2,
              "precision": pr} for d in (0.04, 0.02, 0.01) for pr in ("f32", "f64")]

@@ -176,7 +176,12 @@ def impact_metrics(h, body, info, sensor_pressure=None, ambient=0.0):
 # tolerances around the theory band, as the Zhao drop's (tests/test_body.py): the peak
 # within [0.85 von Karman, 1.15 Wagner], its time after contact within [0.7 t_Wagner,
 # 1.3 t_von_Karman] (the band's bounds are themselves approximations: 2D, no gravity,
-# constant heel, uncoupled sides)
+# constant heel, uncoupled sides).  Both bands are two-sided because the theory bounds the
+# peak from both sides: the wetted width grows with the pile-up factor, 1 for von Karman
+# (no pile-up: the smallest added mass, the lowest peak, the latest chine wetting) and
+# pi/2 for Wagner (the largest: the highest peak, the earliest wetting), and the real
+# flow's pile-up lies between the two; the peak is where the low side's chine wets (the
+# capped added mass of heeled_drop), so its time is bounded the same way.
 PEAK_TOLERANCE = (0.85, 1.15)
 TIME_TOLERANCE = (0.7, 1.3)
 

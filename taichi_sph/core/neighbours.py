@@ -6,7 +6,9 @@ the density and force passes (fluid particles), the wall and hull pressure and t
 takes its fields as arguments, so the lists of a point set that is no solver's
 (point_lists.py: seeding, rendering) come from the same code.
 
-Neighbour skin (Verlet lists; Scene.neighbour_skin, a runtime parameter).  A list holds the
+Neighbour skin (Verlet lists; Scene.neighbour_skin, a runtime parameter within the list
+length and cell grid the solver was sized for: a skin that needs more slots per particle or
+more cells is another solver, docs/design.md "Code structure").  A list holds the
 particles within 2 h_ij + S of its owner, S = neighbour_skin x 2 h_min, at the positions of
 the build (x_ref).  The lists are complete while every pair now closer than 2 h_ij is in
 them; the pair terms are zero beyond the support (kernel.py), so complete lists give the
@@ -46,7 +48,8 @@ every particle field into the cell order, so that neighbours stay close in memor
 builds read the sorted order through grid.perm.  Between two builds a particle moves at most
 CHECK_UP_TO S, most of them far less (the water ~0.01 h per step at the paper's impact), so
 the memory order ages slowly, and re-ordering at every build would cost a copy of every
-field each time (11.5 ms of a 63 ms build at the paper's resolution, 2 threads).
+field each time (9-11 ms against a 60-75 ms build at the paper's resolution:
+docs/performance.md).
 """
 import numpy as np
 import taichi as ti

@@ -248,6 +248,67 @@ def test_automatic_range_ignores_the_fluid_a_body_hides():
     assert np.nanmax(cv.last_values[cv.last_categories == 1]) < 1e3   # no 20 kPa in sight
 
 
+def hovering_body(gap):
+    """Water on a lattice with its surface at y = 0, and a body 20 x 5 spacings (its
+    particles and outline) with its bottom `gap` above it; h = 1.5 dx.  Returns the
+    particles and the outline."""
+    water = lattice(0, 50, -10, 0)
+    body = lattice(15, 35, 0, 5) + [0.0, gap]
+    pos = np.concatenate([water, body])
+    n = len(pos)
+    kind = np.where(np.arange(n) < len(water), 0, 2).astype(np.int32)
+    p = dict(position=pos, kind=kind, phase=np.where(kind == 0, 0, -1).astype(np.int32),
+             pressure=np.zeros(n), density=np.where(kind == 0, 1000.0, 0.0),
+             volume=np.full(n, DX * DX), smoothing_length=np.full(n, 1.5 * DX))
+    return p, np.array([[15, 0], [35, 0], [35, 5], [15, 5]]) * DX + [0.0, gap]
+
+
+def water_top_under_the_body(gap):
+    """The drawn water's top (y) in three columns under the body, the categories of those
+    columns and their pixels' y."""
+    p, poly = hovering_body(gap)
+    roi = (0.0, -0.1, 1.0, 0.2)
+    cv = R.Canvas((1280, 540), "pressure", roi=roi)
+    cv.render(p, polygons=[poly])
+    sc, _, _, (i0, j0, i1, j1) = cv.viewport(roi)
+    out = []
+    for x in (0.4, 0.5, 0.6):
+        c = int(cv.world_to_pixel(np.array([x, 0.0]), roi)[0]) - i0
+        col = cv.last_categories[:, c]
+        _, top = pixel_world(cv, roi, np.nonzero(col == 0)[0].min() + j0, c + i0)
+        _, ys = pixel_world(cv, roi, np.arange(j0, j1), np.full(j1 - j0, c + i0))
+        out.append((top, col, ys))
+    return out, sc
+
+
+@pytest.mark.parametrize("gap_spacings", [1.0, 2.0])
+def test_the_gap_under_a_hovering_body_stays_empty(gap_spacings):
+    """A body hovering one or two spacings above still water without air: the water is
+    drawn up to its surface (within a quarter spacing) and the gap above it is empty.  The
+    body's particles counted in the coverage sum (as before) painted the gap as water: at
+    one spacing 1.6 mm left of 20 mm (the demo's frame without air showed the water
+    wetting the keel over 0.12 m), at half a spacing closed."""
+    from taichi_sph.render.kernels import EMPTY
+    gap = gap_spacings * DX
+    cols, sc = water_top_under_the_body(gap)
+    for top, col, ys in cols:
+        assert abs(top) <= 0.25 * DX, top
+        between = (ys > 0.25 * DX) & (ys < gap - 1.5 / sc)
+        assert between.any() and (col[between] == EMPTY).all(), col[between]
+
+
+def test_a_gap_under_a_quarter_spacing_is_closed():
+    """Water a quarter spacing short of the hull (as after contact, where the water pressed
+    on the hull sits 0.5-1 spacing from the outline) is drawn up to the outline: below
+    the particles' resolution (canvas._close_hull_gaps); left open, a white sliver with
+    a black line ran along the hull's wetted bottom in the demo's post-contact frames."""
+    from taichi_sph.render.kernels import BODY_CAT
+    cols, sc = water_top_under_the_body(0.25 * DX)
+    for top, col, ys in cols:
+        k = int(np.nonzero(col == 0)[0].min())  # the top water pixel: the body right above
+        assert col[k - 1] == BODY_CAT and top > 0.1 * DX, (col[k - 3:k + 1], top)
+
+
 def test_run_range_ignores_the_fluid_a_body_hides(tmp_path):
     """The same tank in a run of two snapshots (visible air 300 and 600 Pa, the hidden air
     20 and 40 kPa): the run's automatic air bar (frames.run_ranges, what `taichi-sph render`

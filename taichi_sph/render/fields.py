@@ -126,6 +126,17 @@ def fluid_phases(kind, phase=None):
     return phase, fluid, sorted(int(p) for p in np.unique(phase[fluid]))
 
 
+def ambient_phase(particles, phase, fluid, ids):
+    """The phase that fills what the others leave in the tank, the lightest (least mean
+    density) of two or more fluid phases (the air of an air-water scene); -1 with one
+    phase (its free surface faces nothing) or without densities."""
+    rho = particles.get("density")
+    if len(ids) < 2 or rho is None:
+        return -1
+    rho = np.asarray(rho, float)
+    return int(min(ids, key=lambda p: float(rho[fluid & (phase == p)].mean())))
+
+
 def fluid_range(values, position, fluid, roi, clip=0.0, centre=None):
     """(min, max) of the finite values of fluid particles inside roi; None if there are none.
     clip > 0 leaves that fraction of them outside the range (a few spikes of a slamming

@@ -424,7 +424,7 @@ def main(argv=None):
                     help="where the runs go: auto (a local dask cluster when dask is "
                          "installed and there are 2+ runs on the CPU, else this process), "
                          "local, none (this process, one run at a time) or a dask "
-                         "scheduler's address tcp://host:port")
+                         "scheduler's address [tcp:// or ws://]host:port")
     st.add_argument("--workers", type=int, metavar="N",
                     help="worker processes of the local cluster (default one per core, "
                          "each with Taichi on one thread)")

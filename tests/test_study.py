@@ -256,6 +256,8 @@ def test_scheduler_choice():
     if have:
         assert parallel.plan("local", 8, "cpu", 3).workers == 3
         assert parallel.plan("tcp://10.0.0.1:8786").address == "tcp://10.0.0.1:8786"
+        for ok in ("tcp://10.0.0.1:1", "host.example:65535", "ws://[::1]:8786"):
+            assert parallel.plan(ok).address == ok
     # cases that differ only in run-time settings share a worker (and its compiled solver)
     g = parallel.solver_group
     assert g({"dx": 0.1, "cfl": 0.25}) == g({"dx": 0.1, "cfl": 0.5}) != g({"dx": 0.2})
@@ -292,6 +294,87 @@ def test_bad_scheduler_exit_code_2(tmp_path, capsys, no_runs, monkeypatch):
     with pytest.raises(AssertionError, match="a run started"):
         cli.main(base)
     assert not out.exists()
+
+
+@pytest.mark.parametrize("value", ["tls://127.0.0.1:8786", "ucx://127.0.0.1:8786",
+                                   "inproc://127.0.0.1/1/1", "127.0.0.1:99999", "127.0.0.1:0",
+                                   "tcp://127.0.0.1:65536", "http://127.0.0.1:8786"])
+def test_scheduler_address_scheme_and_port(value, tmp_path, capsys, no_runs):
+    """Only [tcp:// or ws://]host:port with a port of 1 to 65535 (no connection tried):
+    tls://, ucx://, inproc:// and port 99999 were taken and ended in tracebacks."""
+    out = tmp_path / "s"
+    assert cli.main(["study", "hydrostatic_tank", "--sweep", "dx=0.15,0.1", "--out", str(out),
+                     "--scheduler", value]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"--scheduler = {value!r}" in err, err
+    assert "port 1 to 65535" in err and not out.exists()
+
+
+def _listener(mode):
+    """A TCP listener that is no dask scheduler: 'silent' accepts and says nothing, 'garbage'
+    answers like a web server, 'close' hangs up at once.  Returns (port, stop)."""
+    import socket
+    import threading
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(8)
+    srv.settimeout(0.2)
+    stop, held = threading.Event(), []
+
+    def serve():
+        while not stop.is_set():
+            try:
+                c, _ = srv.accept()
+            except OSError:
+                continue
+            if mode == "garbage":
+                c.sendall(b"HTTP/1.0 400 Bad Request\r\nContent-Length: 0\r\n\r\n" * 8)
+            if mode == "close":
+                c.close()
+            else:
+                held.append(c)
+        for c in held:
+            c.close()
+        srv.close()
+    threading.Thread(target=serve, daemon=True).start()
+    return srv.getsockname()[1], stop.set
+
+
+@pytest.mark.parametrize("mode", ["silent", "garbage", "close"])
+def test_scheduler_address_that_is_no_dask_scheduler(mode, tmp_path, capsys, no_runs,
+                                                     monkeypatch):
+    """A listener at --scheduler that is no dask scheduler: exit 2 and one line naming
+    --scheduler within the connect deadline.  Before, a silent one (or `python3 -m
+    http.server`) hung for ever in Client.start, whatever the timeout, and a web server's
+    reply read as a frame length ended in numpy's MemoryError (3 EiB)."""
+    import threading
+    import time
+    from taichi_sph.lab import parallel
+    if not parallel.dask_available():
+        pytest.skip("dask.distributed is not installed")
+    monkeypatch.setattr(parallel, "CONNECT_TIMEOUT", 2.0)
+    port, stop = _listener(mode)
+    address = f"tcp://127.0.0.1:{port}"
+    out = tmp_path / "s"
+    got = {}
+
+    def go():  # on a thread: a hang fails the test (after 30 s) instead of hanging it
+        try:
+            got["rc"] = cli.main(["study", "hydrostatic_tank", "--sweep", "dx=0.15,0.1",
+                                  "--out", str(out), "--scheduler", address])
+        except BaseException as e:  # noqa: BLE001
+            got["error"] = e
+    t0 = time.monotonic()
+    th = threading.Thread(target=go, daemon=True)
+    th.start()
+    th.join(30.0)
+    stop()
+    assert not th.is_alive(), f"still connecting to a {mode} listener after 30 s"
+    assert "error" not in got, repr(got.get("error"))
+    assert got["rc"] == 2 and time.monotonic() - t0 < 15.0
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"--scheduler = {address!r}" in err, err
+    assert "dask" in err and not out.exists()
 
 
 def parallel_available():

@@ -7,10 +7,11 @@ simulation, so a sweep spreads over worker processes as it is, one case per work
     scheduler="local"    a LocalCluster: one worker process per core (`workers` to choose),
                          one thread each, Taichi on that one thread (cpu_max_num_threads=1)
     scheduler="none"     in-process, one case after the other (run_study's default in Python)
-    scheduler=ADDRESS    an existing scheduler, `tcp://host:port` (or host:port, tls://...):
-                         its workers need this version of taichi-sph; a worker runs one case
-                         at a time, with Taichi on as many threads as the worker has
-                         (`dask worker ADDRESS --nthreads 1 --nworkers N`: N cases at once)
+    scheduler=ADDRESS    an existing scheduler, `tcp://host:port` (or host:port, or
+                         ws://host:port; port 1 to 65535; no other protocol): its workers
+                         need this version of taichi-sph; a worker runs one case at a time,
+                         with Taichi on as many threads as the worker has
+                         (`dask worker ADDRESS --nthreads 1 --nworkers N`: N at once)
 
 The rows are those of the in-process study, in the same order (by run number, whatever
 order the cases finish in); each worker builds its case from the scene name and settings
@@ -19,8 +20,14 @@ Taichi on one thread per process the numbers are those of an in-process study on
 to the bit; a study on several threads differs from them by round-off.  Timings are each
 case's own (one thread in a LocalCluster): not comparable with a two-thread in-process
 study's.  A bad value, dask missing for `local` or an ADDRESS, a scheduler that does not
-answer or has no worker with taichi-sph: SceneError before any run, nothing written.
+answer or has no worker with taichi-sph: SceneError before any run, nothing written.  An
+ADDRESS is first probed (probe_scheduler): a dask handshake and an `identity` request under
+one hard deadline of CONNECT_TIMEOUT, so that whatever listens there (a web server, a
+listener that accepts and says nothing, a host that does not route) is refused in seconds:
+distributed's own connect waits for the handshake without a timeout and reads a garbage
+frame length as the size of an array to allocate.
 """
+import asyncio
 import concurrent.futures
 import logging
 import os
@@ -33,7 +40,12 @@ from ..core.errors import SceneError
 
 CHOICES = ("auto", "local", "none")
 CONNECT_TIMEOUT = 20.0   # seconds to reach a scheduler at an ADDRESS (and to see a worker)
-_ADDRESS = re.compile(r"^([a-z][a-z0-9+.-]*://)?(\[[0-9a-fA-F:.]+\]|[A-Za-z0-9_.-]+):\d{1,5}$")
+# tcp:// or ws:// or no scheme (dask's default is tcp); host name, IPv4 or [IPv6]; the port
+# checked in address_ok.  Not tls:// (it needs certificates this CLI has no option for),
+# ucx:// (an extra package) or inproc:// (a scheduler inside this very process)
+_ADDRESS = re.compile(r"^(?:tcp://|ws://)?(\[[0-9a-fA-F:.]+\]|[A-Za-z0-9_.-]+):(\d{1,5})$")
+_ADDRESS_FORMS = "auto, local, none or the address of a dask scheduler, " \
+                 "[tcp:// or ws://]host:port (port 1 to 65535)"
 _LOCK = threading.Lock()
 _TAICHI = {"thread": None}  # per worker process: the one thread that owns its Taichi runtime
 _INSTALL = "pip install 'taichi-sph[dask]'"
@@ -79,9 +91,8 @@ def plan(scheduler="none", workers=None, arch="cpu", n_cases=1):
     if scheduler is None:
         scheduler = "none"
     if not isinstance(scheduler, str) or not (scheduler in CHOICES
-                                              or _ADDRESS.match(scheduler)):
-        raise SceneError(name, scheduler, "auto, local, none or the address of a dask "
-                         "scheduler, [tcp://]host:port")
+                                              or address_ok(scheduler)):
+        raise SceneError(name, scheduler, _ADDRESS_FORMS)
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
                                 or workers < 1):
         raise SceneError("--workers", workers, "an integer >= 1")
@@ -105,6 +116,72 @@ def plan(scheduler="none", workers=None, arch="cpu", n_cases=1):
     return Plan("address", address=scheduler)
 
 
+def address_ok(address):
+    """Whether `address` is [tcp:// or ws://]host:port with a port of 1 to 65535."""
+    m = _ADDRESS.match(address)
+    return bool(m) and 1 <= int(m.group(2)) <= 65535
+
+
+def probe_scheduler(address, timeout):
+    """Connect to `address` as dask does (its handshake) and ask for its identity, all within
+    `timeout` seconds, on a thread of its own with its own event loop; returns None where a
+    dask scheduler answered, else what happened (a short text).  A deadline both inside
+    (asyncio.wait_for cancels the pending read) and outside (the thread is left behind,
+    a daemon, should it not come back)."""
+    result = {}
+
+    async def ask():
+        from distributed.comm import connect
+        comm = await connect(address, timeout=timeout)
+        try:
+            await comm.write({"op": "identity", "reply": True})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    def go():
+        try:
+            reply = asyncio.run(asyncio.wait_for(ask(), timeout))
+        except (asyncio.TimeoutError, TimeoutError):
+            result["why"] = f"none answered there within {timeout:g} s"
+        except OSError as e:  # refused, unreachable, closed by the other end, timed out
+            result["why"] = f"no dask scheduler answered: {_short(e)}"
+        except BaseException as e:  # noqa: BLE001 -- whatever a stranger sends us
+            result["why"] = f"what answered there does not speak dask's protocol: {_short(e)}"
+        else:
+            if isinstance(reply, dict) and reply.get("type") == "Scheduler":
+                result["why"] = None
+            else:
+                result["why"] = (f"what answered there is no dask scheduler: its identity is "
+                                 f"{str(reply)[:80]!r}")
+    t = threading.Thread(target=go, name="taichi-sph-probe", daemon=True)
+    t.start()
+    t.join(timeout + 2.0)
+    if t.is_alive() or "why" not in result:
+        return f"none answered there within {timeout:g} s"
+    return result["why"]
+
+
+def _short(e):
+    text = " ".join(str(e).split())
+    return f"{type(e).__name__}: {text[:157] + '...' if len(text) > 160 else text}"
+
+
+def _connect(address):
+    """A Client of the scheduler at `address`, or SceneError naming --scheduler."""
+    from distributed import Client
+    allowed = "the address of a running dask scheduler"
+    why = probe_scheduler(address, CONNECT_TIMEOUT)
+    if why is not None:
+        raise SceneError("--scheduler", address, f"{allowed} ({why})")
+    try:
+        return Client(address, timeout=CONNECT_TIMEOUT)
+    except Exception as e:  # noqa: BLE001 -- it answered the probe, then not the client
+        raise SceneError("--scheduler", address, f"{allowed} (it answered, then the client "
+                         f"could not connect within {CONNECT_TIMEOUT:g} s: {_short(e)})"
+                         ) from None
+
+
 def worker_info():
     """(taichi-sph version, package folder) on a worker: it must import the package."""
     import taichi_sph
@@ -118,10 +195,10 @@ def engine(p):
     if p.kind == "none":
         yield None
         return
-    from distributed import Client, LocalCluster
     cluster = None
     try:
         if p.kind == "local":
+            from distributed import Client, LocalCluster
             # processes, not threads: one Taichi runtime per process; memory_limit 0: no
             # worker is killed for using more than its share (a case needs what it needs)
             cluster = LocalCluster(n_workers=p.workers, threads_per_worker=1, processes=True,
@@ -129,12 +206,7 @@ def engine(p):
                                    silence_logs=logging.ERROR)
             client = Client(cluster)
         else:
-            try:
-                client = Client(p.address, timeout=CONNECT_TIMEOUT)
-            except (OSError, TimeoutError) as e:
-                raise SceneError("--scheduler", p.address, f"the address of a running dask "
-                                 f"scheduler (none answered within {CONNECT_TIMEOUT:g} s: "
-                                 f"{e})") from None
+            client = _connect(p.address)
     except BaseException:
         if cluster is not None:
             cluster.close()

@@ -27,11 +27,14 @@ Application.setup resets compyle's use_openmp unless `--openmp` is among its arg
 the driver passes `--openmp` (and OMP_NUM_THREADS).  Each run reports the process CPU time
 of the timed steps against their wall time: a code on T threads should show CPU / wall near
 T; the table prints it, and a PySPH run with CPU / wall below 0.75 T is flagged as not
-running as configured.  The first `--warm` steps (compilation, start-up) are not timed; wall
-time of the next --steps steps.  Reported: total particles (fluid + boundary), fluid
+running as configured, and its round left out of the ratios.  The first `--warm` steps
+(compilation, start-up) are not timed; wall time of the next --steps steps.  Reported: total particles (fluid + boundary), fluid
 particles, particle-steps/s counted both ways, our neighbour interactions/s (pairs within
 the kernel support evaluated per step, bench.pairs_per_step); the ratios use fluid
-particle-steps/s (the boundary treatments differ: 4 layers against 3).
+particle-steps/s (the boundary treatments differ: 4 layers against 3) and are taken within a
+round (our run / the PySPH run of the same round): the median of the rounds' ratios and
+their range, each round's ratio listed.  The table's M/s columns are medians over the
+rounds.
 """
 import argparse
 import json
@@ -165,6 +168,16 @@ def run_round(pysph_py, dx, steps, warm, threads, workdir):
     return out
 
 
+def fluid_rate(r):
+    """Fluid particle-steps per second of one run."""
+    return r["fluid"] * r["steps"] / r["seconds"]
+
+
+def off_threads(r, threads):
+    """Whether a PySPH run did not run on its `threads` (CPU/wall below 0.75 threads)."""
+    return threads > 1 and r["cpu"] / r["seconds"] < 0.75 * threads
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dx", type=float, nargs="+", default=[0.02, 0.01])
@@ -201,14 +214,22 @@ def main(argv=None):
                     "particles": rs[0]["particles"], "fluid": rs[0]["fluid"],
                     "psps": statistics.median(r["particles"] * r["steps"] / r["seconds"]
                                               for r in rs),
-                    "fluid_psps": statistics.median(r["fluid"] * r["steps"] / r["seconds"]
-                                                    for r in rs),
+                    "fluid_psps": statistics.median(fluid_rate(r) for r in rs),
                     "cpu_per_wall": statistics.median(r["cpu"] / r["seconds"] for r in rs),
                     "interactions": statistics.median(r["pairs"] * r["steps"] / r["seconds"]
                                                       for r in rs) if "pairs" in rs[0] else None,
                     "seconds": [round(r["seconds"], 3) for r in rs]}
+            # the ratio within each round (ours / PySPH of the same round: the machine's speed
+            # drifts between rounds for both codes); a round whose PySPH run did not run on
+            # its threads is left out of the ratios
+            row["pysph off its threads"] = [k + 1 for k, r in enumerate(runs["pysph"])
+                                            if off_threads(r, a.threads)]
             for code in OURS:
-                row["ratio " + code] = row[code]["fluid_psps"] / row["pysph"]["fluid_psps"]
+                per = [fluid_rate(o) / fluid_rate(p) for o, p in zip(runs[code], runs["pysph"])]
+                kept = [q for k, q in enumerate(per) if k + 1 not in row["pysph off its threads"]]
+                row["round ratios " + code] = [round(q, 4) for q in per]
+                row["ratio " + code] = statistics.median(kept) if kept else None
+                row["ratio range " + code] = (min(kept), max(kept)) if kept else None
             results.append(row)
     print(f"{'dx':>6} {'code':>33} {'particles':>9} {'fluid':>7} {'M p-steps/s':>11} "
           f"{'M fluid p-steps/s':>17} {'M interactions/s':>16} {'CPU/wall':>8} "
@@ -218,14 +239,27 @@ def main(argv=None):
             c = r[code]
             inter = f"{c['interactions'] / 1e6:.1f}" if c["interactions"] else "-"
             flag = ""
-            if code == "pysph" and a.threads > 1 and c["cpu_per_wall"] < 0.75 * a.threads:
-                flag = "  <- PySPH did not run on its threads"
+            if code == "pysph" and r["pysph off its threads"]:
+                flag = (f"  <- PySPH did not run on its threads in round(s) "
+                        f"{', '.join(map(str, r['pysph off its threads']))} (CPU/wall "
+                        f"< {0.75 * a.threads:g}): left out of the ratios")
             print(f"{r['dx']:>6} {code:>33} {c['particles']:>9} {c['fluid']:>7} "
                   f"{c['psps'] / 1e6:>11.3f} {c['fluid_psps'] / 1e6:>17.3f} {inter:>16} "
                   f"{c['cpu_per_wall']:>8.2f} {str(c['seconds']):>24}{flag}")
+        n = len(r["pysph"]["seconds"])
+        left = r["pysph off its threads"]
         for code in OURS:
-            print(f"{'':>6} {'ratio':>33} {code} / PySPH: {r['ratio ' + code]:.2f} (fluid "
-                  f"particle-steps/s)")
+            per = " ".join(f"{q:.2f}{'*' if k + 1 in left else ''}"
+                           for k, q in enumerate(r["round ratios " + code]))
+            if r["ratio " + code] is None:
+                what = "none: PySPH ran off its threads in every round"
+            else:
+                lo, hi = r["ratio range " + code]
+                what = (f"{r['ratio ' + code]:.2f} (median of {n - len(left)} round ratios, "
+                        f"range {lo:.2f}-{hi:.2f})")
+            print(f"{'':>6} {'ratio':>33} {code} / PySPH of the same round: {what}; fluid "
+                  f"particle-steps/s; per round: {per}"
+                  + ("  (* PySPH off its threads, left out)" if left else ""))
     if a.json:
         with open(a.json, "w") as f:
             json.dump(results, f, indent=1)

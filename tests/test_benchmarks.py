@@ -1,0 +1,54 @@
+"""The benchmark scripts (benchmarks/*.py, outside CI's figures): their bookkeeping and their
+handling of bad arguments, without timing anything.
+
+pysph_compare takes each ratio within a round (our run / the PySPH run of the same round)
+and leaves out a round whose PySPH run did not run on its threads; bench.py and oger2005.py
+refuse a bad argument with one line and exit code 2 before Taichi or a run starts."""
+import importlib
+import os
+import subprocess
+import sys
+
+import pytest
+
+BENCH = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "benchmarks")
+
+
+def _module(name, monkeypatch):
+    monkeypatch.syspath_prepend(BENCH)
+    return importlib.import_module(name)
+
+
+def test_pysph_ratio_is_taken_within_each_round(monkeypatch, capsys):
+    """Rounds in which both codes speed up and slow down together: the per-round ratios are
+    3, 4 and 2 (median 3), while the ratio of the medians would be 8/2 = 4.  A fourth round
+    whose PySPH run shows CPU/wall 1.0 on 2 threads (ratio 10) is flagged and left out."""
+    pc = _module("pysph_compare", monkeypatch)
+    pysph = [(1.0, 2.0), (2.0, 2.0), (4.0, 2.0), (1.0, 1.0)]  # (fluid M/s, CPU/wall)
+    ours = [3.0, 8.0, 8.0, 10.0]
+    rounds = iter(range(-1, 4))  # -1: the compile round
+
+    def fake_round(py, dx, steps, warm, threads, work):
+        k = next(rounds)
+        p_rate, p_cpu = pysph[max(k, 0)]
+        o_rate = ours[max(k, 0)]
+
+        def run(rate, cpu_per_wall, pairs=None):
+            r = {"particles": 1_000_000, "fluid": 1_000_000, "steps": steps,
+                 "seconds": steps / rate, "cpu": cpu_per_wall * steps / rate}
+            if pairs:
+                r["pairs"] = pairs
+            return r
+        return [run(p_rate, p_cpu)] + [run(o_rate, 1.6, 10) for _ in pc.OURS]
+    monkeypatch.setattr(pc, "ensure_pysph", lambda venv: "python")
+    monkeypatch.setattr(pc, "run_round", fake_round)
+    (row,) = pc.main(["--dx", "0.01", "--repeats", "4", "--threads", "2", "--steps", "10"])
+    out = capsys.readouterr().out
+    for code in pc.OURS:
+        assert row["ratio " + code] == pytest.approx(3.0)  # b722dc0: 8 / 1.5 = 5.33
+        assert row["round ratios " + code] == [3.0, 4.0, 2.0, 10.0]
+        assert row["ratio range " + code] == pytest.approx((2.0, 4.0))
+        assert (f"{code} / PySPH of the same round: 3.00 (median of 3 round ratios, range "
+                f"2.00-4.00)") in out, out
+    assert row["pysph off its threads"] == [4]
+    assert "left out of the ratios" in out and "10.00*" in out, out

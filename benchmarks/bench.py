@@ -14,6 +14,11 @@ particle-step in ns; at the end, per integrator and precision, the spread of tha
 the sizes (largest / smallest, and the extremes against their mean: the scaling).  With
 --repeats N each case runs N times, in turn over the cases, and its row is the run of
 median wall time (the range of all N after it).  Figures, not tests.
+
+Bad arguments (a size, --steps or --repeats below 1, --threads below 1, --warm below 0, an
+unknown scene, precision, integrator or arch, a skin out of range, an arch this machine
+lacks) stop the script before any case runs: one line naming the option, its value and what
+is allowed, exit code 2 (the package's SceneError, as taichi-sph's own bad input).
 """
 import argparse
 import math
@@ -23,7 +28,57 @@ import sys
 import time
 
 import taichi_sph as ts
+from taichi_sph.core import runtime
+from taichi_sph.core.errors import SceneError
 from taichi_sph.scenes import library as scenes
+from taichi_sph.scenes.model import SPECS
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with its own errors (a value that is not a number, an unknown option) on
+    one line and exit code 2, as a SceneError (refused)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def refused(prog, main, argv=None):
+    """main(argv), with a SceneError printed as one line on stderr and exit code 2."""
+    try:
+        return main(argv)
+    except SceneError as e:
+        print(f"{prog}: error: {e}", file=sys.stderr)
+        return 2
+
+
+def check_count(option, value, low=1):
+    """SceneError(option) unless value is None or an integer >= low."""
+    if value is not None and (isinstance(value, bool) or not isinstance(value, int)
+                              or value < low):
+        raise SceneError(option, value, f"an integer >= {low}")
+
+
+def check_arch(option, arch):
+    """The package's arch names (core/runtime.ARCHS); whether this machine has it is
+    runtime.init's check, before the first case."""
+    if arch not in runtime.ARCHS:
+        raise SceneError(option, arch, f"one of {sorted(runtime.ARCHS)}")
+
+
+def init(arch, threads):
+    """Taichi on `arch` (runtime.init: SceneError naming --arch where this machine lacks it,
+    before any case runs)."""
+    try:
+        runtime.init(arch, threads=threads)
+    except SceneError as e:
+        raise as_option(e, {"arch": "--arch"}) from None
+
+
+def as_option(e, options):
+    """A SceneError of a Scene field renamed to the script's option for it (cfl -> --cfl)."""
+    if e.parameter in options:
+        return SceneError(options[e.parameter], e.value, e.allowed)
+    return e
 
 
 def build(scene_name, n_target):
@@ -39,7 +94,7 @@ def build(scene_name, n_target):
         # area of fluid in the probe scene -> dx for the target count
         area = sum((b.hi[0] - b.lo[0]) * (b.hi[1] - b.lo[1]) for b in probe.blocks)
         return builder(dx=math.sqrt(area / n_target))
-    raise SystemExit(f"unknown scene {scene_name}")
+    raise SceneError("--scene", scene_name, f"one of {sorted(scenes.SCENES)}")
 
 
 def pairs_per_step(sim):
@@ -50,13 +105,53 @@ def pairs_per_step(sim):
     return passes * int(fluid_pairs) + int(bnd_pairs), int(fluid_pairs), int(cand)
 
 
-def run_case(scene_name, n_target, precision, integrator, steps, arch, warm=5, skin=None):
+def case_scene(scene_name, n_target, precision, integrator, skin=None):
+    """The scene of one case, checked (Scene.validate; SceneError naming the option)."""
     scene = build(scene_name, n_target)
     scene.precision = precision
     scene.integrator = integrator
     if skin is not None:
         scene.neighbour_skin = skin
     scene.t_end = 1e9
+    try:
+        scene.validate()
+    except SceneError as e:
+        raise as_option(e, {"precision": "--precisions", "integrator": "--integrators",
+                            "neighbour_skin": "--neighbour-skin", "dx": "--sizes"}) from None
+    return scene
+
+
+def check_args(a):
+    """Every argument, and every case's scene, before Taichi starts (SceneError)."""
+    for n in a.sizes:
+        check_count("--sizes", n)
+    check_count("--steps", a.steps)
+    check_count("--repeats", a.repeats)
+    check_count("--threads", a.threads)
+    check_count("--warm", a.warm, low=0)
+    check_arch("--arch", a.arch)
+    if a.scene not in scenes.SCENES:
+        raise SceneError("--scene", a.scene, f"one of {sorted(scenes.SCENES)}")
+    for prec in a.precisions:
+        SPECS["precision"].check("--precisions", prec)
+    for integ in a.integrators:
+        SPECS["integrator"].check("--integrators", integ)
+    if a.neighbour_skin is not None:
+        SPECS["neighbour_skin"].check("--neighbour-skin", a.neighbour_skin)
+    for n in a.sizes:
+        for prec in a.precisions:
+            for integ in a.integrators:
+                try:
+                    case_scene(a.scene, n, prec, integ, a.neighbour_skin)
+                except SceneError as e:
+                    if str(e.parameter).startswith("--"):
+                        raise
+                    raise SceneError("--sizes", n, f"a particle count the {a.scene} scene "
+                                     f"can be built with (here: {e})") from None
+
+
+def run_case(scene_name, n_target, precision, integrator, steps, arch, warm=5, skin=None):
+    scene = case_scene(scene_name, n_target, precision, integrator, skin)
     sim = ts.Simulation(scene, arch=arch)
     for _ in range(warm):
         sim.step()
@@ -78,7 +173,7 @@ def run_case(scene_name, n_target, precision, integrator, steps, arch, warm=5, s
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = Parser(description=__doc__.splitlines()[0])
     ap.add_argument("--scene", default="dam_break")
     ap.add_argument("--sizes", type=int, nargs="+", default=[10000, 50000, 230000])
     ap.add_argument("--steps", type=int, default=40)
@@ -92,7 +187,8 @@ def main(argv=None):
                     help="runs of each case (fresh simulations, in turn over the cases); the "
                          "row is the run of median cost, with the range of the others")
     a = ap.parse_args(argv)
-    ts.init(a.arch, threads=a.threads)
+    check_args(a)  # all of them before Taichi starts
+    init(a.arch, a.threads)
     print(f"# taichi-sph {ts.__version__} benchmark: {a.scene}, arch={a.arch}, "
           f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
           f"python {platform.python_version()}, threads {a.threads or os.cpu_count()}")
@@ -128,4 +224,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(refused("bench.py", main))

@@ -14,9 +14,13 @@ put back out of the hull, and the peak vertical acceleration of the wedge (1 ms 
 analysis.impact.impact_metrics, as the tests judge it).
 --cfl and --neighbour-skin override the scene's values: the levers of issue 17, measured
 one at a time.  Figures, not tests.  A run that stops (SimulationError) prints where and when
-it stopped, and the figures up to there.
+it stopped, and the figures up to there (exit code 1).  Bad arguments (a preset not among
+coarse, medium, fine, paper anywhere in the list, --cfl or --neighbour-skin out of the scene
+field's range, --t-end not after the release, --threads below 1, an arch that is unknown or
+that this machine lacks) stop the script before any case runs: one line naming the option,
+its value and what is allowed, exit code 2 (the package's own checks: scenes.parameters,
+Scene.validate, runtime.init).
 """
-import argparse
 import os
 import platform
 import time
@@ -25,19 +29,46 @@ import numpy as np
 
 import taichi_sph as ts
 from taichi_sph.analysis import impact
-from taichi_sph.core import runtime
+from taichi_sph.core.errors import SceneError
 from taichi_sph.scenes import library as scenes
+from taichi_sph.scenes.model import SPECS
+from taichi_sph.scenes.parameters import PARAMS
 
-from bench import pairs_per_step  # benchmarks/bench.py (this script's folder is on sys.path)
+# benchmarks/bench.py (this script's folder is on sys.path)
+from bench import Parser, as_option, check_arch, check_count, init, pairs_per_step, refused
+
+OPTIONS = {"cfl": "--cfl", "t_end": "--t-end", "neighbour_skin": "--neighbour-skin",
+           "resolution": "--resolution"}
+
+
+def case_scene(resolution, air, t_end, cfl=None, skin=None):
+    """The scene of one case, checked (Scene.validate; SceneError naming the option)."""
+    try:
+        sc = scenes.oger2005(resolution=resolution, air=air)
+        sc.t_end = t_end
+        if cfl is not None:
+            sc.cfl = cfl
+        if skin is not None:
+            sc.neighbour_skin = skin
+        sc.validate()
+    except SceneError as e:
+        raise as_option(e, OPTIONS) from None
+    return sc
+
+
+def presets(text):
+    """The comma-separated presets of --resolution, each checked (SceneError)."""
+    names = [r.strip() for r in text.split(",")]
+    allowed = PARAMS["resolution"].choices
+    bad = [r for r in names if r not in allowed]
+    if bad:
+        raise SceneError("--resolution", text, f"comma-separated presets, each one of "
+                         f"{allowed} ({bad[0]!r} is not)")
+    return names
 
 
 def run_case(resolution, air, t_end, cfl=None, skin=None):
-    sc = scenes.oger2005(resolution=resolution, air=air)
-    sc.t_end = t_end
-    if cfl is not None:
-        sc.cfl = cfl
-    if skin is not None:
-        sc.neighbour_skin = skin
+    sc = case_scene(resolution, air, t_end, cfl, skin)
     t0 = time.perf_counter()
     sim = ts.Simulation(sc)
     sim.step()  # the first step compiles the step kernels: setup, not stepping
@@ -82,7 +113,7 @@ def line(r):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = Parser(description=__doc__.splitlines()[0])
     ap.add_argument("--resolution", default="coarse,medium,fine,paper",
                     help="comma-separated presets (default: all four)")
     ap.add_argument("--air", choices=("both", "yes", "no"), default="both")
@@ -92,19 +123,30 @@ def main(argv=None):
     ap.add_argument("--cfl", type=float, default=None)
     ap.add_argument("--neighbour-skin", type=float, default=None)
     a = ap.parse_args(argv)
-    runtime.init(a.arch, threads=a.threads)
+    # every argument and every case's scene checked before Taichi starts
+    check_count("--threads", a.threads)
+    check_arch("--arch", a.arch)
+    if a.cfl is not None:
+        SPECS["cfl"].check("--cfl", a.cfl)
+    if a.neighbour_skin is not None:
+        SPECS["neighbour_skin"].check("--neighbour-skin", a.neighbour_skin)
+    resolutions = presets(a.resolution)
+    airs = {"both": (True, False), "yes": (True,), "no": (False,)}[a.air]
+    for res in resolutions:
+        for air in airs:
+            case_scene(res, air, a.t_end, a.cfl, a.neighbour_skin)
+    init(a.arch, a.threads)  # an arch this machine lacks: refused here, before any case
     print(f"# oger2005 release -> {a.t_end} s; arch={a.arch}, threads="
           f"{a.threads or os.cpu_count()}, {platform.machine()}, {os.cpu_count()} CPUs, "
           f"{platform.processor() or platform.platform()}", flush=True)
-    airs = {"both": (True, False), "yes": (True,), "no": (False,)}[a.air]
     failed = 0
-    for res in a.resolution.split(","):
+    for res in resolutions:
         for air in airs:
-            r = run_case(res.strip(), air, a.t_end, a.cfl, a.neighbour_skin)
+            r = run_case(res, air, a.t_end, a.cfl, a.neighbour_skin)
             print(line(r), flush=True)
             failed += r["stopped"] is not None
     return 1 if failed else 0
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(refused("oger2005.py", main))

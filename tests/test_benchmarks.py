@@ -52,3 +52,38 @@ def test_pysph_ratio_is_taken_within_each_round(monkeypatch, capsys):
                 f"2.00-4.00)") in out, out
     assert row["pysph off its threads"] == [4]
     assert "left out of the ratios" in out and "10.00*" in out, out
+
+
+def _script(name, *args):
+    env = dict(os.environ, ENABLE_TAICHI_HEADER_PRINT="0")
+    return subprocess.run([sys.executable, os.path.join(BENCH, name), *args],
+                          capture_output=True, text=True, env=env, timeout=120)
+
+
+@pytest.mark.parametrize("script, args, option", [
+    ("oger2005.py", ["--resolution", "paper,bogus"], "--resolution"),  # paper never starts
+    ("oger2005.py", ["--cfl", "-1"], "--cfl"),
+    ("oger2005.py", ["--t-end", "0.1"], "--t-end"),            # before the release (0.34 s)
+    ("oger2005.py", ["--threads", "0"], "--threads"),
+    ("oger2005.py", ["--threads", "-2"], "--threads"),
+    ("oger2005.py", ["--arch", "metal"], "--arch"),
+    ("oger2005.py", ["--threads", "two"], "--threads"),         # argparse's own, one line
+    ("bench.py", ["--threads", "0"], "--threads"),
+    ("bench.py", ["--sizes", "10000", "0"], "--sizes"),
+    ("bench.py", ["--steps", "0"], "--steps"),
+    ("bench.py", ["--repeats", "-1"], "--repeats"),
+    ("bench.py", ["--precisions", "f16"], "--precisions"),
+])
+def test_benchmark_bad_argument_is_one_line_exit_2(script, args, option):
+    """Refused before Taichi starts or any case runs: exit code 2, one line on stderr naming
+    the option, nothing on stdout (the header comes after the checks).  At b722dc0 (each
+    run under a 20 s limit): oger2005.py with 'paper,bogus' was still running `paper`, with
+    --threads 0 ran (on all cores), with --cfl -1, --t-end 0.1 and --arch metal ended in a
+    SceneError traceback (exit 1), with --threads -2 in Taichi's 'ValueError:
+    vector::_M_default_append'; bench.py with --threads 0, --sizes ... 0 and --steps 0 ran,
+    --repeats -1 ended in an IndexError, --precisions f16 in a traceback; argparse's own
+    errors took 4 lines (usage)."""
+    p = _script(script, *args)
+    err = p.stderr.strip().splitlines()
+    assert p.returncode == 2 and len(err) == 1 and option in err[0], (p.returncode, p.stderr)
+    assert "Traceback" not in p.stderr and p.stdout == "", p.stdout

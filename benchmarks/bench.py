@@ -12,8 +12,10 @@ excluding the first steps (compilation and warm-up), the neighbour-list builds a
 timed steps (with the scene's neighbour skin, or --neighbour-skin), and the cost per
 particle-step in ns; at the end, per integrator and precision, the spread of that cost over
 the sizes (largest / smallest, and the extremes against their mean: the scaling).  With
---repeats N each case runs N times, in turn over the cases, and its row is the run of
-median wall time (the range of all N after it).  Figures, not tests.
+--repeats N each case runs N times, in turn over the cases, and its row gives the median
+wall time of the N runs (statistics.median: with an even N the mean of the two middle runs)
+and the rates and cost from it, then the range of the cost over all N, fastest-slowest.
+Figures, not tests.
 
 Bad arguments (a size, --steps or --repeats below 1, --threads below 1, --warm below 0, an
 unknown scene, precision, integrator or arch, a skin out of range, an arch this machine
@@ -24,6 +26,7 @@ import argparse
 import math
 import os
 import platform
+import statistics
 import sys
 import time
 
@@ -166,6 +169,7 @@ def run_case(scene_name, n_target, precision, integrator, steps, arch, warm=5, s
     n = sim.solver.n
     return {"scene": scene_name, "precision": precision, "integrator": integrator,
             "particles": n, "fluid": sim.info["n_fluid"], "steps": steps, "wall_s": el,
+            "pairs": pairs,
             "psps": n * steps / el, "nips": pairs * steps / el,
             "builds": sim.solver.list_builds - b0, "skin": scene.neighbour_skin,
             "neighbours": fluid_pairs / max(sim.info["n_fluid"], 1),
@@ -185,7 +189,8 @@ def main(argv=None):
     ap.add_argument("--warm", type=int, default=5)
     ap.add_argument("--repeats", type=int, default=1,
                     help="runs of each case (fresh simulations, in turn over the cases); the "
-                         "row is the run of median cost, with the range of the others")
+                         "row is their median wall time (an even N: the mean of the two "
+                         "middle runs), with the range of the cost over all N")
     a = ap.parse_args(argv)
     check_args(a)  # all of them before Taichi starts
     init(a.arch, a.threads)
@@ -205,11 +210,16 @@ def main(argv=None):
     cost = {}
     for (n_target, prec, integ) in cases:
         rs = sorted(runs[(n_target, prec, integ)], key=lambda r: r["wall_s"])
-        r = rs[len(rs) // 2]
+        # the median wall time (with an even count the mean of the two middle runs) and the
+        # figures from it; the counts (particles, neighbours, builds) of the middle run
+        r = dict(rs[len(rs) // 2])
+        wall = statistics.median(q["wall_s"] for q in rs)
+        r.update(wall_s=wall, psps=r["particles"] * r["steps"] / wall,
+                 nips=r["pairs"] * r["steps"] / wall)
         ns = 1e9 / r["psps"]
         cost.setdefault((prec, integ), []).append(ns)
-        spread = (f"  ({1e9 / rs[-1]['psps']:.1f}-{1e9 / rs[0]['psps']:.1f} ns over "
-                  f"{len(rs)} runs)" if len(rs) > 1 else "")
+        spread = (f"  ({1e9 / rs[0]['psps']:.1f}-{1e9 / rs[-1]['psps']:.1f} ns over "
+                  f"{len(rs)} runs, fastest-slowest)" if len(rs) > 1 else "")
         print(f"{r['particles']:>9} {r['fluid']:>7} {prec:>4} {integ:>19} "
               f"{r['steps']:>5} {r['wall_s']:>7.2f} {r['psps'] / 1e6:>11.2f} "
               f"{r['nips'] / 1e6:>11.1f} {r['neighbours']:>5.1f} "

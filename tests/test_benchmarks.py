@@ -87,3 +87,26 @@ def test_benchmark_bad_argument_is_one_line_exit_2(script, args, option):
     err = p.stderr.strip().splitlines()
     assert p.returncode == 2 and len(err) == 1 and option in err[0], (p.returncode, p.stderr)
     assert "Traceback" not in p.stderr and p.stdout == "", p.stdout
+
+
+def test_bench_row_is_the_median_and_the_range_fastest_first(monkeypatch, capsys):
+    """Four repeats of 1, 4, 2 and 3 s (10 steps of 1000 particles): the row's wall time is
+    their median 2.5 s (250000 ns per particle-step) and the range 100000.0-400000.0 ns,
+    fastest first.  At b722dc0 the row was the slower middle run (3 s, 300000 ns) and the
+    range printed slowest first (400000.0-100000.0)."""
+    bench = _module("bench", monkeypatch)
+    walls = iter([1.0, 4.0, 2.0, 3.0])
+
+    def fake_case(scene, n, prec, integ, steps, arch, warm=5, skin=None):
+        w = next(walls)
+        return {"scene": scene, "precision": prec, "integrator": integ, "particles": 1000,
+                "fluid": 800, "steps": steps, "wall_s": w, "psps": 1000 * steps / w,
+                "nips": 20000 * steps / w, "pairs": 20000, "builds": 1, "skin": 0.1,
+                "neighbours": 20.0, "candidates_per_neighbour": 2.5}
+    monkeypatch.setattr(bench, "run_case", fake_case)
+    monkeypatch.setattr(bench, "init", lambda arch, threads: None)
+    bench.main(["--sizes", "10000", "--steps", "10", "--precisions", "f32", "--integrators",
+                "symplectic", "--repeats", "4"])
+    row = capsys.readouterr().out.splitlines()[-1].split()
+    assert row[5] == "2.50" and row[11] == "250000.0", row      # wall s, ns/p-step
+    assert row[12:14] == ["(100000.0-400000.0", "ns"], row

@@ -42,6 +42,7 @@ run went unstable (what it produced up to then is still plotted and summarised).
 """
 import argparse
 import json
+import math
 import os
 import sys
 import time
@@ -49,6 +50,7 @@ import time
 import numpy as np
 
 import taichi_sph as ts
+from taichi_sph.cli import OneLineParser
 from taichi_sph.scenes import library as scenes
 from taichi_sph.analysis import impact
 
@@ -62,7 +64,7 @@ RUNS = (("air", True), ("no_air", False))
 
 
 def parse(argv):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = OneLineParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dx", type=float, default=0.02, help="particle spacing [m] (default 0.02)")
     ap.add_argument("--t-end", type=float, default=0.40,
                     help="end of the runs [s] from the release (keel contact at 0.3527 s; "
@@ -451,13 +453,20 @@ def main(argv=None):
     plt = need_matplotlib()
     from taichi_sph.render import FrameRecorder, prepare_folder
     try:  # all input checked before anything is written
-        made = {key: scenes.oger2005(dx=args.dx, air=air, gap=GAP, t_end=args.t_end)
-                for key, air in RUNS}
-        for sc in made.values():
-            if args.t_end <= sc.info["t0"]:  # named as the demo's flag, before the scene's check
-                raise ts.SceneError("--t-end", args.t_end, f"a time after the start "
-                                    f"t0 = {sc.info['t0']:.4f} s")
-            sc.validate()
+        if not (math.isfinite(args.dx) and args.dx > 0):  # oger2005's 0 would be its preset
+            raise ts.SceneError("--dx", args.dx, "a finite spacing > 0 [m]")
+        try:
+            made = {key: scenes.oger2005(dx=args.dx, air=air, gap=GAP, t_end=args.t_end)
+                    for key, air in RUNS}
+            for sc in made.values():
+                if args.t_end <= sc.info["t0"]:  # named as the demo's flag, before the
+                    raise ts.SceneError("--t-end", args.t_end,  # scene's own check
+                                        f"a time after the start t0 = {sc.info['t0']:.4f} s")
+                sc.validate()
+        except ts.SceneError as e:  # a scene the spacing does not fit (too coarse, or too
+            if e.parameter.startswith(("bodies", "dx", "tank")):  # fine for the memory)
+                raise ts.SceneError("--dx", args.dx, f"a spacing the scene fits ({e})") from None
+            raise
         from taichi_sph.render import Canvas
         Canvas(FRAME_SIZE, **frame_view(made["air"], args.scale, args.phases))  # checks them
         prepare_folder(args.out, "--out")

@@ -366,8 +366,17 @@ def add_convergence_parser(sub):
     cv.add_argument("--quiet", action="store_true")
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """argparse whose own errors (a value of the wrong type, a choice not offered, an
+    unknown option) are one line and exit code 2, like a SceneError, instead of the usage
+    block (its subcommands' parsers are of this class too)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="taichi-sph", description=__doc__.splitlines()[0])
+    ap = OneLineParser(prog="taichi-sph", description=__doc__.splitlines()[0])
     ap.add_argument("--version", action="version", version=version_text())
     sub = ap.add_subparsers(dest="cmd", required=True)
     sc = sub.add_parser("scenes", help="list scenes with their parameters, defaults and "

@@ -244,3 +244,16 @@ def test_docs_cli_md_solver_fields_are_the_settable_ones():
     assert len(keys) == len(set(keys)), keys
     assert set(keys) == set(COMMON), (sorted(set(keys) - set(COMMON)),
                                       sorted(set(COMMON) - set(keys)))
+
+
+@pytest.mark.parametrize("argv", [["render", "x", "--size", "a", "b"],
+                                  ["render", "x", "--movie", "avi"],
+                                  ["bogus"], ["run", "dam_break", "--arch", "metal", "--out", "x"]])
+def test_argparse_errors_are_one_line_exit_2(argv, capsys):
+    """A value of the wrong type, a choice not offered, an unknown command: one line and
+    exit code 2, as any bad input (argparse printed its usage block: 5-9 lines)."""
+    with pytest.raises(SystemExit) as e:
+        cli.main(argv)
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "error:" in err[0], err

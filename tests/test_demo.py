@@ -95,7 +95,9 @@ def test_demo_end_to_end_tiny(tmp_path, capsys):
 def test_demo_bad_input_writes_nothing(tmp_path, capsys):
     pytest.importorskip("matplotlib")
     demo = load_demo()
-    for argv, word in ((["--dx", "-0.02"], "dx"), (["--t-end", "0.2"], "--t-end"),
+    for argv, word in ((["--dx", "-0.02"], "--dx"), (["--dx", "0"], "--dx"),
+                       (["--dx", "0.3"], "--dx"),  # no room for the wedge: named as --dx
+                       (["--t-end", "0.2"], "--t-end"),
                        (["--dx", "0.04", "--out", str(tmp_path / "afile" / "x")], "--out"),
                        (["--dx", "0.04", "--scale", "cubic"], "scale"),
                        (["--dx", "0.04", "--phases", "some"], "phases")):

@@ -281,13 +281,13 @@ def water_top_under_the_body(gap):
     return out, sc
 
 
-@pytest.mark.parametrize("gap_spacings", [1.0, 2.0])
+@pytest.mark.parametrize("gap_spacings", [1.3, 1.5, 2.0])
 def test_the_gap_under_a_hovering_body_stays_empty(gap_spacings):
-    """A body hovering one or two spacings above still water without air: the water is
-    drawn up to its surface (within a quarter spacing) and the gap above it is empty.  The
-    body's particles counted in the coverage sum (as before) painted the gap as water: at
-    one spacing 1.6 mm left of 20 mm (the demo's frame without air showed the water
-    wetting the keel over 0.12 m), at half a spacing closed."""
+    """A body hovering 1.3 to 2 spacings (h = 1.5 spacings) above still water without air:
+    the water is drawn up to its surface (within a quarter spacing) and the gap above it is
+    empty.  Where the body's particles completed the coverage any fluid with weight there
+    took the pixel (as before): under a hull 1.1-1.3 spacings up, a strip of water along
+    its bottom, apart from the water below (1.22 spacings up at a gap of 1.3)."""
     from taichi_sph.render.kernels import EMPTY
     gap = gap_spacings * DX
     cols, sc = water_top_under_the_body(gap)
@@ -297,16 +297,19 @@ def test_the_gap_under_a_hovering_body_stays_empty(gap_spacings):
         assert between.any() and (col[between] == EMPTY).all(), col[between]
 
 
-def test_a_gap_under_a_quarter_spacing_is_closed():
-    """Water a quarter spacing short of the hull (as after contact, where the water pressed
-    on the hull sits 0.5-1 spacing from the outline) is drawn up to the outline: below
-    the particles' resolution (canvas._close_hull_gaps); left open, a white sliver with
-    a black line ran along the hull's wetted bottom in the demo's post-contact frames."""
+@pytest.mark.parametrize("gap_spacings", [0.25, 0.5, 0.9])
+def test_a_gap_under_a_spacing_is_closed(gap_spacings):
+    """Water up to 0.9 spacing short of the hull (as after contact: the water pressing on
+    the hull sits 0.5-1.4 spacings from the outline) is in contact, drawn up to the outline
+    (canvas.CONTACT_SUM): the particles do not resolve a narrower gap.  With the body's
+    particles left out of the coverage, a white sliver with a black line ran along the
+    hull's wetted bottom in the demo's post-contact frames."""
     from taichi_sph.render.kernels import BODY_CAT
-    cols, sc = water_top_under_the_body(0.25 * DX)
+    cols, sc = water_top_under_the_body(gap_spacings * DX)
     for top, col, ys in cols:
         k = int(np.nonzero(col == 0)[0].min())  # the top water pixel: the body right above
-        assert col[k - 1] == BODY_CAT and top > 0.1 * DX, (col[k - 3:k + 1], top)
+        assert col[k - 1] == BODY_CAT and top > (gap_spacings - 0.1) * DX, (col[k - 3:k + 1],
+                                                                            top)
 
 
 def test_run_range_ignores_the_fluid_a_body_hides(tmp_path):

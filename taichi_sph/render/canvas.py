@@ -45,6 +45,18 @@ PHASE_MODES = ("auto", "separate", "together")
 INTERFACE_MODES = ("line", "particles", "none")
 
 
+# A fluid whose own Shepard sum at a pixel next to a body is at least this is in contact
+# with the body there (kernels.classify): the body's particles complete its coverage up to
+# the outline.  It is the sum at the outline of a fluid whose drawn edge stops 0.9 spacing
+# short of it (0.116 at h = 1.5 spacings, 0.084 at 1.33): water pressing on a hull sits
+# about a spacing off it (in the demo at t = 0.3649 s, dx = 0.02, the water loading the
+# bottom at 20-70 kPa has its nearest particle 0.50-1.41 spacings from the outline).  A
+# free surface further from a hull than about 1.3 spacings is drawn with its gap; one
+# nearer is not resolved by the particles (two half-spaces a spacing apart still sum to
+# 0.5 across the gap at h = 1.5 spacings).
+CONTACT_SUM = 0.1
+
+
 def _interface_mode(interface):
     if isinstance(interface, np.ndarray):
         return interface.astype(bool).reshape(-1)
@@ -312,11 +324,10 @@ class Canvas:
                          n_ph, bw)
             K.own_discs(px, py, (s * sc) ** 2, chan, wsum, n_ph, self.coverage, own)
             K.classify(wsum, fsum, own, n_ph, self.coverage, draw_bodies,
-                       ambient_phase(particles, phase, fluid, ids), cat, val)
+                       ambient_phase(particles, phase, fluid, ids), CONTACT_SUM, cat, val)
         segments = self._segments(polygons, roi, box) if polygons else []
         if segments and bw > 0 and bh > 0:     # what a body hides is the body's
             cat[self._covered(segments, box)] = K.BODY_CAT
-            cat, val = _close_hull_gaps(cat, val, wsum, fsum, n_ph, s[kind == BODY] * sc)
         view = img[j0:j1, i0:i1]
         real = np.full(cat.shape, np.nan)
         for p in ids:
@@ -501,30 +512,6 @@ def row_lists(py, reach, use, n_rows):
     order = np.argsort(rows, kind="stable")
     start = np.searchsorted(rows[order], np.arange(n_rows + 1)).astype(np.int32)
     return start, np.ascontiguousarray(items[order].astype(np.int32))
-
-
-# Gaps between a body's outline and the fluid narrower than this many particle spacings
-# are drawn closed (_close_hull_gaps): the particles do not resolve them.  Weakly
-# compressible SPH holds a fluid that presses on a boundary about a spacing off it: in the
-# demo at t = 0.3649 s (dx = 0.02) the water loading the hull's bottom at 20-70 kPa has its
-# nearest particle 0.50-1.41 spacings from the outline (its drawn edge up to 0.9 spacing
-# short of it); a free surface `gap` under a hull has it at gap + 0.5.  A wider gap is
-# drawn as it is: a hull above the water without air shows its gap.
-CONTACT_GAP = 0.9
-
-
-def _close_hull_gaps(cat, val, wsum, fsum, n_ph, body_spacing_px):
-    """cat, val with the gaps between the body and the fluid narrower than CONTACT_GAP
-    spacings (the bodies' particle spacing, in pixels) given to the fluid on their side
-    (kernels.close_gaps)."""
-    if not len(body_spacing_px) or n_ph == 0:
-        return cat, val
-    r = 0.5 * CONTACT_GAP * float(np.median(body_spacing_px))
-    if r < 1.0:
-        return cat, val
-    out_cat, out_val = cat.copy(), val.copy()
-    K.close_gaps(cat, wsum, fsum, r, n_ph, out_cat, out_val)
-    return out_cat, out_val
 
 
 def _dilate(mask, r):

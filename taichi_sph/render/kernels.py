@@ -129,6 +129,7 @@ def classify(wsum: ti.types.ndarray(dtype=ti.f64, ndim=3),
              fsum: ti.types.ndarray(dtype=ti.f64, ndim=3),
              own: ti.types.ndarray(dtype=ti.i32, ndim=2),
              n_values: ti.i32, coverage: ti.f64, draw_bodies: ti.i32, ambient: ti.i32,
+             contact: ti.f64,
              cat: ti.types.ndarray(dtype=ti.i32, ndim=2),
              value: ti.types.ndarray(dtype=ti.f64, ndim=2)):
     """Per pixel: inside a spray disc (own_discs) that disc's phase; else EMPTY where the
@@ -136,17 +137,16 @@ def classify(wsum: ti.types.ndarray(dtype=ti.f64, ndim=3),
     channel of largest sum among the fluid phases (0 .. n_values - 1) and the wall (next
     channel), or the body (last channel, when draw_bodies; else its pixels are COVERED unless
     a fluid or wall sum is there); value = fsum / wsum of the phase (the Shepard
-    interpolate, normalised units).  A body drawn from its outline (draw_bodies 0) adds
-    nothing to the sum a phase is drawn by: its particles' kernel tails reach 2 h beyond
-    the hull, and counted they painted the gap between a hovering hull and the water as
-    water (a 2 cm gap under a 2 cm lattice closed to 1.6 mm, a 1 cm gap closed; before
-    contact the water reached up to the keel through the cushion).  Where the body's sum
-    alone completes the coverage, the pixel is the `ambient` phase (>= 0 in a scene whose
-    fluids fill the tank: the lightest, the air) if that phase has the most weight there: the
-    space between a hull and the particles nearest it is air the particles leave
-    unresolved (the fluid is seeded from half a spacing off the outline and kept a quarter
-    spacing off it), not a cavity; without an ambient phase such a pixel is empty (a free
-    surface faces nothing)."""
+    interpolate, normalised units).  A body drawn from its outline (draw_bodies 0) does not
+    make a fluid by itself: its particles' kernel tails reach 2 h past the hull, and where
+    the body's sum completed the coverage the pixel went to any fluid with weight there,
+    painting the gap between a hovering hull and the water as water (1.6 mm left of a gap
+    of 1.5 spacings; before contact the water reached the keel through the cushion).  Where
+    it completes the coverage now, the pixel is the best fluid only if that fluid is in
+    contact (its own sum at least `contact`: Canvas.contact_sum) or is the `ambient` phase
+    (>= 0 in a scene whose fluids fill the tank: the lightest, the air, which fills what
+    the particles next to a hull leave unresolved); else it stays empty.
+    """
     for j, i in ti.ndrange(cat.shape[0], cat.shape[1]):
         total = ti.cast(0.0, ti.f64)
         for c in range(n_values + 1 + draw_bodies):
@@ -163,10 +163,10 @@ def classify(wsum: ti.types.ndarray(dtype=ti.f64, ndim=3),
         if own[j, i] > 0:
             out = own[j, i] - 1
             v = fsum[out, j, i] / ti.max(wsum[out, j, i], 1e-300)
-        elif (draw_bodies == 0 and total < coverage and ambient >= 0 and ambient == best
-              and total + body >= coverage):
-            out = ambient
-            v = fsum[ambient, j, i] / wsum[ambient, j, i]
+        elif (draw_bodies == 0 and total < coverage and 0 <= best < n_values
+              and total + body >= coverage and (best == ambient or bestw >= contact)):
+            out = best                  # a fluid the body's particles complete: in contact
+            v = fsum[best, j, i] / bestw
         elif total >= coverage:
             if draw_bodies == 1 and body >= bestw:
                 out = BODY_CAT
@@ -260,37 +260,3 @@ def polygon_cover(cover: ti.types.ndarray(dtype=ti.i32, ndim=2),
         if hit == 2 or (fill == 1 and hit == 1):
             cover[j - j0, i - i0] = 1
 
-
-@ti.kernel
-def close_gaps(cat: ti.types.ndarray(dtype=ti.i32, ndim=2),
-               wsum: ti.types.ndarray(dtype=ti.f64, ndim=3),
-               fsum: ti.types.ndarray(dtype=ti.f64, ndim=3), r: ti.f64, n_values: ti.i32,
-               out_cat: ti.types.ndarray(dtype=ti.i32, ndim=2),
-               out_val: ti.types.ndarray(dtype=ti.f64, ndim=2)):
-    """Each pixel left EMPTY or COVERED that lies within r pixels (Euclidean) of a body
-    pixel (BODY_CAT) and within r of a fluid phase's pixel takes that phase (of those that
-    reach it, the one of largest weight) with its Shepard value there: out_cat / out_val
-    (copies of the input where nothing changes).  A gap wider than 2 r keeps every pixel."""
-    ri = ti.cast(ti.ceil(r), ti.i32)
-    H, W = cat.shape[0], cat.shape[1]
-    for j, i in ti.ndrange(H, W):
-        c0 = cat[j, i]
-        if c0 == EMPTY or c0 == COVERED:
-            near_body = 0
-            best = -1
-            bestw = ti.cast(0.0, ti.f64)
-            for dj in range(-ri, ri + 1):
-                for di in range(-ri, ri + 1):
-                    jj, ii = j + dj, i + di
-                    if (0 <= jj < H and 0 <= ii < W
-                            and ti.cast(dj * dj + di * di, ti.f64) <= r * r):
-                        c = cat[jj, ii]
-                        if c == BODY_CAT:
-                            near_body = 1
-                        elif 0 <= c < n_values:
-                            if wsum[c, j, i] > bestw:
-                                bestw = wsum[c, j, i]
-                                best = c
-            if near_body == 1 and best >= 0:
-                out_cat[j, i] = best
-                out_val[j, i] = fsum[best, j, i] / bestw

@@ -59,6 +59,7 @@ FRAME_INTERVAL = 1e-3  # [s] of simulated time between frames
 FRAME_SIZE = (1280, 540)
 COMPARE_TIME = 0.35    # [s] the side-by-side frame, with and without air (before contact)
 COMPARE_SIZE = (960, 540)
+COMPARE_GAP = 40      # [px] white between the two panels of compare_<t>.png
 SMOOTH = 1e-3          # [s] width of the moving average of the accelerations
 RUNS = (("air", True), ("no_air", False))
 
@@ -399,7 +400,9 @@ def compare_frame(out, grabs, made, scale=None, phases="auto"):
                     **frame_view(made[key], scale, phases))
         panels.append(cv.render(parts, time=t, polygons=polys))
     path = os.path.join(out, f"compare_{COMPARE_TIME:.4f}.png")
-    save_png(np.concatenate(panels, axis=1), path)
+    gap = np.full((COMPARE_SIZE[1], COMPARE_GAP, 3), 255, np.uint8)  # the left panel's title
+    save_png(np.concatenate(sum(([p, gap] for p in panels), [])[:-1], axis=1), path)  # apart
+    # from the right one's time
     return path
 
 

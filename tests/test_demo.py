@@ -61,7 +61,9 @@ def test_demo_end_to_end_tiny(tmp_path, capsys):
     assert "sensors.png" in files
     assert iio.imread(os.path.join(out, "sensors.png")).ndim == 3
     both = iio.imread(os.path.join(out, f"compare_{demo.COMPARE_TIME:.4f}.png"))
-    assert both.shape == (demo.COMPARE_SIZE[1], 2 * demo.COMPARE_SIZE[0], 3)
+    W = demo.COMPARE_SIZE[0]
+    assert both.shape == (demo.COMPARE_SIZE[1], 2 * W + demo.COMPARE_GAP, 3)
+    check_compare_panels(both[:, :W], both[:, W + demo.COMPARE_GAP:])
     plot = iio.imread(os.path.join(out, "accelerations.png"))
     assert plot.ndim == 3 and plot.shape[0] > 500 and plot.shape[1] > 700
     text = open(os.path.join(out, "summary.txt")).read()
@@ -179,6 +181,27 @@ def check_cushion_visible(demo, h5_path):
     assert got is not None and got["gap_pixels"] > 1000 and got["far_pixels"] > 1000, got
     assert got["over"] > 200.0 and got["fraction"] > 0.25, (t, got)
     return t, got["over"], got["fraction"]
+
+
+def check_compare_panels(with_air, without_air):
+    """The side-by-side frame: the air's colours (green-purple, off the grey centre the
+    maps share) fill a share of the left panel and none of the right one, the right panel
+    is whiter where the left has air, and both show the water's colours (panels swapped,
+    or both drawn from one run, fail)."""
+    from taichi_sph.render import MAPS
+    from taichi_sph.render.colour import map_for
+
+    def share(img, lut):
+        a = np.asarray(img, np.int64).reshape(-1, 3)
+        c = (a[:, 0] << 16) | (a[:, 1] << 8) | a[:, 2]
+        lc = np.asarray(lut, np.int64)[np.abs(np.arange(256) - 127.5) > 24]  # not the grey
+        # centre both maps share
+        return np.isin(c, (lc[:, 0] << 16) | (lc[:, 1] << 8) | lc[:, 2]).mean()
+    air, water = MAPS[map_for("symmetric", 1)], MAPS[map_for("symmetric", 0)]
+    assert share(with_air, air) > 0.01 and share(without_air, air) == 0.0  # bar: 0.6 %
+    assert share(with_air, water) > 0.02 and share(without_air, water) > 0.02
+    white = [(np.asarray(p) == 255).all(axis=2).mean() for p in (with_air, without_air)]
+    assert white[1] - white[0] > 0.03, white  # where the air run has air: margins aside
 
 
 def check_water_not_saturated(demo, out, frames):

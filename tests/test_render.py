@@ -603,3 +603,44 @@ def test_frames_during_a_run(tmp_path):
     check_xdmf(os.path.join(out, "run.xdmf"), os.path.join(out, "run.h5"), 2)
     cfg = json.loads(h5py.File(os.path.join(out, "run.h5"), "r").attrs["config"])
     assert cfg["dx"] == 0.1
+
+
+def test_the_drawn_outline_holds_the_body_particles_of_a_run(tmp_path):
+    """A heeled wedge's run (dx 0.04, 10 deg heel, free: it falls, hits and turns): at
+    each snapshot the outline the frames draw (h5_body_polygons: the config's polygon
+    placed by the interpolated body series) holds every body particle of the snapshot, at
+    least a third of a spacing inside it (their first layer lies half a spacing in), and
+    the frame draws the body's colour at their pixels.  The fill being inside the outline
+    holds by construction; this checks that the outline is where the body is."""
+    from taichi_sph.render.frames import h5_body_polygons, open_run
+    from taichi_sph.render.kernels import BODY_CAT
+    from taichi_sph.scenes.library import wedge_drop
+    scene = wedge_drop(dx=0.04, heel_deg=10.0, gap=0.02)
+    scene.t_end, scene.output_interval = scene.info["t0"] + 0.02, 0.005
+    out = str(tmp_path / "wedge")
+    ts.Simulation(scene).run(out=out)
+    f = open_run(os.path.join(out, "run.h5"))
+    keys = sorted(f["particles"].keys())
+    assert len(keys) >= 4
+    angles = []
+    for key in keys:
+        g = f["particles"][key]
+        t = float(g.attrs["time"])
+        body = g["kind"][()] == 2
+        pts = g["position"][()][body]
+        spacing = np.sqrt(g["volume"][()][body])
+        (poly,) = h5_body_polygons(f, t)
+        if np.allclose(poly[0], poly[-1]):
+            poly = poly[:-1]                            # the closing vertex repeated
+        assert inside_polygon(pts[:, 0], pts[:, 1], poly).all(), t
+        assert (edge_distance(pts[:, 0], pts[:, 1], poly) >= spacing / 3).all(), t
+        roi = (pts[:, 0].min() - 0.1, pts[:, 1].min() - 0.1, pts[:, 0].max() + 0.1,
+               pts[:, 1].max() + 0.1)
+        cv = R.Canvas((480, 240), "pressure", roi=roi)
+        cv.render({k: g[k][()] for k in g.keys()}, time=t, polygons=[poly])
+        sc, _, _, (i0, j0, i1, j1) = cv.viewport(roi)
+        c, r = np.floor(cv.world_to_pixel(pts, roi)).astype(int).T
+        assert (cv.last_categories[r - j0, c - i0] == BODY_CAT).all(), t
+        angles.append(float(np.interp(t, f["bodies"]["wedge"]["time"][()],
+                                      f["bodies"]["wedge"]["angle"][()])))
+    assert np.ptp(angles) > 1e-4      # the body turned: the outline followed a rotation

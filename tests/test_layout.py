@@ -125,3 +125,27 @@ def test_no_module_over_650_lines():
     long = {name: n for name, path in _modules().items()
             if (n := sum(1 for _ in open(path, encoding="utf-8"))) > MAX_LINES}
     assert long == {}
+
+
+def _packages(edges):
+    """The import graph between sub-packages (taichi_sph.X.* collapsed to X; the package's
+    own modules are their own nodes), without the imports inside one sub-package."""
+    def part(m):
+        return m.split(".")[1] if "." in m else "(package)"
+    out = {}
+    for a, deps in edges.items():
+        out.setdefault(part(a), set()).update(part(b) for b in deps if part(b) != part(a))
+    return out
+
+
+def test_sub_packages_of_one_layer_do_not_import_each_other_both_ways():
+    """Layers allow imports within a layer; between sub-packages that must still be one
+    way (scenes and analysis share a layer: one may use the other, not both).  The check
+    finds a cycle made by one import from analysis back into scenes and from scenes into
+    analysis."""
+    edges = _imports(_modules())
+    pk = _packages(edges)
+    assert _cycles(pk) == [], _cycles(pk)
+    pk.setdefault("scenes", set()).add("analysis")
+    pk.setdefault("analysis", set()).add("scenes")
+    assert ["analysis", "scenes"] in _cycles(pk)

@@ -27,8 +27,7 @@ order): off by dt/2 d/dt(v_ij . F_ij r_ij) = dt/2 (F_ij |v_ij|^2 + F'_ij (v_ij .
 per pair (rho_i V_j times), F = W'/r < 0, so a close pair that spins about itself
 (v_ij . r_ij ~ 0) loses density every step.  In a splash droplet nothing restores it: the
 tension binds the pair tighter (a ~ m (P_i + P_j) / (rho_i rho_j)), it spins faster, and
-passes the sound speed.  Dam break, roof splash, T = 4.64-4.83: rho 945 -> 38 in 407 steps,
-with the continuity sum at x_{n+1} -1113 and the same sum at x_{n+1/2} +48 (delta-SPH +200).
+passes the sound speed (the evidence: docs/design.md, "Density at the drift's midpoint").
 
 `predictor_corrector` -- Monaghan's predictor-corrector (PEC: the predictor reuses the
 previous step's rates):

@@ -377,6 +377,54 @@ def test_scheduler_address_that_is_no_dask_scheduler(mode, tmp_path, capsys, no_
     assert "dask" in err and not out.exists()
 
 
+def test_scheduler_whose_workers_never_answer(tmp_path, capsys, no_runs, monkeypatch):
+    """A scheduler that answers and has a worker, but whose workers never return from the
+    version check (client.run): refused with one line naming --scheduler once
+    WORKER_TIMEOUT has passed, nothing written.  Before, _check_workers called client.run
+    without a deadline and the study hung there for ever (here: still waiting after 20 s)."""
+    import threading
+    import time
+    from taichi_sph.lab import parallel
+    if not parallel.dask_available():
+        pytest.skip("dask.distributed is not installed")
+    release = threading.Event()
+
+    class Hung:  # a client of a scheduler whose one worker hangs in whatever it runs
+        closed = False
+
+        def wait_for_workers(self, n, timeout=None):
+            return None
+
+        def run(self, fn, *a, **k):
+            release.wait()
+            return {}
+
+        def close(self):
+            Hung.closed = True
+    monkeypatch.setattr(parallel, "_connect", lambda address: Hung())
+    monkeypatch.setattr(parallel, "WORKER_TIMEOUT", 1.0, raising=False)
+    out, address = tmp_path / "s", "tcp://127.0.0.1:8786"
+    got = {}
+
+    def go():  # on a thread: a hang fails the test (after 20 s) instead of hanging it
+        try:
+            got["rc"] = cli.main(["study", "hydrostatic_tank", "--sweep", "dx=0.15,0.1",
+                                  "--out", str(out), "--scheduler", address])
+        except BaseException as e:  # noqa: BLE001
+            got["error"] = e
+    t0 = time.monotonic()
+    th = threading.Thread(target=go, daemon=True)
+    th.start()
+    th.join(20.0)
+    release.set()
+    assert not th.is_alive(), "still waiting for the workers after 20 s"
+    assert "error" not in got, repr(got.get("error"))
+    assert got["rc"] == 2 and time.monotonic() - t0 < 10.0
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"--scheduler = {address!r}" in err, err
+    assert "within 1 s" in err and Hung.closed and not out.exists()
+
+
 def parallel_available():
     from taichi_sph.lab import parallel
     return parallel.dask_available()

@@ -20,7 +20,8 @@ Taichi on one thread per process the numbers are those of an in-process study on
 to the bit; a study on several threads differs from them by round-off.  Timings are each
 case's own (one thread in a LocalCluster): not comparable with a two-thread in-process
 study's.  A bad value, dask missing for `local` or an ADDRESS, a scheduler that does not
-answer or has no worker with taichi-sph: SceneError before any run, nothing written.  An
+answer or has no worker with taichi-sph, workers that do not answer the version check
+within WORKER_TIMEOUT: SceneError before any run, nothing written.  An
 ADDRESS is first probed (probe_scheduler): a dask handshake and an `identity` request under
 one hard deadline of CONNECT_TIMEOUT, so that whatever listens there (a web server, a
 listener that accepts and says nothing, a host that does not route) is refused in seconds:
@@ -40,6 +41,7 @@ from ..core.errors import SceneError
 
 CHOICES = ("auto", "local", "none")
 CONNECT_TIMEOUT = 20.0   # seconds to reach a scheduler at an ADDRESS (and to see a worker)
+WORKER_TIMEOUT = 60.0    # seconds for its workers to answer worker_info (they import taichi-sph)
 # tcp:// or ws:// or no scheme (dask's default is tcp); host name, IPv4 or [IPv6]; the port
 # checked in address_ok.  Not tls:// (it needs certificates this CLI has no option for),
 # ucx:// (an extra package) or inproc:// (a scheduler inside this very process)
@@ -263,15 +265,46 @@ def _check_workers(client, address):
         raise SceneError("--scheduler", address, f"a scheduler with at least one worker (none "
                          f"joined within {CONNECT_TIMEOUT:g} s)") from None
     try:
-        info = client.run(worker_info)
+        info = _run_within(client, worker_info, WORKER_TIMEOUT)
+    except _NoAnswer:
+        raise SceneError("--scheduler", address, f"a cluster whose workers answer (they did "
+                         f"not run taichi-sph's version check within {WORKER_TIMEOUT:g} s)"
+                         ) from None
     except Exception as e:  # noqa: BLE001 -- the worker's import error, whatever it is
         raise SceneError("--scheduler", address, f"a cluster whose workers import taichi-sph "
-                         f"({type(e).__name__}: {e})") from None
+                         f"({_short(e)})") from None
     bad = {w: v for w, (v, _) in info.items() if v != __version__}
     if bad:
         w, v = next(iter(bad.items()))
         raise SceneError("--scheduler", address, f"a cluster whose workers run taichi-sph "
                          f"{__version__} (worker {w} has {v})")
+
+
+class _NoAnswer(Exception):
+    """client.run past its deadline (_run_within)."""
+
+
+def _run_within(client, fn, timeout):
+    """client.run(fn) under a deadline: _NoAnswer after `timeout` seconds.  Client.run
+    has no timeout of its own (distributed 2026.11: run(function, *args, workers, wait,
+    nanny, on_error, **kwargs), the kwargs going to `fn`), and a worker that hangs in `fn`
+    would hang the study; the call runs on a daemon thread of its own, left behind should
+    it not come back (closing the client ends it)."""
+    result = {}
+
+    def go():
+        try:
+            result["value"] = client.run(fn)
+        except BaseException as e:  # noqa: BLE001 -- raised again on the caller's thread
+            result["error"] = e
+    t = threading.Thread(target=go, name="taichi-sph-workers", daemon=True)
+    t.start()
+    t.join(timeout)
+    if t.is_alive():
+        raise _NoAnswer(f"client.run did not return within {timeout:g} s")
+    if "error" in result:
+        raise result["error"]
+    return result["value"]
 
 
 def _worker_threads():

@@ -33,11 +33,20 @@ particles, particle-steps/s counted both ways, our neighbour interactions/s (pai
 the kernel support evaluated per step, bench.pairs_per_step); the ratios use fluid
 particle-steps/s (the boundary treatments differ: 4 layers against 3) and are taken within a
 round (our run / the PySPH run of the same round): the median of the rounds' ratios and
-their range, each round's ratio listed.  The table's M/s columns are medians over the
-rounds.
+their range, each round's ratio listed.  The table's M/s and CPU/wall columns are medians
+over the rounds kept for the ratios (all rounds where PySPH ran off its threads in every
+one; the table says which); its seconds per run lists every round, a round left out
+marked *.
+
+Bad arguments (a --dx not above 0 or one the dam break cannot be built with, --steps or
+--repeats below 1, --warm below 0, --threads below 1, a --pysph-venv that is a file or a
+folder with other things in it than a virtual environment, a --json in a folder that does
+not exist) stop the script before anything is installed or run: one line naming the
+option, its value and what is allowed, exit code 2 (benchmarks/bench.py's Parser and
+refused).
 """
-import argparse
 import json
+import math
 import os
 import platform
 import statistics
@@ -47,6 +56,8 @@ import tempfile
 import textwrap
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+from bench import Parser, check_count, refused  # noqa: E402  (benchmarks/bench.py)
 
 PYSPH_DRIVER = textwrap.dedent(r'''
     import json, os, sys, time
@@ -178,8 +189,48 @@ def off_threads(r, threads):
     return threads > 1 and r["cpu"] / r["seconds"] < 0.75 * threads
 
 
+def check_args(a):
+    """Every argument before anything is installed or run (SceneError naming the option)."""
+    import taichi_sph as ts
+    from taichi_sph.core.errors import SceneError
+    for dx in a.dx:
+        if not (math.isfinite(dx) and dx > 0):
+            raise SceneError("--dx", dx, "finite spacings > 0 (m; the column is 1 x 2 m)")
+        try:
+            sc = ts.dam_break(dx=dx)
+            sc.t_end = 1e9
+            sc.validate()
+        except SceneError as e:
+            raise SceneError("--dx", dx, f"a spacing the dam break can be built with "
+                             f"(here: {e})") from None
+    check_count("--steps", a.steps)
+    check_count("--repeats", a.repeats)
+    check_count("--warm", a.warm, low=0)
+    check_count("--threads", a.threads)
+    venv = a.pysph_venv
+    if os.path.exists(venv):
+        if not os.path.isdir(venv):
+            raise SceneError("--pysph-venv", venv, "a virtual environment's folder, or a "
+                             "path where none exists yet (this is a file)")
+        if os.listdir(venv) and not os.path.exists(os.path.join(venv, "pyvenv.cfg")):
+            raise SceneError("--pysph-venv", venv, "a virtual environment's folder (with "
+                             "pyvenv.cfg), an empty folder or a path where none exists yet "
+                             "(this folder holds other things: PySPH is not installed "
+                             "into it)")
+    if a.json is not None:
+        folder = os.path.dirname(os.path.abspath(a.json))
+        if not os.path.isdir(folder) or os.path.isdir(a.json):
+            raise SceneError("--json", a.json, "a file name in an existing folder")
+
+
+def kept_rounds(runs_pysph, threads):
+    """The round indices kept for the ratios (PySPH on its threads), and whether any is."""
+    kept = [k for k, r in enumerate(runs_pysph) if not off_threads(r, threads)]
+    return (kept, True) if kept else (list(range(len(runs_pysph))), False)
+
+
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = Parser(description=__doc__.splitlines()[0])
     ap.add_argument("--dx", type=float, nargs="+", default=[0.02, 0.01])
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--warm", type=int, default=10)
@@ -191,6 +242,7 @@ def main(argv=None):
                          "into if it does not hold that version)")
     ap.add_argument("--json", metavar="FILE", help="also write the results as JSON")
     a = ap.parse_args(argv)
+    check_args(a)  # all of them before PySPH is installed or anything runs
     pysph_py = ensure_pysph(a.pysph_venv)
     load = os.getloadavg() if hasattr(os, "getloadavg") else ("?",)
     print(f"# taichi-sph vs PySPH, 2D dam break; {platform.machine()} "
@@ -209,7 +261,10 @@ def main(argv=None):
                                                     work)):
                     runs[code].append(r)
             row = {"dx": dx}
-            for code, rs in runs.items():
+            # the table's medians: over the rounds kept for the ratios (all where none is)
+            keep, row["medians over kept rounds"] = kept_rounds(runs["pysph"], a.threads)
+            for code, all_rs in runs.items():
+                rs = [all_rs[k] for k in keep]
                 row[code] = {
                     "particles": rs[0]["particles"], "fluid": rs[0]["fluid"],
                     "psps": statistics.median(r["particles"] * r["steps"] / r["seconds"]
@@ -218,7 +273,7 @@ def main(argv=None):
                     "cpu_per_wall": statistics.median(r["cpu"] / r["seconds"] for r in rs),
                     "interactions": statistics.median(r["pairs"] * r["steps"] / r["seconds"]
                                                       for r in rs) if "pairs" in rs[0] else None,
-                    "seconds": [round(r["seconds"], 3) for r in rs]}
+                    "seconds": [round(r["seconds"], 3) for r in all_rs]}
             # the ratio within each round (ours / PySPH of the same round: the machine's speed
             # drifts between rounds for both codes); a round whose PySPH run did not run on
             # its threads is left out of the ratios
@@ -235,6 +290,13 @@ def main(argv=None):
           f"{'M fluid p-steps/s':>17} {'M interactions/s':>16} {'CPU/wall':>8} "
           f"{'seconds per run':>24}")
     for r in results:
+        left = r["pysph off its threads"]
+        n = len(r["pysph"]["seconds"])
+        if left:
+            print(f"{'':>6} {'(medians over':>33} "
+                  + (f"the {n - len(left)} of {n} rounds kept for the ratios; seconds per "
+                     f"run: every round, * left out)" if r["medians over kept rounds"] else
+                     f"all {n} rounds: none was kept for the ratios)"))
         for code in codes:
             c = r[code]
             inter = f"{c['interactions'] / 1e6:.1f}" if c["interactions"] else "-"
@@ -245,9 +307,7 @@ def main(argv=None):
                         f"< {0.75 * a.threads:g}): left out of the ratios")
             print(f"{r['dx']:>6} {code:>33} {c['particles']:>9} {c['fluid']:>7} "
                   f"{c['psps'] / 1e6:>11.3f} {c['fluid_psps'] / 1e6:>17.3f} {inter:>16} "
-                  f"{c['cpu_per_wall']:>8.2f} {str(c['seconds']):>24}{flag}")
-        n = len(r["pysph"]["seconds"])
-        left = r["pysph off its threads"]
+                  f"{c['cpu_per_wall']:>8.2f} {seconds(c['seconds'], left):>24}{flag}")
         for code in OURS:
             per = " ".join(f"{q:.2f}{'*' if k + 1 in left else ''}"
                            for k, q in enumerate(r["round ratios " + code]))
@@ -266,5 +326,16 @@ def main(argv=None):
     return results
 
 
+def seconds(values, left):
+    """The seconds of each round's run, a round left out of the ratios marked *."""
+    return "[" + ", ".join(f"{v:g}{'*' if k + 1 in left else ''}"
+                           for k, v in enumerate(values)) + "]"
+
+
+def _script(argv=None):
+    main(argv)
+    return 0
+
+
 if __name__ == "__main__":
-    main()
+    sys.exit(refused("pysph_compare.py", _script))

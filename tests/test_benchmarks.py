@@ -52,6 +52,31 @@ def test_pysph_ratio_is_taken_within_each_round(monkeypatch, capsys):
                 f"2.00-4.00)") in out, out
     assert row["pysph off its threads"] == [4]
     assert "left out of the ratios" in out and "10.00*" in out, out
+    # the table's medians over the three rounds kept: PySPH's fluid rate 2 M/s (1, 2, 4),
+    # not the 1.5 of all four rounds (1, 2, 4, 1) the table printed before; every round's
+    # seconds listed, the round left out marked
+    assert row["pysph"]["fluid_psps"] == pytest.approx(2e6), row["pysph"]
+    assert row["medians over kept rounds"] is True
+    pysph_line = next(x for x in out.splitlines() if x.split()[1:2] == ["pysph"])
+    assert pysph_line.split()[4:6] == ["2.000", "2.000"], pysph_line
+    assert "[10, 5, 2.5, 10*]" in pysph_line, pysph_line
+    assert "(medians over the 3 of 4 rounds kept for the ratios" in out, out
+
+
+def _bad_paths(tmp):
+    """A file, a folder of other things, a missing folder and a stand-in PySPH venv (its
+    python passes ensure_pysph's check and runs nothing: a run gets no RESULT and fails)."""
+    (tmp / "file").write_text("x")
+    (tmp / "folder").mkdir()
+    (tmp / "folder" / "notes.txt").write_text("x")
+    venv = tmp / "venv"
+    (venv / "bin").mkdir(parents=True)
+    (venv / "pyvenv.cfg").write_text("home = /usr/bin\n")
+    py = venv / "bin" / "python"
+    py.write_text("#!/bin/sh\nexit 0\n")
+    py.chmod(0o755)
+    return {"file": str(tmp / "file"), "folder": str(tmp / "folder"),
+            "missing": str(tmp / "missing"), "venv": str(venv)}
 
 
 def _script(name, *args):
@@ -73,8 +98,20 @@ def _script(name, *args):
     ("bench.py", ["--steps", "0"], "--steps"),
     ("bench.py", ["--repeats", "-1"], "--repeats"),
     ("bench.py", ["--precisions", "f16"], "--precisions"),
+    ("pysph_compare.py", ["--dx", "0"], "--dx"),
+    ("pysph_compare.py", ["--dx", "0.02", "-0.01"], "--dx"),
+    ("pysph_compare.py", ["--dx", "inf"], "--dx"),
+    ("pysph_compare.py", ["--dx", "5"], "--dx"),                # wider than the column
+    ("pysph_compare.py", ["--steps", "0"], "--steps"),
+    ("pysph_compare.py", ["--repeats", "0"], "--repeats"),
+    ("pysph_compare.py", ["--warm", "-1"], "--warm"),
+    ("pysph_compare.py", ["--threads", "0"], "--threads"),
+    ("pysph_compare.py", ["--dx", "x"], "--dx"),                # argparse's own, one line
+    ("pysph_compare.py", ["--pysph-venv", "{file}"], "--pysph-venv"),
+    ("pysph_compare.py", ["--pysph-venv", "{folder}"], "--pysph-venv"),
+    ("pysph_compare.py", ["--json", "{missing}/out.json"], "--json"),
 ])
-def test_benchmark_bad_argument_is_one_line_exit_2(script, args, option):
+def test_benchmark_bad_argument_is_one_line_exit_2(script, args, option, tmp_path):
     """Refused before Taichi starts or any case runs: exit code 2, one line on stderr naming
     the option, nothing on stdout (the header comes after the checks).  At b722dc0 (each
     run under a 20 s limit): oger2005.py with 'paper,bogus' was still running `paper`, with
@@ -82,7 +119,14 @@ def test_benchmark_bad_argument_is_one_line_exit_2(script, args, option):
     SceneError traceback (exit 1), with --threads -2 in Taichi's 'ValueError:
     vector::_M_default_append'; bench.py with --threads 0, --sizes ... 0 and --steps 0 ran,
     --repeats -1 ended in an IndexError, --precisions f16 in a traceback; argparse's own
-    errors took 4 lines (usage)."""
+    errors took 4 lines (usage).  pysph_compare.py before its check_args (with a stand-in
+    PySPH venv, as here) took every bad value but --dx x, ran its compile round and ended
+    in a traceback (exit 1); --pysph-venv FILE in venv's CalledProcessError, and a folder
+    of other things would have had a venv and PySPH installed into it."""
+    paths = _bad_paths(tmp_path)
+    args = [a.format(**paths) for a in args]
+    if script == "pysph_compare.py" and "--pysph-venv" not in args:
+        args += ["--pysph-venv", paths["venv"]]  # never installs PySPH, should a check fail
     p = _script(script, *args)
     err = p.stderr.strip().splitlines()
     assert p.returncode == 2 and len(err) == 1 and option in err[0], (p.returncode, p.stderr)

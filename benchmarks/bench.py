@@ -61,6 +61,13 @@ def check_count(option, value, low=1):
         raise SceneError(option, value, f"an integer >= {low}")
 
 
+def check_positive(option, value, unit=""):
+    """SceneError(option) unless value is a finite number > 0."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+            math.isfinite(value) and value > 0):
+        raise SceneError(option, value, f"a finite number > 0{' ' + unit if unit else ''}")
+
+
 def check_arch(option, arch):
     """The package's arch names (core/runtime.ARCHS); whether this machine has it is
     runtime.init's check, before the first case."""

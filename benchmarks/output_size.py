@@ -10,23 +10,51 @@ bytes against their raw bytes, run.h5's bytes, wall time.  Then times
 RunWriter.write_snapshot alone for 5 snapshots of --write-particles particles (the run's
 last snapshot, all restart arrays included, tiled to that count and jittered) with
 --body-rows new body rows each, gzip and none.  Figures, not tests (docs/output.md).
+
+Bad arguments (an unknown scene, --dx, --span or --interval not above 0, a --dx the scene
+cannot be built with, --write-particles or --body-rows below 1, an --out that is a file)
+stop the script before Taichi starts or anything is written: one line naming the option,
+its value and what is allowed, exit code 2 (benchmarks/bench.py's Parser and refused).
 """
-import argparse
 import glob
 import os
 import shutil
+import sys
 import time
 
 import h5py
 import numpy as np
 
 import taichi_sph as ts
+from taichi_sph.core.errors import SceneError
 from taichi_sph.io.hdf5 import BODY_SERIES, RunWriter, open_run, snapshot_keys
+from taichi_sph.render import prepare_folder
 from taichi_sph.scenes import library as scenes
 
+from bench import Parser, as_option, check_count, check_positive, refused  # benchmarks/
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+
+def scene(name, dx, interval, span):
+    """The scene of the two runs, checked (SceneError naming the option)."""
+    if name not in scenes.SCENES:
+        raise SceneError("--scene", name, f"one of {sorted(scenes.SCENES)}")
+    check_positive("--dx", dx, "(m)")
+    check_positive("--span", span, "(s)")
+    check_positive("--interval", interval, "(s)")
+    try:
+        sc = scenes.build(name, dx=dx)
+        sc.output_interval, sc.t_end = interval, sc.info.get("t0", 0.0) + span
+        sc.validate()
+    except SceneError as e:
+        if e.parameter in ("dx", "output_interval"):
+            raise as_option(e, {"dx": "--dx", "output_interval": "--interval"}) from None
+        raise SceneError("--dx", dx, f"a spacing the {name} scene can be built with (here: "
+                         f"{e})") from None
+    return sc
+
+
+def main(argv=None):
+    ap = Parser(description=__doc__.splitlines()[0])
     ap.add_argument("--scene", default="zhao1996")
     ap.add_argument("--dx", type=float, default=0.03)
     ap.add_argument("--span", type=float, default=0.01)
@@ -34,12 +62,16 @@ def main():
     ap.add_argument("--out", default="/tmp/output_size")
     ap.add_argument("--write-particles", type=int, default=100000)
     ap.add_argument("--body-rows", type=int, default=2000)
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
+    # every argument before Taichi starts or anything is written
+    scene(a.scene, a.dx, a.interval, a.span)
+    check_count("--write-particles", a.write_particles)
+    check_count("--body-rows", a.body_rows)
+    prepare_folder(a.out, "--out")  # the last check: creates it (removed again if refused)
     ts.init("cpu", threads=1)
     res = {}
     for comp in ("gzip", "none"):
-        sc = scenes.build(a.scene, dx=a.dx)
-        sc.output_interval, sc.t_end = a.interval, sc.info.get("t0", 0.0) + a.span
+        sc = scene(a.scene, a.dx, a.interval, a.span)
         d = os.path.join(a.out, comp)
         t = time.perf_counter()
         sim = ts.Simulation(sc).run(out=d, progress=False, compression=comp)
@@ -94,4 +126,4 @@ def write_cost(out, n, rows):
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(refused("output_size.py", main))

@@ -12,27 +12,46 @@ builds.  --snapshot: the K-th snapshot of the run (default: its last one with re
 data; every snapshot of a run holds it).  --cfl and --neighbour-skin override the run's values (a new skin re-sizes the
 cells as a fresh run would).  To compare with an older code: `git worktree add ../old REV`
 and run this script with PYTHONPATH=../old.
+
+Bad arguments (a RUN_DIR without a snapshot with restart data, a --snapshot it does not
+have, --span not above 0, --cfl or --neighbour-skin out of the scene field's range,
+--threads below 1) stop the script before Taichi starts: one line naming the argument, its
+value and what is allowed, exit code 2 (benchmarks/bench.py's Parser and refused).
 """
-import argparse
+import sys
 import time
 
 import numpy as np
 
 from taichi_sph import simulation
 from taichi_sph.core import grid, runtime
+from taichi_sph.core.errors import SceneError
+from taichi_sph.scenes.model import SPECS
+
+from bench import Parser, as_option, check_count, check_positive, refused  # benchmarks/
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+def main(argv=None):
+    ap = Parser(description=__doc__.split("\n")[0])
     ap.add_argument("run_dir")
     ap.add_argument("--span", type=float, default=0.002, help="simulated seconds")
     ap.add_argument("--cfl", type=float)
     ap.add_argument("--neighbour-skin", type=float)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--snapshot", type=int, help="snapshot index (default: the last)")
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
+    # every argument, and the snapshot (read from the file only), before Taichi starts
+    check_positive("--span", a.span, "(simulated seconds)")
+    if a.cfl is not None:
+        SPECS["cfl"].check("--cfl", a.cfl)
+    if a.neighbour_skin is not None:
+        SPECS["neighbour_skin"].check("--neighbour-skin", a.neighbour_skin)
+    check_count("--threads", a.threads)
+    try:
+        state = simulation.read_snapshot(a.run_dir, a.snapshot)
+    except SceneError as e:
+        raise as_option(e, {"restart": "RUN_DIR", "snapshot": "--snapshot"}) from None
     runtime.init("cpu", threads=a.threads)
-    state = simulation.read_snapshot(a.run_dir, a.snapshot)
     scene = state["scene"]
     scene.t_end = state["time"] + a.span + 1.0
     if a.cfl is not None:
@@ -57,4 +76,4 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(refused("segment.py", main))

@@ -9,29 +9,53 @@ apart), and, timed on their own through the solver's kernels, the density pass, 
 pass and the wall pressure, which name the largest tasks.  The rest of the wall time is
 outside the loops (the launch, the host's reads, Python).  Figures, not tests; the
 profiler's own cost is in them.  docs/performance.md, "Where the time goes".
+
+Bad arguments (--dx not above 0 or too wide for the dam break's column, --threads or --steps
+below 1, --warm below 0) stop the script before Taichi starts: one line naming the option,
+its value and what is allowed, exit code 2 (benchmarks/bench.py's Parser and refused).
 """
-import argparse
 import contextlib
 import io
 import re
+import sys
 import time
 
 import taichi as ti
 
 import taichi_sph as ts
+from taichi_sph.core.errors import SceneError
 from taichi_sph.scenes import library as scenes
+
+from bench import Parser, as_option, check_count, check_positive, refused  # benchmarks/
+
+
+def scene(dx):
+    """The dam break at spacing dx, checked (SceneError naming --dx)."""
+    check_positive("--dx", dx, "(m; the column is 1 x 2 m)")
+    try:
+        sc = scenes.dam_break(dx=dx)
+        sc.t_end = 1e9
+        sc.validate()
+    except SceneError as e:
+        if e.parameter == "dx":
+            raise as_option(e, {"dx": "--dx"}) from None
+        raise SceneError("--dx", dx, f"a spacing the dam break can be built with (here: "
+                         f"{e})") from None
+    return sc
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = Parser(description=__doc__.splitlines()[0])
     ap.add_argument("--dx", type=float, default=0.01)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--warm", type=int, default=200)
     a = ap.parse_args(argv)
+    check_count("--threads", a.threads)  # every argument before Taichi starts
+    check_count("--steps", a.steps)
+    check_count("--warm", a.warm, low=0)
+    sc = scene(a.dx)
     ts.init("cpu", threads=a.threads, kernel_profiler=True)
-    sc = scenes.dam_break(dx=a.dx)
-    sc.t_end = 1e9
     sim = ts.Simulation(sc)
     s, n = sim.solver, sim.solver.n
     for _ in range(a.warm):
@@ -78,4 +102,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(refused("where_time_goes.py", main))

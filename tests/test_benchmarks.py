@@ -76,13 +76,13 @@ def _bad_paths(tmp):
     py.write_text("#!/bin/sh\nexit 0\n")
     py.chmod(0o755)
     return {"file": str(tmp / "file"), "folder": str(tmp / "folder"),
-            "missing": str(tmp / "missing"), "venv": str(venv)}
+            "missing": str(tmp / "missing"), "venv": str(venv), "out": str(tmp / "out")}
 
 
-def _script(name, *args):
+def _script(name, *args, cwd=None):
     env = dict(os.environ, ENABLE_TAICHI_HEADER_PRINT="0")
     return subprocess.run([sys.executable, os.path.join(BENCH, name), *args],
-                          capture_output=True, text=True, env=env, timeout=120)
+                          capture_output=True, text=True, env=env, timeout=120, cwd=cwd)
 
 
 @pytest.mark.parametrize("script, args, option", [
@@ -110,6 +110,33 @@ def _script(name, *args):
     ("pysph_compare.py", ["--pysph-venv", "{file}"], "--pysph-venv"),
     ("pysph_compare.py", ["--pysph-venv", "{folder}"], "--pysph-venv"),
     ("pysph_compare.py", ["--json", "{missing}/out.json"], "--json"),
+    ("where_time_goes.py", ["--dx", "0"], "--dx"),
+    ("where_time_goes.py", ["--dx", "5"], "--dx"),               # wider than the column
+    ("where_time_goes.py", ["--threads", "0"], "--threads"),
+    ("where_time_goes.py", ["--steps", "0"], "--steps"),
+    ("where_time_goes.py", ["--warm", "-1"], "--warm"),
+    ("where_time_goes.py", ["--steps", "x"], "--steps"),          # argparse's own, one line
+    ("segment.py", ["{missing}"], "RUN_DIR"),
+    ("segment.py", ["{folder}"], "RUN_DIR"),                      # no run.h5 there
+    ("segment.py", ["{folder}", "--span", "0"], "--span"),
+    ("segment.py", ["{folder}", "--span", "nan"], "--span"),
+    ("segment.py", ["{folder}", "--cfl", "0"], "--cfl"),
+    ("segment.py", ["{folder}", "--neighbour-skin", "-1"], "--neighbour-skin"),
+    ("segment.py", ["{folder}", "--threads", "0"], "--threads"),
+    ("output_size.py", ["--scene", "bogus"], "--scene"),
+    ("output_size.py", ["--dx", "0"], "--dx"),
+    ("output_size.py", ["--dx", "5"], "--dx"),
+    ("output_size.py", ["--span", "0"], "--span"),
+    ("output_size.py", ["--interval", "-1"], "--interval"),
+    ("output_size.py", ["--write-particles", "0"], "--write-particles"),
+    ("output_size.py", ["--body-rows", "0"], "--body-rows"),
+    ("output_size.py", ["--out", "{file}"], "--out"),
+    ("frame_figures.py", ["--dx", "0"], "--dx"),                  # not the coarse preset
+    ("frame_figures.py", ["--dx", "5"], "--dx"),
+    ("frame_figures.py", ["--t-end", "0.1"], "--t-end"),          # before the start
+    ("frame_figures.py", ["--t-end", "inf"], "--t-end"),
+    ("frame_figures.py", ["--threads", "0"], "--threads"),
+    ("frame_figures.py", ["--out", "{file}"], "--out"),
 ])
 def test_benchmark_bad_argument_is_one_line_exit_2(script, args, option, tmp_path):
     """Refused before Taichi starts or any case runs: exit code 2, one line on stderr naming
@@ -127,10 +154,14 @@ def test_benchmark_bad_argument_is_one_line_exit_2(script, args, option, tmp_pat
     args = [a.format(**paths) for a in args]
     if script == "pysph_compare.py" and "--pysph-venv" not in args:
         args += ["--pysph-venv", paths["venv"]]  # never installs PySPH, should a check fail
-    p = _script(script, *args)
+    if script in ("output_size.py", "frame_figures.py") and "--out" not in args:
+        args += ["--out", paths["out"]]
+    p = _script(script, *args, cwd=tmp_path)
     err = p.stderr.strip().splitlines()
     assert p.returncode == 2 and len(err) == 1 and option in err[0], (p.returncode, p.stderr)
     assert "Traceback" not in p.stderr and p.stdout == "", p.stdout
+    assert not os.path.exists(paths["out"]) and not os.path.exists(paths["missing"])
+    assert sorted(os.listdir(tmp_path)) == ["file", "folder", "venv"]  # nothing written
 
 
 def test_bench_row_is_the_median_and_the_range_fastest_first(monkeypatch, capsys):

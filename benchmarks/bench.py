@@ -85,9 +85,15 @@ def init(arch, threads):
 
 
 def as_option(e, options):
-    """A SceneError of a Scene field renamed to the script's option for it (cfl -> --cfl)."""
+    """A SceneError of a Scene field renamed to the script's option for it (cfl -> --cfl),
+    its field's range said with the option's name too ('0 < --cfl <= 1', not '0 < cfl <=
+    1')."""
     if e.parameter in options:
-        return SceneError(options[e.parameter], e.value, e.allowed)
+        option, allowed = options[e.parameter], e.allowed
+        spec = SPECS.get(e.parameter)
+        if spec is not None and allowed == spec.allowed(e.parameter):
+            allowed = spec.allowed(option)
+        return SceneError(option, e.value, allowed)
     return e
 
 

@@ -16,11 +16,12 @@ analysis.impact.impact_metrics, as the tests judge it).
 one at a time.  Figures, not tests.  A run that stops (SimulationError) prints where and when
 it stopped, and the figures up to there (exit code 1).  Bad arguments (a preset not among
 coarse, medium, fine, paper anywhere in the list, --cfl or --neighbour-skin out of the scene
-field's range, --t-end not after the release, --threads below 1, an arch that is unknown or
-that this machine lacks) stop the script before any case runs: one line naming the option,
-its value and what is allowed, exit code 2 (the package's own checks: scenes.parameters,
-Scene.validate, runtime.init).
+field's range, --t-end not a finite time after the release, --threads below 1, an arch
+that is unknown or that this machine lacks) stop the script before any case runs: one line
+naming the option, its value and what is allowed in the option's terms, exit code 2 (the
+package's own checks: scenes.parameters, Scene.validate, runtime.init).
 """
+import math
 import os
 import platform
 import time
@@ -45,6 +46,10 @@ def case_scene(resolution, air, t_end, cfl=None, skin=None):
     """The scene of one case, checked (Scene.validate; SceneError naming the option)."""
     try:
         sc = scenes.oger2005(resolution=resolution, air=air)
+        t0 = sc.start_time
+        if not (isinstance(t_end, (int, float)) and math.isfinite(t_end) and t_end > t0):
+            raise SceneError("--t-end", t_end, f"a finite time after the release, t0 = "
+                             f"{t0:.4f} s (the scene's start; the default is 0.40 s)")
         sc.t_end = t_end
         if cfl is not None:
             sc.cfl = cfl

@@ -89,6 +89,10 @@ def _script(name, *args, cwd=None):
     ("oger2005.py", ["--resolution", "paper,bogus"], "--resolution"),  # paper never starts
     ("oger2005.py", ["--cfl", "-1"], "--cfl"),
     ("oger2005.py", ["--t-end", "0.1"], "--t-end"),            # before the release (0.34 s)
+    ("oger2005.py", ["--t-end", "inf"], "--t-end = inf is not allowed: a finite time after "
+                                        "the release"),         # was 't_end > 0'
+    ("oger2005.py", ["--t-end", "nan"], "--t-end = nan is not allowed: a finite time after "
+                                        "the release"),
     ("oger2005.py", ["--threads", "0"], "--threads"),
     ("oger2005.py", ["--threads", "-2"], "--threads"),
     ("oger2005.py", ["--arch", "metal"], "--arch"),

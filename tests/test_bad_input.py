@@ -235,6 +235,60 @@ def test_a_gpu_arch_the_machine_lacks_is_refused_not_run_on_the_cpu(tmp_path):
         assert "running on cuda" in r.stdout
 
 
+def test_gpu_that_falls_back_to_the_cpu_is_refused(monkeypatch):
+    """ts.init('gpu') where Taichi finds no GPU arch and falls back to the CPU: one
+    SceneError naming arch 'gpu' ("no GPU found ... use cpu"), as for cuda.  Before, 'gpu'
+    was let through whatever arch Taichi ended on (a run asked for on the GPU timed on the
+    CPU).  In-process, without Taichi: ti.init replaced, the arch it reports chosen here."""
+    import taichi as ti
+    from taichi_sph.core import runtime
+    got = {}
+
+    class Cfg:
+        arch = None
+    monkeypatch.setattr(runtime.ti, "init", lambda **kw: got.update(kw))
+    monkeypatch.setattr(runtime.ti.lang.impl, "current_cfg", lambda: Cfg)
+    monkeypatch.setattr(runtime.ti, "set_logging_level", lambda level: None)
+    for reported, refused in ((ti.x64, True), (ti.cuda, False), (ti.vulkan, False)):
+        monkeypatch.setitem(runtime._state, "arch", None)
+        monkeypatch.setitem(runtime._state, "implicit", False)
+        Cfg.arch = reported
+        if refused:
+            with pytest.raises(ts.SceneError) as e:
+                runtime.init("gpu")
+            assert e.value.parameter == "arch" and e.value.value == "gpu"
+            assert "no GPU found" in e.value.allowed and "use cpu" in e.value.allowed
+            assert runtime._state["arch"] is None
+        else:
+            assert runtime.init("gpu") == "gpu"
+        # the archs tried: Taichi's GPU list without the OpenGL probes that crash
+        names = [a.name for a in got["arch"]]
+        assert names[0] == "cuda" and "vulkan" in names
+        assert "opengl" not in names and "gles" not in names
+
+
+def test_gpu_init_here_is_refused_or_runs_on_a_gpu():
+    """A real ts.init('gpu') in a fresh process (Taichi initialises once per process): on
+    this machine without a GPU it is refused in one SceneError line (exit 1 from python -c,
+    within seconds); where a GPU exists it runs on it.  Before, on a Linux machine without a
+    GL driver, it died of SIGSEGV (exit -11) in Taichi's OpenGL probe of ti.gpu, and without
+    that crash it would have run on the CPU."""
+    import subprocess
+    import sys
+    code = ("import taichi as ti, taichi_sph as ts\n"
+            "try:\n    ts.init('gpu')\nexcept ts.SceneError as e:\n    print('refused:', e)\n"
+            "else:\n    print('running on', ti.lang.impl.current_cfg().arch.name)\n")
+    env = dict(os.environ, ENABLE_TAICHI_HEADER_PRINT="0")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=60, env=env)
+    assert r.returncode == 0, (r.returncode, r.stderr[-2000:])
+    if "refused:" in r.stdout:
+        assert "arch = 'gpu'" in r.stdout and "no GPU found" in r.stdout, r.stdout
+        assert len(r.stdout.strip().splitlines()) == 1, r.stdout
+    else:
+        assert r.stdout.split()[-1] in ("cuda", "metal", "vulkan", "dx11", "dx12", "amdgpu")
+
+
 def test_every_builder_parameter_is_checked_before_the_builder_runs(no_kernels):
     """Each scene builder's numeric parameters (library.PARAMS) are refused just outside
     their bounds, and as NaN or infinity, naming the parameter: NaN heel_deg crashed in the

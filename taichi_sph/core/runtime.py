@@ -9,6 +9,15 @@ import taichi as ti  # noqa: E402
 
 ARCHS = {"cpu": "cpu", "cuda": "cuda", "vulkan": "vulkan", "gpu": "gpu"}
 _state = {"arch": None, "implicit": False}
+# "gpu": Taichi's ti.gpu list without OpenGL and GLES, whose probes (with_opengl) end the
+# process with SIGSEGV on a machine without a GL driver (seen on a headless Linux box:
+# ts.init("gpu") exit 139, no message); this package runs on cuda or vulkan in any case
+_NOT_PROBED = ("opengl", "gles")
+
+
+def gpu_archs():
+    """The Taichi archs "gpu" tries, in Taichi's order (cuda, metal, vulkan, ...)."""
+    return [a for a in ti.gpu if getattr(a, "name", str(a)) not in _NOT_PROBED]
 
 
 def init(arch="cpu", threads=None, **kwargs):
@@ -20,7 +29,10 @@ def init(arch="cpu", threads=None, **kwargs):
     fields were allocated on the CPU, and switching would silently lose the arch asked
     for.  An arch the machine lacks (cuda without a CUDA device) is refused with a
     SceneError: Taichi itself would fall back to the CPU, and a run or benchmark asked for
-    on the GPU would then report CPU figures as the GPU's."""
+    on the GPU would then report CPU figures as the GPU's.  So is "gpu" where Taichi finds
+    none of its GPU archs (gpu_archs) and falls back to the CPU.  Not caught: a Vulkan
+    device that is software (lavapipe, SwiftShader): Taichi 1.7 does not say which device
+    its Vulkan backend picked, so "vulkan" (or "gpu" ending on vulkan) runs there."""
     from .errors import SceneError
     if arch not in ARCHS:
         raise SceneError("arch", arch, f"one of {sorted(ARCHS)}")
@@ -31,7 +43,8 @@ def init(arch="cpu", threads=None, **kwargs):
                              f"any was chosen): call taichi_sph.init({arch!r}) before them")
         return _state["arch"]
     # a GPU arch that is missing is reported below in one line, not by Taichi's warnings
-    opts = dict(arch=getattr(ti, ARCHS[arch]), log_level=ti.WARN if arch == "cpu" else ti.ERROR,
+    wanted = gpu_archs() if arch == "gpu" else getattr(ti, ARCHS[arch])
+    opts = dict(arch=wanted, log_level=ti.WARN if arch == "cpu" else ti.ERROR,
                 default_fp=ti.f32)
     if threads and arch == "cpu":
         opts["cpu_max_num_threads"] = int(threads)
@@ -39,7 +52,11 @@ def init(arch="cpu", threads=None, **kwargs):
     with contextlib.redirect_stdout(io.StringIO()):  # Taichi's own "Starting on arch=..."
         ti.init(**opts)                               # line: the arch is the one asked for
     got = ti.lang.impl.current_cfg().arch
-    if got != opts["arch"] and arch != "gpu":  # Taichi falls back to the CPU without a word
+    if arch == "gpu" and got not in wanted:  # Taichi falls back to the CPU without a word
+        raise SceneError("arch", arch, f"an arch this machine has (no GPU found: Taichi "
+                         f"found none of {', '.join(a.name for a in wanted)} and fell back to "
+                         f"{got.name}): use cpu")
+    if arch != "gpu" and got != wanted:
         raise SceneError("arch", arch, f"an arch this machine has (Taichi found no {arch} "
                                        f"device and fell back to {got.name}): cpu")
     if arch != "cpu" and "log_level" not in kwargs:

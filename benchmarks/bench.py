@@ -33,6 +33,7 @@ import time
 import taichi_sph as ts
 from taichi_sph.core import runtime
 from taichi_sph.core.errors import SceneError
+from taichi_sph.preflight import check_memory
 from taichi_sph.scenes import library as scenes
 from taichi_sph.scenes.model import SPECS
 
@@ -131,9 +132,13 @@ def case_scene(scene_name, n_target, precision, integrator, skin=None):
     scene.t_end = 1e9
     try:
         scene.validate()
+        check_memory(scene)     # a size the memory does not hold: before Taichi starts
     except SceneError as e:
+        if e.parameter in ("dx", "tank"):
+            raise SceneError("--sizes", n_target, f"a size this machine holds ({e.parameter} "
+                             f"= {e.value!r}: {e.allowed})") from None
         raise as_option(e, {"precision": "--precisions", "integrator": "--integrators",
-                            "neighbour_skin": "--neighbour-skin", "dx": "--sizes"}) from None
+                            "neighbour_skin": "--neighbour-skin"}) from None
     return scene
 
 

@@ -31,6 +31,7 @@ import numpy as np
 import taichi_sph as ts
 from taichi_sph.analysis import impact
 from taichi_sph.core.errors import SceneError
+from taichi_sph.preflight import check_memory
 from taichi_sph.scenes import library as scenes
 from taichi_sph.scenes.model import SPECS
 from taichi_sph.scenes.parameters import PARAMS
@@ -56,6 +57,7 @@ def case_scene(resolution, air, t_end, cfl=None, skin=None):
         if skin is not None:
             sc.neighbour_skin = skin
         sc.validate()
+        check_memory(sc)
     except SceneError as e:
         raise as_option(e, OPTIONS) from None
     return sc

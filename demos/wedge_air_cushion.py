@@ -51,6 +51,7 @@ import numpy as np
 
 import taichi_sph as ts
 from taichi_sph.cli import OneLineParser
+from taichi_sph.preflight import check_memory
 from taichi_sph.scenes import library as scenes
 from taichi_sph.analysis import impact
 
@@ -462,10 +463,12 @@ def main(argv=None):
             made = {key: scenes.oger2005(dx=args.dx, air=air, gap=GAP, t_end=args.t_end)
                     for key, air in RUNS}
             for sc in made.values():
-                if args.t_end <= sc.info["t0"]:  # named as the demo's flag, before the
-                    raise ts.SceneError("--t-end", args.t_end,  # scene's own check
-                                        f"a time after the start t0 = {sc.info['t0']:.4f} s")
+                if not (math.isfinite(args.t_end) and args.t_end > sc.info["t0"]):  # named
+                    raise ts.SceneError("--t-end", args.t_end,  # as the demo's flag
+                                        f"a finite time after the start t0 = "
+                                        f"{sc.info['t0']:.4f} s")
                 sc.validate()
+                check_memory(sc)    # a spacing the memory holds, before anything is written
         except ts.SceneError as e:  # a scene the spacing does not fit (too coarse, or too
             if e.parameter.startswith(("bodies", "dx", "tank")):  # fine for the memory)
                 raise ts.SceneError("--dx", args.dx, f"a spacing the scene fits ({e})") from None

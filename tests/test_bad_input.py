@@ -324,3 +324,13 @@ def test_every_builder_parameter_is_checked_before_the_builder_runs(no_kernels):
         wedge_drop(tank_half_width=0.43)
     assert e.value.parameter == "tank_half_width"
     wedge_drop(tank_half_width=0.45)
+
+
+def test_a_scene_built_on_another_names_its_own_parameter(no_kernels):
+    """zhao1996 and oger2005 build a wedge_drop: a spacing too coarse for the tank they give
+    it is refused as their dx, not as wedge_drop's tank_half_width, which they do not take."""
+    from taichi_sph.scenes.library import oger2005, zhao1996
+    for build, dx in ((zhao1996, 0.3), (oger2005, 0.6)):
+        with pytest.raises(ts.SceneError) as e:
+            build(dx=dx)
+        assert e.value.parameter == "dx" and "tank_half_width" in str(e.value)

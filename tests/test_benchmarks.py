@@ -99,6 +99,7 @@ def _script(name, *args, cwd=None):
     ("oger2005.py", ["--threads", "two"], "--threads"),         # argparse's own, one line
     ("bench.py", ["--threads", "0"], "--threads"),
     ("bench.py", ["--sizes", "10000", "0"], "--sizes"),
+    ("bench.py", ["--sizes", "10000", "10000000000"], "--sizes"),  # beyond the memory (8 TB)
     ("bench.py", ["--steps", "0"], "--steps"),
     ("bench.py", ["--repeats", "-1"], "--repeats"),
     ("bench.py", ["--precisions", "f16"], "--precisions"),

@@ -99,6 +99,8 @@ def test_demo_bad_input_writes_nothing(tmp_path, capsys):
     demo = load_demo()
     for argv, word in ((["--dx", "-0.02"], "--dx"), (["--dx", "0"], "--dx"),
                        (["--dx", "0.3"], "--dx"),  # no room for the wedge: named as --dx
+                       (["--dx", "0.00002"], "--dx"),  # beyond the memory (~3.5 TB)
+                       (["--t-end", "inf"], "--t-end"),
                        (["--t-end", "0.2"], "--t-end"),
                        (["--dx", "0.04", "--out", str(tmp_path / "afile" / "x")], "--out"),
                        (["--dx", "0.04", "--scale", "cubic"], "scale"),

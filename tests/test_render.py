@@ -281,20 +281,20 @@ def water_top_under_the_body(gap):
     return out, sc
 
 
-@pytest.mark.parametrize("gap_spacings", [1.3, 1.5, 2.0])
+@pytest.mark.parametrize("gap_spacings", [1.2, 1.3, 1.5, 2.0])
 def test_the_gap_under_a_hovering_body_stays_empty(gap_spacings):
     """A body hovering 1.3 to 2 spacings (h = 1.5 spacings) above still water without air:
     the water is drawn up to its surface (within a quarter spacing) and the gap above it is
     empty.  Where the body's particles completed the coverage any fluid with weight there
     took the pixel (as before): under a hull 1.1-1.3 spacings up, a strip of water along
     its bottom, apart from the water below (1.22 spacings up at a gap of 1.3)."""
-    from taichi_sph.render.kernels import EMPTY
+    from taichi_sph.render.kernels import COVERED, EMPTY
     gap = gap_spacings * DX
     cols, sc = water_top_under_the_body(gap)
     for top, col, ys in cols:
         assert abs(top) <= 0.25 * DX, top
-        between = (ys > 0.25 * DX) & (ys < gap - 1.5 / sc)
-        assert between.any() and (col[between] == EMPTY).all(), col[between]
+        between = (ys > 0.25 * DX) & (ys < gap - 1.5 / sc)  # white: empty, or the body's
+        assert between.any() and np.isin(col[between], [EMPTY, COVERED]).all(), col[between]
 
 
 @pytest.mark.parametrize("gap_spacings", [0.25, 0.5, 0.9])
@@ -644,3 +644,34 @@ def test_the_drawn_outline_holds_the_body_particles_of_a_run(tmp_path):
         angles.append(float(np.interp(t, f["bodies"]["wedge"]["time"][()],
                                       f["bodies"]["wedge"]["angle"][()])))
     assert np.ptp(angles) > 1e-4      # the body turned: the outline followed a rotation
+
+
+def test_the_ambient_phase_is_a_gas_over_liquids():
+    """fields.ambient_phase: the air of an air-water snapshot (one NaN density does not
+    flip it), none for oil over water (800 against 1000: a free surface faces nothing
+    there) or for one phase."""
+    from taichi_sph.render.fields import ambient_phase
+    phase = np.array([0, 0, 1, 1, 1])
+    fluid = np.ones(5, bool)
+    air = {"density": np.array([1000.0, np.nan, 1.2, 1.2, 1.2])}
+    assert ambient_phase(air, phase, fluid, [0, 1]) == 1
+    oil = {"density": np.array([1000.0, 1000.0, 800.0, 800.0, 800.0])}
+    assert ambient_phase(oil, phase, fluid, [0, 1]) == -1
+    assert ambient_phase(air, np.zeros(5, int), fluid, [0]) == -1
+    assert ambient_phase({}, phase, fluid, [0, 1]) == -1
+
+
+def test_an_unfilled_outline_has_no_line_inside():
+    """fill_bodies=False: the pixels inside the hull that only the body's particles reach
+    are the body's side (COVERED), not empty, so no free-surface line is drawn inside the
+    outline: 789 black pixels inside it with them empty, 6 now (at the body's corners,
+    where the body's own sum falls to a quarter; 24 at 56c87ba)."""
+    p, poly = hovering_body(0.5 * DX)
+    roi = (0.0, -0.1, 1.0, 0.2)
+    cv = R.Canvas((1280, 540), "pressure", roi=roi, fill_bodies=False)
+    img = cv.render(p, polygons=[poly])
+    sc, _, _, (i0, j0, i1, j1) = cv.viewport(roi)
+    wx, wy = pixel_world(cv, roi, *np.mgrid[j0:j1, i0:i1])
+    deep = inside_polygon(wx, wy, poly) & (edge_distance(wx, wy, poly) > 3.0 / sc)
+    assert deep.sum() > 1000
+    assert (img[j0:j1, i0:i1][deep] == 0).all(axis=-1).sum() < 50

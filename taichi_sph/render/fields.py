@@ -126,15 +126,29 @@ def fluid_phases(kind, phase=None):
     return phase, fluid, sorted(int(p) for p in np.unique(phase[fluid]))
 
 
+GAS_DENSITY_RATIO = 0.1  # a phase this much lighter than the heaviest is a gas over liquids
+
+
 def ambient_phase(particles, phase, fluid, ids):
-    """The phase that fills what the others leave in the tank, the lightest (least mean
-    density) of two or more fluid phases (the air of an air-water scene); -1 with one
-    phase (its free surface faces nothing) or without densities."""
+    """The phase that fills what the others leave in the tank: the lightest of two or more
+    fluid phases (by mean density, NaN left out) when it is a gas, under GAS_DENSITY_RATIO
+    of the heaviest (the air of an air-water scene, 1.2 against 1000 kg/m^3; not the oil
+    over water of a two-liquid scene, 800, whose free surface faces nothing); -1 with one
+    phase or without densities."""
     rho = particles.get("density")
     if len(ids) < 2 or rho is None:
         return -1
     rho = np.asarray(rho, float)
-    return int(min(ids, key=lambda p: float(rho[fluid & (phase == p)].mean())))
+    known = {}
+    for p in ids:
+        r = rho[fluid & (phase == p)]
+        r = r[np.isfinite(r)]
+        if r.size:
+            known[p] = float(r.mean())
+    if len(known) < 2:
+        return -1
+    light = min(known, key=known.get)
+    return light if known[light] < GAS_DENSITY_RATIO * max(known.values()) else -1
 
 
 def fluid_range(values, position, fluid, roi, clip=0.0, centre=None):

@@ -143,9 +143,10 @@ def classify(wsum: ti.types.ndarray(dtype=ti.f64, ndim=3),
     painting the gap between a hovering hull and the water as water (1.6 mm left of a gap
     of 1.5 spacings; before contact the water reached the keel through the cushion).  Where
     it completes the coverage now, the pixel is the best fluid only if that fluid is in
-    contact (its own sum at least `contact`: Canvas.contact_sum) or is the `ambient` phase
-    (>= 0 in a scene whose fluids fill the tank: the lightest, the air, which fills what
-    the particles next to a hull leave unresolved); else it stays empty.
+    contact (its own sum at least `contact`: canvas.CONTACT_SUM) or is the `ambient` phase
+    (>= 0 in a scene with a gas over its liquids: fields.ambient_phase, the air, which fills
+    what the particles next to a hull leave unresolved); else COVERED where the body's sum
+    is the largest (the body's side), EMPTY on the fluid's.
     """
     for j, i in ti.ndrange(cat.shape[0], cat.shape[1]):
         total = ti.cast(0.0, ti.f64)
@@ -163,10 +164,12 @@ def classify(wsum: ti.types.ndarray(dtype=ti.f64, ndim=3),
         if own[j, i] > 0:
             out = own[j, i] - 1
             v = fsum[out, j, i] / ti.max(wsum[out, j, i], 1e-300)
-        elif (draw_bodies == 0 and total < coverage and 0 <= best < n_values
-              and total + body >= coverage and (best == ambient or bestw >= contact)):
-            out = best                  # a fluid the body's particles complete: in contact
-            v = fsum[best, j, i] / bestw
+        elif draw_bodies == 0 and total < coverage and total + body >= coverage:
+            if 0 <= best < n_values and (best == ambient or bestw >= contact):
+                out = best              # a fluid the body's particles complete: in contact
+                v = fsum[best, j, i] / bestw
+            elif body >= bestw:
+                out = COVERED           # the body's side (inside an outline drawn unfilled)
         elif total >= coverage:
             if draw_bodies == 1 and body >= bestw:
                 out = BODY_CAT

@@ -94,5 +94,11 @@ def checked(builder):
                 PARAMS[key].check(key, value)
             elif key == "dx":
                 PARAMS["dx"].check(key, value)
-        return builder(*args, **kwargs)
+        try:
+            return builder(*args, **kwargs)
+        except SceneError as e:  # from a builder it calls (oger2005 and zhao1996 build a
+            if e.parameter in sig.parameters or "dx" not in sig.parameters:  # wedge_drop):
+                raise                          # a value of its own that the scene's dx
+            raise SceneError("dx", bound.arguments["dx"],  # makes, not one the user gave
+                             f"a spacing the scene fits ({e})") from None
     return build_checked

@@ -464,6 +464,9 @@ def main(argv=None):
     except SimulationError as e:
         print(f"taichi-sph: simulation stopped: {e}", file=sys.stderr)
         return 3
+    except BrokenPipeError:  # `taichi-sph scenes | head`: the reader has what it wanted
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     return 0
 
 

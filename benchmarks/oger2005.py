@@ -40,7 +40,7 @@ from taichi_sph.scenes.parameters import PARAMS
 from bench import Parser, as_option, check_arch, check_count, init, pairs_per_step, refused
 
 OPTIONS = {"cfl": "--cfl", "t_end": "--t-end", "neighbour_skin": "--neighbour-skin",
-           "resolution": "--resolution"}
+           "resolution": "--resolution", "dx": "--resolution", "tank": "--resolution"}
 
 
 def case_scene(resolution, air, t_end, cfl=None, skin=None):

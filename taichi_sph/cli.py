@@ -464,9 +464,11 @@ def main(argv=None):
     except SimulationError as e:
         print(f"taichi-sph: simulation stopped: {e}", file=sys.stderr)
         return 3
-    except BrokenPipeError:  # `taichi-sph scenes | head`: the reader has what it wanted
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 0
+    except BrokenPipeError:
+        if args.cmd != "scenes":  # a run, study or export cut off: not a success
+            raise
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # `scenes | head`:
+        return 0                                                      # the reader is done
     return 0
 
 

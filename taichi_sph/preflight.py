@@ -67,16 +67,19 @@ def check_memory(scene, available=None):
         return n
     per = device_bytes_per_particle(scene.precision) * 2 + HOST_BYTES  # capacity up to 2 n
     n_max = have / per
-    dx_min = scene.dx * math.sqrt(n / max(n_max, 1.0))
+    # in the builder's terms: a zoned scene's dx is its far field's, the builder's (and
+    # the user's) its finest (info["auto"]["dx"]); the count scales as 1 / dx^2 with both
+    dx = float(scene.info.get("auto", {}).get("dx", scene.dx))
+    dx_min = dx * math.sqrt(n / max(n_max, 1.0))
     if estimated_bytes(scene, n, grid=False) <= have:  # the particles fit, not the grid
         raise SceneError("tank", (scene.tank.width, scene.tank.height),
                          f"a tank whose neighbour grid fits in memory: {grid_cells(scene):.3g} "
                          f"cells of side h = {scene.h_factor * scene.dx:.3g} m need "
                          f"~{estimated_bytes(scene, 1) / 2**30:.3g} GiB, "
                          f"{have / 2**30:.3g} GiB is available")
-    raise SceneError("dx", scene.dx,
+    raise SceneError("dx", dx,
                      f"a spacing the machine's memory holds: about {n:.3g} particles "
-                     f"(~{need / 2**30:.3g} GiB) at dx = {scene.dx:g} m, but only "
+                     f"(~{need / 2**30:.3g} GiB) at dx = {dx:g} m, but only "
                      f"{have / 2**30:.3g} GiB is available (about {n_max:.3g} particles): "
                      f"dx >= {dx_min:.3g} m")
 

@@ -328,6 +328,10 @@ class Canvas:
         segments = self._segments(polygons, roi, box) if polygons else []
         if segments and bw > 0 and bh > 0:     # what a body hides is the body's
             cat[self._covered(segments, box)] = K.BODY_CAT
+            # the body's side (COVERED) is so only inside an outline (drawn unfilled); out of
+            # it, where the body's kernel tails reach, it is empty: a free surface there has
+            # its line
+            cat[(cat == K.COVERED) & ~self._covered(segments, box, fill=True)] = K.EMPTY
         view = img[j0:j1, i0:i1]
         real = np.full(cat.shape, np.nan)
         for p in ids:
@@ -408,7 +412,7 @@ class Canvas:
                 out.append((seg, half, (bi0, bj0, bi1, bj1)))
         return out
 
-    def _covered(self, segments, box):
+    def _covered(self, segments, box, fill=None):
         """Boolean mask of the view box's pixels that the bodies' outline and fill will cover
         (exactly those kernels.polygon paints): the fluid there is never seen.  Without it a
         phase's splats reaching into a hull (up to 2h: 6 cm at the demo's keel) would
@@ -417,7 +421,8 @@ class Canvas:
         i0, j0, i1, j1 = box
         cover = np.zeros((j1 - j0, i1 - i0), np.int32)
         for seg, half, bb in segments:
-            K.polygon_cover(cover, seg, half, int(bool(self.fill_bodies)), *bb, i0, j0)
+            fill_in = self.fill_bodies if fill is None else fill
+            K.polygon_cover(cover, seg, half, int(bool(fill_in)), *bb, i0, j0)
         return cover.astype(bool)
 
     def _outline(self, img, segments):

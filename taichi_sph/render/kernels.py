@@ -146,7 +146,8 @@ def classify(wsum: ti.types.ndarray(dtype=ti.f64, ndim=3),
     contact (its own sum at least `contact`: canvas.CONTACT_SUM) or is the `ambient` phase
     (>= 0 in a scene with a gas over its liquids: fields.ambient_phase, the air, which fills
     what the particles next to a hull leave unresolved); else COVERED where the body's sum
-    is the largest (the body's side), EMPTY on the fluid's.
+    is the largest (the body's side: Canvas.render makes it EMPTY outside the outline),
+    EMPTY on the fluid's.
     """
     for j, i in ti.ndrange(cat.shape[0], cat.shape[1]):
         total = ti.cast(0.0, ti.f64)

@@ -99,6 +99,7 @@ def checked(builder):
         except SceneError as e:  # from a builder it calls (oger2005 and zhao1996 build a
             if e.parameter in sig.parameters or "dx" not in sig.parameters:  # wedge_drop):
                 raise                          # a value of its own that the scene's dx
-            raise SceneError("dx", bound.arguments["dx"],  # makes, not one the user gave
+            dx = bound.arguments.get("dx", sig.parameters["dx"].default)  # makes, not one
+            raise SceneError("dx", dx,                                    # the user gave
                              f"a spacing the scene fits ({e})") from None
     return build_checked

@@ -22,7 +22,6 @@ unknown scene, precision, integrator or arch, a skin out of range, an arch this 
 lacks) stop the script before any case runs: one line naming the option, its value and what
 is allowed, exit code 2 (the package's SceneError, as taichi-sph's own bad input).
 """
-import argparse
 import math
 import os
 import platform
@@ -31,19 +30,12 @@ import sys
 import time
 
 import taichi_sph as ts
+from taichi_sph.cli import OneLineParser as Parser  # noqa: F401  (the other scripts')
 from taichi_sph.core import runtime
 from taichi_sph.core.errors import SceneError
 from taichi_sph.preflight import check_memory
 from taichi_sph.scenes import library as scenes
 from taichi_sph.scenes.model import SPECS
-
-
-class Parser(argparse.ArgumentParser):
-    """argparse with its own errors (a value that is not a number, an unknown option) on
-    one line and exit code 2, as a SceneError (refused)."""
-
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message}\n")
 
 
 def refused(prog, main, argv=None):

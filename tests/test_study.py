@@ -340,25 +340,15 @@ def _listener(mode):
     return srv.getsockname()[1], stop.set
 
 
-@pytest.mark.parametrize("mode", ["silent", "garbage", "close"])
-def test_scheduler_address_that_is_no_dask_scheduler(mode, tmp_path, capsys, no_runs,
-                                                     monkeypatch):
-    """A listener at --scheduler that is no dask scheduler: exit 2 and one line naming
-    --scheduler within the connect deadline.  Before, a silent one (or `python3 -m
-    http.server`) hung for ever in Client.start, whatever the timeout, and a web server's
-    reply read as a frame length ended in numpy's MemoryError (3 EiB)."""
+def _study_on_a_thread(out, address, wait):
+    """`taichi-sph study` of a small sweep on `address`, run on a thread joined for `wait`
+    seconds, so that a hang fails the test instead of hanging it: (still running, {"rc" or
+    "error": ...}, seconds waited)."""
     import threading
     import time
-    from taichi_sph.lab import parallel
-    if not parallel.dask_available():
-        pytest.skip("dask.distributed is not installed")
-    monkeypatch.setattr(parallel, "CONNECT_TIMEOUT", 2.0)
-    port, stop = _listener(mode)
-    address = f"tcp://127.0.0.1:{port}"
-    out = tmp_path / "s"
     got = {}
 
-    def go():  # on a thread: a hang fails the test (after 30 s) instead of hanging it
+    def go():
         try:
             got["rc"] = cli.main(["study", "hydrostatic_tank", "--sweep", "dx=0.15,0.1",
                                   "--out", str(out), "--scheduler", address])
@@ -367,11 +357,29 @@ def test_scheduler_address_that_is_no_dask_scheduler(mode, tmp_path, capsys, no_
     t0 = time.monotonic()
     th = threading.Thread(target=go, daemon=True)
     th.start()
-    th.join(30.0)
+    th.join(wait)
+    return th.is_alive(), got, time.monotonic() - t0
+
+
+@pytest.mark.parametrize("mode", ["silent", "garbage", "close"])
+def test_scheduler_address_that_is_no_dask_scheduler(mode, tmp_path, capsys, no_runs,
+                                                     monkeypatch):
+    """A listener at --scheduler that is no dask scheduler: exit 2 and one line naming
+    --scheduler within the connect deadline.  Before, a silent one (or `python3 -m
+    http.server`) hung for ever in Client.start, whatever the timeout, and a web server's
+    reply read as a frame length ended in numpy's MemoryError (3 EiB)."""
+    from taichi_sph.lab import parallel
+    if not parallel.dask_available():
+        pytest.skip("dask.distributed is not installed")
+    monkeypatch.setattr(parallel, "CONNECT_TIMEOUT", 2.0)
+    port, stop = _listener(mode)
+    address = f"tcp://127.0.0.1:{port}"
+    out = tmp_path / "s"
+    alive, got, took = _study_on_a_thread(out, address, 30.0)
     stop()
-    assert not th.is_alive(), f"still connecting to a {mode} listener after 30 s"
+    assert not alive, f"still connecting to a {mode} listener after 30 s"
     assert "error" not in got, repr(got.get("error"))
-    assert got["rc"] == 2 and time.monotonic() - t0 < 15.0
+    assert got["rc"] == 2 and took < 15.0
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and f"--scheduler = {address!r}" in err, err
     assert "dask" in err and not out.exists()
@@ -383,7 +391,6 @@ def test_scheduler_whose_workers_never_answer(tmp_path, capsys, no_runs, monkeyp
     WORKER_TIMEOUT has passed, nothing written.  Before, _check_workers called client.run
     without a deadline and the study hung there for ever (here: still waiting after 20 s)."""
     import threading
-    import time
     from taichi_sph.lab import parallel
     if not parallel.dask_available():
         pytest.skip("dask.distributed is not installed")
@@ -404,22 +411,11 @@ def test_scheduler_whose_workers_never_answer(tmp_path, capsys, no_runs, monkeyp
     monkeypatch.setattr(parallel, "_connect", lambda address: Hung())
     monkeypatch.setattr(parallel, "WORKER_TIMEOUT", 1.0, raising=False)
     out, address = tmp_path / "s", "tcp://127.0.0.1:8786"
-    got = {}
-
-    def go():  # on a thread: a hang fails the test (after 20 s) instead of hanging it
-        try:
-            got["rc"] = cli.main(["study", "hydrostatic_tank", "--sweep", "dx=0.15,0.1",
-                                  "--out", str(out), "--scheduler", address])
-        except BaseException as e:  # noqa: BLE001
-            got["error"] = e
-    t0 = time.monotonic()
-    th = threading.Thread(target=go, daemon=True)
-    th.start()
-    th.join(20.0)
+    alive, got, took = _study_on_a_thread(out, address, 20.0)
     release.set()
-    assert not th.is_alive(), "still waiting for the workers after 20 s"
+    assert not alive, "still waiting for the workers after 20 s"
     assert "error" not in got, repr(got.get("error"))
-    assert got["rc"] == 2 and time.monotonic() - t0 < 10.0
+    assert got["rc"] == 2 and took < 10.0
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and f"--scheduler = {address!r}" in err, err
     assert "within 1 s" in err and Hung.closed and not out.exists()

@@ -327,11 +327,13 @@ class Canvas:
                        ambient_phase(particles, phase, fluid, ids), CONTACT_SUM, cat, val)
         segments = self._segments(polygons, roi, box) if polygons else []
         if segments and bw > 0 and bh > 0:     # what a body hides is the body's
-            cat[self._covered(segments, box)] = K.BODY_CAT
+            cover = self._covered(segments, box)
+            cat[cover] = K.BODY_CAT
             # the body's side (COVERED) is so only inside an outline (drawn unfilled); out of
             # it, where the body's kernel tails reach, it is empty: a free surface there has
             # its line
-            cat[(cat == K.COVERED) & ~self._covered(segments, box, fill=True)] = K.EMPTY
+            inside = cover if self.fill_bodies else self._covered(segments, box, fill=True)
+            cat[(cat == K.COVERED) & ~inside] = K.EMPTY
         view = img[j0:j1, i0:i1]
         real = np.full(cat.shape, np.nan)
         for p in ids:

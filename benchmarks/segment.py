@@ -26,6 +26,7 @@ import numpy as np
 from taichi_sph import simulation
 from taichi_sph.core import grid, runtime
 from taichi_sph.core.errors import SceneError
+from taichi_sph.io.restart import read_snapshot
 from taichi_sph.scenes.model import SPECS
 
 from bench import Parser, as_option, check_count, check_positive, refused  # benchmarks/
@@ -48,7 +49,7 @@ def main(argv=None):
         SPECS["neighbour_skin"].check("--neighbour-skin", a.neighbour_skin)
     check_count("--threads", a.threads)
     try:
-        state = simulation.read_snapshot(a.run_dir, a.snapshot)
+        state = read_snapshot(a.run_dir, a.snapshot)
     except SceneError as e:
         raise as_option(e, {"restart": "RUN_DIR", "snapshot": "--snapshot"}) from None
     runtime.init("cpu", threads=a.threads)

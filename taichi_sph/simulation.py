@@ -21,7 +21,8 @@ from .core import grid, integrator, runtime
 from .core.errors import SceneError, SimulationError
 from . import preflight
 from .progress import choose_mode as progress_mode, reporter as progress_reporter
-from .io.hdf5 import RunWriter, check_compression, open_run, scene_config, scene_from_config
+from .io.hdf5 import RunWriter, check_compression, scene_config
+from .io.restart import BODY_STATE, RESTART_VERSION, read_snapshot
 from .io.status import RunStatus
 from .scenes.seeding import build_particles, wall_layers
 from .core.kinds import (ERR_BODY_OUT, ERR_ESCAPE, ERR_IN_BODY, ERR_NAN, ERR_NEIGHBOURS,
@@ -29,6 +30,12 @@ from .core.kinds import (ERR_BODY_OUT, ERR_ESCAPE, ERR_IN_BODY, ERR_NAN, ERR_NEI
 from .core.solver import Solver
 
 _CACHE = {}
+
+
+def _body_fields(s):
+    """The solver's body-state fields in io.restart.BODY_STATE's order."""
+    return (s.bpos, s.bang, s.bvel, s.bomg, s.bacc, s.balp, s.bforce, s.btorque, s.bimp,
+            s.bimp_t)
 
 
 def _bucket(n, lo=1024):
@@ -175,8 +182,8 @@ class Simulation:
         attrs = {"dt": float(s.dt[None]), "grid_cell": float(s.grid.cell),
                  "list_builds": s.list_builds, "look_spent": int(s.look_spent[None]),
                  "restart_version": RESTART_VERSION}
-        for key, fld in _BODY_FIELDS:
-            attrs["body_" + key] = fld(s).to_numpy()[:nb].astype(np.float64)
+        for key, fld in zip(BODY_STATE, _body_fields(s)):
+            attrs["body_" + key] = fld.to_numpy()[:nb].astype(np.float64)
         c = self.corrections
         attrs["kept_out"] = json.dumps(c["kept_out"])
         return data, attrs
@@ -205,9 +212,9 @@ class Simulation:
         put(s.x_ref, st["data"].get("neighbour_reference", st["data"]["position"]), real)
         put(s.pid, np.arange(n), np.int32)
         for b in range(len(self.scene.bodies)):
-            for key, fld in _BODY_FIELDS:
+            for key, fld in zip(BODY_STATE, _body_fields(s)):
                 v = st["bodies"][key][b]
-                fld(s)[b] = v.tolist() if np.ndim(v) else float(v)
+                fld[b] = v.tolist() if np.ndim(v) else float(v)
         s.t[None] = st["time"]
         s.dt[None] = st["dt"]
         self.time = float(st["time"])
@@ -502,102 +509,8 @@ def restart(run_dir, arch="cpu", progress=None, t_end=None, output_interval=None
                    compression=compression)
 
 
-# ------------------------------------------------------------------------ restart data
-RESTART_VERSION = 5
-# neighbour_reference: where the neighbour lists were last built (neighbours.py x_ref); a
-# file without it (version 2) restarts from lists rebuilt at the saved positions.  The
-# attribute list_builds (version 4): the builds so far, which time the re-orderings;
-# look_spent (version 5): what the missing-pair looks spent since that build (neighbours.py)
-OPTIONAL_RESTART = ("neighbour_reference",)
-RESTART_DATASETS = ("position", "velocity", "density", "pressure", "mass", "phase", "kind",
-                    "acceleration", "density_rate", "volume", "smoothing_length", "body_id",
-                    "body_offset", "slot")
-_BODY_FIELDS = (("position", lambda s: s.bpos), ("angle", lambda s: s.bang),
-                ("velocity", lambda s: s.bvel), ("angular_velocity", lambda s: s.bomg),
-                ("acceleration", lambda s: s.bacc), ("angular_acceleration", lambda s: s.balp),
-                ("force", lambda s: s.bforce), ("torque", lambda s: s.btorque),
-                ("contact_impulse", lambda s: s.bimp), ("contact_moment", lambda s: s.bimp_t))
-
-
 def _same_file(a, b):
     try:
         return os.path.samefile(a, b)
     except OSError:
         return False
-
-
-def _restart_ready(g, n_bodies):
-    if not all(k in g for k in RESTART_DATASETS):
-        return False
-    need = ["time", "step", "dt", "grid_cell"] + ["body_" + k for k, _ in _BODY_FIELDS]
-    if not all(k in g.attrs for k in (need if n_bodies else need[:4])):
-        return False
-    n = g["position"].shape[0]
-    return all(g[k].shape[:1] == (n,) for k in RESTART_DATASETS)
-
-
-def read_snapshot(path, snapshot=None):
-    """The state saved in a snapshot of a run.h5 (path: the file or its folder; snapshot:
-    index, default the last one holding restart data): scene, particle data, body state,
-    time, step, dt.  SceneError if there is none; the file is only read."""
-    from .io.hdf5 import snapshot_keys
-    path = os.fspath(path)
-    h5 = os.path.join(path, "run.h5") if os.path.isdir(path) else path
-    what = "a run folder whose run.h5 holds a snapshot with restart data"
-    if not os.path.isfile(h5):
-        raise SceneError("restart", path, what + " (there is no run.h5)")
-    try:
-        f = open_run(h5)
-    except OSError as e:
-        raise SceneError("restart", path, f"{what} (run.h5 cannot be read: {e})") from None
-    with f:
-        try:
-            cfg = json.loads(f.attrs["config"])
-            parts = f["particles"]
-            keys = snapshot_keys(f)
-            nb = len(cfg.get("bodies") or [])
-        except (KeyError, ValueError, TypeError, AttributeError) as e:
-            raise SceneError("restart", path, f"{what} (run.h5 is not a taichi-sph run file: "
-                             f"{type(e).__name__} {e})") from None
-        ready = [k for k in keys if _restart_ready(parts[k], nb)]
-        if not ready:
-            why = ("it holds no snapshot" if not keys else
-                   f"none of its {len(keys)} snapshots holds restart data (written by an "
-                   f"older version, or cut short)")
-            raise SceneError("restart", path, f"{what} ({why})")
-        try:
-            scene = scene_from_config(cfg)
-        except SceneError as e:
-            raise SceneError("restart", path, f"{what} (its config does not describe a "
-                             f"scene: {e.value})") from None
-        if snapshot is None:
-            key = ready[-1]
-        else:  # a snapshot number; negative: counted back from the last one with restart data
-            k = int(snapshot)
-            key = ready[k] if -len(ready) <= k < 0 else str(k)
-            if key not in ready:
-                raise SceneError("snapshot", snapshot, f"one of the snapshots with restart "
-                                 f"data: {ready[0]} .. {ready[-1]}")
-        g = parts[key]
-        data = {k: g[k][()] for k in RESTART_DATASETS + OPTIONAL_RESTART if k in g}
-        bodies = {k: np.asarray(g.attrs["body_" + k]) for k, _ in _BODY_FIELDS} if nb else {}
-        time, step, dt = float(g.attrs["time"]), int(g.attrs["step"]), float(g.attrs["dt"])
-        grid_cell = float(g.attrs["grid_cell"])
-        builds = int(g.attrs.get("list_builds", step))
-        look_spent = int(g.attrs.get("look_spent", 0))
-        later = [k for k in keys if int(k) > int(key)]
-        info = cfg.get("particles")
-    slot = data["slot"].astype(np.int64)
-    if sorted(slot.tolist()) != list(range(len(slot))):
-        raise SceneError("restart", path, f"{what} (snapshot {key}: slot is not a permutation)")
-    if not info:
-        kind = data["kind"]
-        info = {"n_fluid": int((kind == 0).sum()), "n_total": len(kind)}
-    arrays = {"x": data["position"], "v": data["velocity"], "rho": data["density"],
-              "mass": data["mass"], "vol": data["volume"], "h": data["smoothing_length"],
-              "phase": data["phase"], "kind": data["kind"], "body_id": data["body_id"],
-              "local": data["body_offset"]}
-    return {"scene": scene, "arrays": arrays, "info": info, "data": data, "bodies": bodies,
-            "slot": slot, "time": time, "step": step, "dt": dt, "grid_cell": grid_cell,
-            "list_builds": builds, "look_spent": look_spent, "index": int(key),
-            "last": key == ready[-1], "later": len(later), "path": os.path.abspath(h5)}

@@ -518,6 +518,56 @@ def test_convergence_check_fails_a_drift_and_passes_an_order():
     q = [160.0, 134.7, 138.6, 132.0]
     assert ratio(z, q) == pytest.approx(abs(q[3] - q[2]) / abs(q[1] - q[0]))
 
+
+class _FakeStudy:
+    """What validate's convergence case reads of lab.study.run_study's result."""
+
+    def __init__(self, dxs, q, err):
+        self.rows = [{"dx_fine": d, "status": "ok", "quantity": v, "error": e, "step_s": 1.0}
+                     for d, v, e in zip(dxs, q, err)]
+        self.convergence = [{"key": "quantity", "order_richardson_finest": 1.0, "dx": dxs}]
+        self.files = {"png": "study.png"}
+
+
+def test_validation_cases_fail_on_wrong_answers_and_on_reported_rows_only(tmp_path,
+                                                                        monkeypatch):
+    """A validation case passes only on what it judges: one whose rows are all "reported"
+    fails (it showed nothing); the full level's convergence case, on studies with known
+    answers (lab.study.run_study replaced), passes runs converging at order 1 and fails a
+    Zhao peak drifting like ln dx inside the theory band (no run errs, the band holds, each
+    observed order is reported: only the convergence check sees the drift) and a dam-break
+    front whose error grows with refinement."""
+    monkeypatch.setitem(validate.CASES, "reported_only", lambda lv, out, arch: {
+        "title": "reported only", "figure": None, "setup": "", "wall": 0.0,
+        "checks": [validate.Check("a number", 1.0, "reported", None)]})
+    monkeypatch.setitem(validate.SETTINGS, "reported_only", {"smoke": {}})
+    rep = validate.run_validation("smoke", str(tmp_path / "r"), cases=["reported_only"],
+                                  progress=None)
+    assert rep["passed"] == 0 and rep["cases"][0]["passed"] is False
+    assert "judged checks" in (tmp_path / "r" / "validation.md").read_text()
+
+    zdx = validate.SETTINGS["convergence"]["full"]["zhao"]
+    ddx = validate.SETTINGS["convergence"]["full"]["dam_break"]
+
+    def verdict(zq, derr):
+        def fake(scene, sweeps, out=None, progress=None):
+            if scene == "zhao1996":
+                return _FakeStudy(zdx, zq, [0.0] * len(zdx))
+            return _FakeStudy(ddx, [2.0 + d for d in ddx], derr)
+        monkeypatch.setattr(validate, "run_study", fake)
+        r = validate.run_validation("full", str(tmp_path / "c"), cases=["convergence"],
+                                    progress=None)
+        return r["cases"][0]["passed"], r["cases"][0]
+    ok, case = verdict([110.0 + 1000.0 * d for d in zdx], list(ddx))
+    assert ok, [(c.name, c.value, c.passed) for c in case["checks"]]
+    drift = [60.0 - 15.0 * math.log(d) for d in zdx]  # 118.7 .. 133.4 m/s^2: in the band
+    ok, case = verdict(drift, list(ddx))
+    assert not ok
+    assert [c.name.split(":")[0] for c in case["checks"] if c.passed is False] == ["zhao1996"]
+    ok, _ = verdict([110.0 + 1000.0 * d for d in zdx], [0.01 / d for d in ddx])
+    assert not ok
+
+
 # ------------------------------------------------------------------------------ impact metrics
 def test_reference_theory_numbers_are_the_theorys():
     """The theory numbers shipped with the reference data are what analysis/theory.py gives

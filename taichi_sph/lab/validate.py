@@ -546,6 +546,12 @@ def run_validation(level="quick", out="validation", arch="cpu", cases=None, prog
         r["name"] = name
         r["elapsed"] = time.perf_counter() - ts
         judged = [c.passed for c in r["checks"] if c.passed is not None]
+        if r["error"] is None and not judged:
+            # a case passes on what it judges: one whose rows are all "reported" (or that
+            # has none) has shown nothing, and fails instead of passing by construction
+            r["checks"].append(Check("judged checks", 0, "at least one (a case of reported "
+                                     "rows only cannot fail)", False))
+            judged = [False]
         r["passed"] = r["error"] is None and all(judged)
         results.append(r)
         if progress:

@@ -32,6 +32,7 @@ import taichi_sph
 from taichi_sph import SceneError, SimulationError
 from taichi_sph.scenes import library as scenes
 from taichi_sph.analysis.checks import PeakSpeed, PhaseBound, all_of
+from taichi_sph.lab import validate
 
 G = 9.81
 DX = 0.025
@@ -78,6 +79,8 @@ def still_metrics(sim):
         "p_err_water": float(err[wa].max() / scale),
         "p_err_air": float(err[ai].max() / scale),
         "p_err_air_own_column": float(err[ai].max() / (ra * G * (H - Hi))),
+        # validate's air_water_tank criterion (rows of dx), which the README's table quotes
+        "p_err_air_rows": validate.air_row_error(x[ai], p[ai], sc) / (ra * G * (H - Hi)),
         "speed_end": float(np.sqrt((v**2).sum(1)).max()),
     }
 
@@ -174,10 +177,13 @@ def test_still_air_holds_its_own_hydrostatic_column(ratio):
     the water's scale (245 Pa, which any air error passes): under the default formulation
     within half a column; under eqs. 16-17 for every pair the water's noise puts it at
     4.5-4.8 columns, so the bound separates the two (the measured errors: docs/design.md,
-    the cfl choice)."""
+    the cfl choice).  validate's form of the check, the worst row mean (rows of dx) under
+    validate.AIR_COLUMN_BOUND, holds on the same run."""
     metrics, peak, err, wall, t, sc = run_still(ratio)
     assert err is None
     assert metrics["p_err_air_own_column"] < 0.5, metrics["p_err_air_own_column"]
+    # and validate's depth-binned form of it (its air_water_tank case), on a run
+    assert metrics["p_err_air_rows"] < validate.AIR_COLUMN_BOUND, metrics["p_err_air_rows"]
 
 
 # ----------------------------------------------------------------------------- dam break

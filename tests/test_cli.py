@@ -212,7 +212,8 @@ def _text(v):
 
 def test_docs_scenes_md_is_current_and_every_key_in_it_is_accepted(capsys):
     """docs/scenes.md is `taichi-sph scenes --markdown` (regenerate it when a spec
-    changes); each key in its tables is accepted by `--set` for every scene."""
+    changes); each key in its tables is accepted by `--set` for every scene (booleans as
+    true and as false)."""
     from taichi_sph.scenes.library import parameter_table
     from taichi_sph.scenes.model import COMMON
     here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -223,9 +224,15 @@ def test_docs_scenes_md_is_current_and_every_key_in_it_is_accepted(capsys):
     keys = [ln.split("`")[1] for ln in doc.splitlines() if ln.startswith("| `")]
     assert set(COMMON) <= set(keys) and "inclusion_fraction" not in keys
     for name in SCENES:
-        table = {r["key"] for r in parameter_table(name)}
+        rows = parameter_table(name)
+        table = {r["key"] for r in rows}
         for k in COMMON:
             assert k in table, (name, k)
+        for r in rows:  # each key of the scene's table, as --set spells it, is accepted
+            d = r["type_default"]
+            texts = ["true", "false"] if isinstance(d, bool) else [_text(d)]
+            for text in texts:
+                assert cli.parse_settings(name, [f"{r['key']}={text}"]), (name, r["key"])
 
 
 def test_docs_cli_md_solver_fields_are_the_settable_ones():

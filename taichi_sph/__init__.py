@@ -1,8 +1,9 @@
 """taichi-sph: weakly compressible biphasic SPH for air-water impacts of rigid bodies.
 
-Layers, imports pointing down only:  cli -> lab -> simulation -> (analysis, render, io)
--> scenes -> core.  `core` knows nothing of files, pictures or the command line; nothing
-below `lab` runs more than one simulation.
+Layers, imports pointing down only:  cli -> lab -> this package's front -> simulation ->
+render -> (io, preflight, progress) -> (scenes, analysis) -> data -> core (tests/
+test_layout.py, LAYERS).  `core` knows nothing of files, pictures or the command line;
+nothing below `lab` runs more than one simulation.
 """
 from .version import __version__  # noqa: F401
 

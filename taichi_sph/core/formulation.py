@@ -30,7 +30,8 @@ Artificial viscosity (Monaghan 1992), approaching pairs only:
     dv_i   += -m_j Pi_ij grad_i W_ij,   Pi_ij = -alpha c_ij h_ij mu_ij / rho_ij,
     mu_ij = (v_ij . r_ij) / (|r_ij|^2 + 0.01 h_ij^2)
 delta-SPH (Molteni & Colagrossi 2009), same-phase fluid pairs only:
-    drho_i += delta h c0_i psi_ij . grad_i W_ij V_j,   psi_ij = 2 (rho_i - rho_j) r_ij / |r_ij|^2
+    drho_i += delta h c0_i psi_ij . grad_i W_ij V_j,
+    psi_ij = 2 (rho_i - rho_j) r_ij / (|r_ij|^2 + 0.01 h_ij^2)   (docs/theory.md section 7)
 with Scene.delta_hydrostatic (a compile-time choice, like delta on/off), rho_i - rho_j less
 its hydrostatic part rho_i g.r_ij / c0_i^2 (the linearised Tait density difference of a fluid
 at rest), so that a stratified fluid at rest is not diffused: plain delta-SPH is one-sided at

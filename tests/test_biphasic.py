@@ -159,6 +159,7 @@ def test_still_air_water_tank_standard_fails():
     assert mp_err is None and all(v < b for v, b in holds(mp_metrics, mp_peak, mp_sc).values())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ratio", RATIOS)
 def test_density_ratio_sweep(ratio):
     """The default formulation at every density ratio: the issue-3 bounds, and a spurious
@@ -208,6 +209,7 @@ def _run_dam(air):
     return sim, sc, np.array(fronts)
 
 
+@pytest.mark.slow
 def test_air_water_dam_break():
     """Coarse (dx = 0.06: 10 rows of water).  Runs to T = t sqrt(g/H) = 5 without NaN or
     escape (a SimulationError would fail the test); early surge front (T <= 1.5, the furthest

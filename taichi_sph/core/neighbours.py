@@ -2,7 +2,10 @@
 over its fields): counting sort into cells, re-ordering of the particle fields, and the one
 scan of the cells that builds every particle's neighbour list, which every pass then reads:
 the density and force passes (fluid particles), the wall and hull pressure and the body loads
-(boundary particles), and the pair counts.  The candidate loop itself (`scan_cells`, below)
+(boundary particles), and the pair counts.  Two scans read the cell list instead, since
+what they look for is not in the lists: the look for a missing pair (f_find_missing_pair:
+pairs beyond the lists' reach) and the hull sensors (bodies.sensor_pressure: points that are
+no particle).  The candidate loop itself (`scan_cells`, below)
 takes its fields as arguments, so the lists of a point set that is no solver's
 (point_lists.py: seeding, rendering) come from the same code.
 

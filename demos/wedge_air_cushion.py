@@ -467,14 +467,21 @@ def main(argv=None):
                     raise ts.SceneError("--t-end", args.t_end,  # as the demo's flag
                                         f"a finite time after the start t0 = "
                                         f"{sc.info['t0']:.4f} s")
-                sc.validate()
                 check_memory(sc)    # a spacing the memory holds, before anything is written
+                sc.validate()       # (after it: the zones' grading check samples their
+                # edges at the spacing, and at --dx 1e-10 ran out of memory in a traceback)
         except ts.SceneError as e:  # a scene the spacing does not fit (too coarse, or too
-            if e.parameter.startswith(("bodies", "dx", "tank")):  # fine for the memory)
-                raise ts.SceneError("--dx", args.dx, f"a spacing the scene fits ({e})") from None
+            if e.parameter.startswith(("bodies", "dx", "tank", "zones")):  # fine for the
+                raise ts.SceneError("--dx", args.dx, f"a spacing the scene fits ({e})") \
+                    from None  # memory; --dx 0.2 named zones[impact].dx)
             raise
         from taichi_sph.render import Canvas
-        Canvas(FRAME_SIZE, **frame_view(made["air"], args.scale, args.phases))  # checks them
+        try:
+            Canvas(FRAME_SIZE, **frame_view(made["air"], args.scale, args.phases))  # checks
+        except ts.SceneError as e:  # them, named as the demo's flags
+            if e.parameter in ("scale", "phases"):
+                raise ts.SceneError("--" + e.parameter, e.value, e.allowed) from None
+            raise
         prepare_folder(args.out, "--out")
     except ts.SceneError as e:
         print(f"wedge_air_cushion: error: {e}", file=sys.stderr)

@@ -99,12 +99,14 @@ def test_demo_bad_input_writes_nothing(tmp_path, capsys):
     demo = load_demo()
     for argv, word in ((["--dx", "-0.02"], "--dx"), (["--dx", "0"], "--dx"),
                        (["--dx", "0.3"], "--dx"),  # no room for the wedge: named as --dx
+                       (["--dx", "0.2"], "--dx"),  # the zones' grading: named as --dx
                        (["--dx", "0.00002"], "--dx"),  # beyond the memory (~3.5 TB)
+                       (["--dx", "1e-10"], "--dx"),  # (a MemoryError in the zones' check)
                        (["--t-end", "inf"], "--t-end"),
                        (["--t-end", "0.2"], "--t-end"),
                        (["--dx", "0.04", "--out", str(tmp_path / "afile" / "x")], "--out"),
-                       (["--dx", "0.04", "--scale", "cubic"], "scale"),
-                       (["--dx", "0.04", "--phases", "some"], "phases")):
+                       (["--dx", "0.04", "--scale", "cubic"], "--scale"),
+                       (["--dx", "0.04", "--phases", "some"], "--phases")):
         (tmp_path / "afile").write_text("x")
         assert demo.main(argv + ["--out", str(tmp_path / "o")] if "--out" not in argv
                          else argv) == 2

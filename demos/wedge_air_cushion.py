@@ -32,7 +32,8 @@ once through air (biphasic, the paper's run) and once without air (monophasic). 
                                   von Karman / Wagner momentum theory per side of the
                                   heeled section (the paper's Fig. 2 compares its SPH with
                                   the experiment)
-    summary.txt                   the summary printed at the end
+    summary.txt                   the summary printed at the end (summary.json: its
+                                  figures per run, for scripts)
 
 The default (dx = 0.02 m zoned, to t = 0.40 s: 4771 particles and 896 steps with air, 2765
 and 438 without; air's sound speed sets the step; 60 frames, at 0.3409 s and every 1 ms to
@@ -275,7 +276,8 @@ def summary_text(results, th, info, args, wall, sensors=False):
         if r.get("error"):
             L.append(f"!! run {key} stopped: {r['error']}")
     L.append("")
-    L.append(f"wrote {args.out}: air/run.h5, no_air/run.h5, accelerations.png, summary.txt"
+    L.append(f"wrote {args.out}: air/run.h5, no_air/run.h5, accelerations.png, summary.txt, "
+             "summary.json"
              + ("" if args.no_frames else ", frames/ (PNG + movie), compare_*.png")
              + (", sensors.png" if sensors else "")
              + f"; total {wall:.0f} s wall")

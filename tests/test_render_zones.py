@@ -335,3 +335,43 @@ def test_interface_particles_with_mixed_spacings():
     assert (R.detect_interface(pos, phase, kind, s, h=1.33 * s, density=rho) == m).all()
     one = R.detect_interface(pos, phase, kind, DX, density=rho)      # the far field's dx
     assert not one[top & (s < DX)].any()
+
+
+def test_the_recorder_and_render_run_size_each_particle_from_the_run(tmp_path):
+    """The two paths real frames take keep each particle's own size.  FrameRecorder (the
+    demo's frames) draws render.sim_particles(sim): for the zoned oger2005 scene (dx = 0.04:
+    4, 8 and 16 cm) every particle's volume is the solver's (m / rho for the fluid, as
+    seeded for walls and body) and its smoothing length the seeded one, three spacings in
+    the fluid.  render_run (`taichi-sph render`) draws zone_blocks saved in a run.h5 whose
+    config dx is the coarse spacing to the same bytes as Canvas.render of the snapshot, and
+    not to those of the particles sized from that dx (the bug of issue 14).  With
+    sim_particles giving every particle the scene's dx, only the demo's side-by-side check
+    (a slow test) failed before."""
+    import imageio.v3 as iio
+    import taichi_sph as ts
+    from taichi_sph.io.hdf5 import RunWriter
+    from taichi_sph.scenes import library
+    from taichi_sph.scenes.seeding import build_particles
+    scene = library.oger2005(dx=0.04)
+    p = R.sim_particles(ts.Simulation(scene))
+    a, _ = build_particles(scene)
+    fluid = a["kind"] == 0
+    assert np.allclose(p["position"], a["x"]) and (p["kind"] == a["kind"]).all()
+    assert np.allclose(p["volume"][fluid], a["mass"][fluid] / a["rho"][fluid], rtol=1e-5)
+    assert np.allclose(p["volume"][~fluid], a["vol"][~fluid], rtol=1e-5)
+    assert np.allclose(p["smoothing_length"], a["h"], rtol=1e-5)
+    assert np.allclose(np.unique(np.round(np.sqrt(p["volume"][fluid]), 4)), [0.04, 0.08, 0.16])
+    fine, coarse = 0.005, 0.02
+    snap = zone_blocks(fine, coarse)
+    w = RunWriter(str(tmp_path / "run.h5"), {"dx": coarse})
+    w.write_snapshot(0.1, 10, snap)
+    w.close()
+    roi = (0.0, 0.1, 0.6, 0.3)
+    kw = dict(roi=roi, interface="none", scale="linear", vrange=(0.0, 1.0))
+    (path,) = R.render_run(str(tmp_path), size=(960, 420), movie="none", **kw)
+    got = iio.imread(path)
+    cv = R.Canvas((960, 420), "pressure", **kw)
+    assert (got == cv.render(snap, time=0.1)).all()
+    n = len(snap["position"])
+    by_dx = dict(snap, volume=np.full(n, coarse ** 2), smoothing_length=np.full(n, 1.5 * coarse))
+    assert (got != cv.render(by_dx, time=0.1)).any(axis=2).mean() > 0.01

@@ -675,3 +675,79 @@ def test_an_unfilled_outline_has_no_line_inside():
     deep = inside_polygon(wx, wy, poly) & (edge_distance(wx, wy, poly) > 3.0 / sc)
     assert deep.sum() > 1000
     assert (img[j0:j1, i0:i1][deep] == 0).all(axis=-1).sum() < 50
+
+
+def test_an_automatic_range_leaves_clip_of_the_phase_beyond_its_bar():
+    """The automatic range's rule (Canvas clip, default 1 %): a pressure ramp 0 .. 1 kPa
+    across the water, symmetric about 0: 1 % of the water's drawn pixels lie beyond the bar
+    (measured 1.00 %), 5 % with clip=0.05, none with clip=0 (the bar's end the largest drawn
+    value).  With the quantile replaced by the maximum every share was 0 and no other fast
+    test failed."""
+    p = tank(nx=40, ny=10)
+    roi = (0.0, 0.0, 40 * DX, 10 * DX)
+    for clip in (None, 0.05, 0.0):
+        cv = R.Canvas((640, 400), "pressure", roi=roi, **({} if clip is None else {"clip": clip}))
+        cv.render(p)
+        (_, scale), = cv.last_scales
+        drawn = np.abs(cv.last_values[cv.last_categories == 0])
+        share = float(np.mean(drawn > scale.hi))
+        want = 0.01 if clip is None else clip
+        assert abs(share - want) <= 0.002 and scale.centre == 0.0, (clip, share, scale.hi)
+        if clip == 0.0:
+            assert scale.hi == pytest.approx(drawn.max())
+
+
+def test_spray_discs_do_not_set_an_automatic_range():
+    """A water drop at 10 kPa in the air (one particle, drawn as the disc of its area) over
+    water at 1 kPa, clip=0 so that no quantile hides it: the water's bar is the bulk's 1 kPa,
+    not the drop's 10 kPa (the discs' pixels are left out of the range, as docs/frames.md
+    says), and the drop is drawn.  With the discs counted the bar was 10 kPa."""
+    p = tank(nx=20, ny=8, air_rows=8, lid=True)
+    x, ph = p["position"], p["phase"]
+    drop = int(np.argmin(np.hypot(x[:, 0] - 10.5 * DX, x[:, 1] - 12.5 * DX)))
+    assert ph[drop] == 1
+    p["phase"] = ph.copy()
+    p["phase"][drop] = 0
+    p["density"] = np.where(p["phase"] == 0, 1000.0, p["density"])
+    p["pressure"] = np.where(p["phase"] == 0, 1e3, np.where(p["phase"] == 1, 300.0, 0.0))
+    p["pressure"][drop] = 1e4
+    roi = (0.0, 0.0, 20 * DX, 16 * DX)
+    cv = R.Canvas((640, 400), "pressure", roi=roi, phase_names=["water", "air"], clip=0.0)
+    cv.render(p)
+    r, c = pixel(cv, roi, x[drop])
+    assert cv.last_categories[r - cv.last_box[1], c - cv.last_box[0]] == 0      # drawn
+    assert dict(cv.last_scales)["water"].hi == pytest.approx(1e3, rel=1e-6)
+
+
+def shows_text(img, text, x, y, scale, anchor="left"):
+    """Whether img's black pixels at (x, y) are exactly `text` in the frames' font (the box
+    draw_text stamps it into)."""
+    m = R.text_mask(text, scale)
+    h, w = m.shape
+    x = x - w if anchor == "right" else x
+    return ((img[y:y + h, x:x + w] == 0).all(axis=2) == m).all()
+
+
+def test_every_frame_names_its_time_field_and_unit():
+    """Issue 14: the time, the field and its unit on every frame.  One phase: 't = 1.5000 s'
+    at the top left and 'pressure [Pa]' (density: 'density [kg/m^3]') at the top right; two
+    phases on their own bars: 'pressure' on top and each bar's label with its unit, in kPa
+    from 10 kPa on ('water [kPa]', 'air [Pa]')."""
+    roi = (0.0, 0.0, 20 * DX, 16 * DX)
+    for field, title in (("pressure", "pressure [Pa]"), ("density", "density [kg/m^3]")):
+        cv = R.Canvas((640, 400), field, roi=roi)
+        img = cv.render(tank(), time=1.5)
+        s = cv.text_scale
+        assert shows_text(img, "t = 1.5000 s", cv.pad, cv.pad, s), field
+        assert shows_text(img, title, cv.width - cv.pad, cv.pad, s, "right"), field
+    p = tank(nx=20, ny=8, air_rows=8, lid=True)
+    xr = p["position"][:, 0] / (19.5 * DX)
+    p["pressure"] = np.where(p["phase"] == 0, 5e4 * xr, np.where(p["phase"] == 1, 300.0 * xr,
+                                                                 0.0))
+    cv = R.Canvas((640, 400), "pressure", roi=roi, phase_names=["water", "air"])
+    img = cv.render(p, time=0.25)
+    s = cv.text_scale
+    assert shows_text(img, "t = 0.2500 s", cv.pad, cv.pad, s)
+    assert shows_text(img, "pressure", cv.width - cv.pad, cv.pad, s, "right")
+    for label, (bx0, by0, _, _) in zip(("water [kPa]", "air [Pa]"), cv.bar_boxes()):
+        assert shows_text(img, label, bx0 - 1, by0 - 1 - cv.pad - cv.char_h, s), label

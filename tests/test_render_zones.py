@@ -156,11 +156,12 @@ def test_drops_and_bubbles_in_another_phase_and_at_the_view_edge():
     """A water drop in air and an air bubble in water (one particle of 5 mm replacing one of
     a 30 x 10 lattice, h = 1.33 s): the surrounding phase's sum wins their pixels (0.68
     against 0.32), so the sums alone drew neither (0 pixels, as at 14d70d5); now each is
-    the disc of its own area V to 5 % (0.997 V both).  The drop's 10 kPa in air at 300 Pa
-    does not set the air's automatic bar (300 Pa to 2 %: the discs, a few particles, are
-    left out of the range like the spikes `clip` leaves).  A lone 20 mm drop centred 1 mm
-    outside the view's left edge is drawn where its disc enters the view (the segment,
-    0.444 V, to 0.05 V: 0.443 measured; it was dropped whole)."""
+    the disc of its own area V to 5 % (0.997 V both).  The air's automatic bar stays at its
+    300 Pa (to 2 %) beside the drop's 10 kPa (the drop is water: on the water's bar; that
+    the discs are left out of their own phase's range is checked by
+    test_render.py::test_spray_discs_do_not_set_an_automatic_range).  A lone 20 mm drop
+    centred 1 mm outside the view's left edge is drawn where its disc enters the view (the
+    segment, 0.444 V, to 0.05 V: 0.443 measured; it was dropped whole)."""
     s = 0.005
     a = lattice(0, 30, 0, 10, s)
     mid = np.argmin(np.hypot(a[:, 0] - 15.5 * s, a[:, 1] - 5.5 * s))

@@ -596,8 +596,16 @@ def test_frames_during_a_run(tmp_path):
         ts.Simulation(scene).run(out=out, frames=dict(interval=0.02, field="nope"))
     assert e.value.parameter == "field" and not os.path.exists(os.path.join(out, "run.h5"))
     assert not os.path.exists(os.path.join(out, "frames"))
+    for vrange in ({"air": (0.0, 1e3)}, {"Water": (0.0, 1e3)}, {3: (0.0, 1e3)}):
+        with pytest.raises(SceneError) as e:  # a range for no phase of the run: refused
+            ts.Simulation(scene).run(out=out, frames=dict(interval=0.02, vrange=vrange))
+        assert e.value.parameter == "vrange" and "water (0)" in str(e.value), vrange
+        assert not os.path.exists(out)  # (before, the bar was ranged on each frame)
     sim = ts.Simulation(scene)
-    sim.run(out=out, frames=dict(interval=0.02, size=(320, 180), movie="gif"))
+    rec = R.FrameRecorder(os.path.join(out, "frames"), 0.02, size=(320, 180), movie="gif",
+                          vrange={"water": (0.0, 1e4)})
+    sim.run(out=out, frames=rec)
+    assert rec.canvas.last_scales[0][1].hi == 1e4           # the phase's range, by name
     frames = sorted(os.listdir(os.path.join(out, "frames")))
     assert frames == ["frame_00000.png", "frame_00001.png", "frame_00002.png", "movie.gif"]
     check_xdmf(os.path.join(out, "run.xdmf"), os.path.join(out, "run.h5"), 2)

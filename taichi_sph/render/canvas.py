@@ -236,9 +236,9 @@ class Canvas:
     def _scale_for(self, label, ids, values, pos, fluid, phase, roi, vrange):
         kind, centre = self.kind_and_centre()
         vr = vrange
-        if isinstance(vrange, dict):
-            vr = None
-            for key in [label] + ids:
+        if isinstance(vrange, dict):  # by the bar's label, a phase's index or its name (the
+            vr = None                 # one bar of a single phase is labelled '')
+            for key in [label] + ids + [self._name(p) for p in ids]:
                 if key in vrange:
                     vr = vrange[key]
         auto = vr is None

@@ -133,18 +133,24 @@ class FrameRecorder:
         return cls(**kw)
 
     def bind(self, sim):
-        """Check field and roi against the simulation's particles; start the clock."""
+        """Check field, roi and a per-phase vrange against the simulation's particles (a
+        vrange key that names no phase of the run, or per-phase ranges for the one bar of
+        phases='together', is refused as render_run refuses it: the Canvas would ignore it
+        and range that bar on each frame); start the clock."""
         p = sim.particles()
+        if self.canvas.phase_names is None:
+            self.canvas.phase_names = scene_labels(getattr(sim.scene, "phases", None))
         try:
             check_field(self.canvas.field, p)
             if self.canvas.roi is not None:
                 check_roi(self.canvas.roi, p["position"])
+            if isinstance(self.canvas.vrange, dict):
+                ids = fluid_phases(p["kind"], p.get("phase"))[2]
+                _phase_ranges(self.canvas.vrange, self.canvas, ids)
         except SceneError:
             for d in self._created:  # leave nothing behind
                 shutil.rmtree(d, ignore_errors=True)
             raise
-        if self.canvas.phase_names is None:
-            self.canvas.phase_names = scene_labels(getattr(sim.scene, "phases", None))
         bp = getattr(sim.scene, "background_pressure", None)
         if isinstance(bp, (int, float)) and math.isfinite(bp):
             self.canvas.background_pressure = float(bp)

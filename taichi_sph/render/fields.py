@@ -170,16 +170,6 @@ def fluid_range(values, position, fluid, roi, clip=0.0, centre=None):
     return float(np.quantile(v, 0.5 * clip)), float(np.quantile(v, 1.0 - 0.5 * clip))
 
 
-def sources(field):
-    """The snapshot datasets a field may be computed from."""
-    src = {field}
-    if field == "speed":
-        src.add("velocity")
-    if re.fullmatch(r".+_[xy]", field):
-        src.add(field[:-2])
-    return src
-
-
 def particle_sizes(particles, dx=None, h_factor=1.33):
     """(spacing s_i, smoothing length h_i) of every particle, in metres.
 

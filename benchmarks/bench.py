@@ -187,7 +187,7 @@ def run_case(scene_name, n_target, precision, integrator, steps, arch, warm=5, s
 
 
 def main(argv=None):
-    ap = Parser(description=__doc__.splitlines()[0])
+    ap = Parser(description=" ".join(__doc__.split("\n\n")[0].split()))
     ap.add_argument("--scene", default="dam_break")
     ap.add_argument("--sizes", type=int, nargs="+", default=[10000, 50000, 230000])
     ap.add_argument("--steps", type=int, default=40)

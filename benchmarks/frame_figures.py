@@ -51,7 +51,7 @@ def air_scene(dx, t_end):
 
 
 def main(argv=None):
-    ap = Parser(description=__doc__.split("\n")[0])
+    ap = Parser(description=" ".join(__doc__.split("\n\n")[0].split()))
     ap.add_argument("--dx", type=float, default=0.02)
     ap.add_argument("--t-end", type=float, default=0.3645)
     ap.add_argument("--threads", type=int, default=2)

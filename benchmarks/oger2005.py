@@ -120,7 +120,7 @@ def line(r):
 
 
 def main(argv=None):
-    ap = Parser(description=__doc__.splitlines()[0])
+    ap = Parser(description=" ".join(__doc__.split("\n\n")[0].split()))
     ap.add_argument("--resolution", default="coarse,medium,fine,paper",
                     help="comma-separated presets (default: all four)")
     ap.add_argument("--air", choices=("both", "yes", "no"), default="both")

@@ -54,7 +54,7 @@ def scene(name, dx, interval, span):
 
 
 def main(argv=None):
-    ap = Parser(description=__doc__.splitlines()[0])
+    ap = Parser(description=" ".join(__doc__.split("\n\n")[0].split()))
     ap.add_argument("--scene", default="zhao1996")
     ap.add_argument("--dx", type=float, default=0.03)
     ap.add_argument("--span", type=float, default=0.01)

@@ -230,7 +230,7 @@ def kept_rounds(runs_pysph, threads):
 
 
 def main(argv=None):
-    ap = Parser(description=__doc__.splitlines()[0])
+    ap = Parser(description=" ".join(__doc__.split("\n\n")[0].split()))
     ap.add_argument("--dx", type=float, nargs="+", default=[0.02, 0.01])
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--warm", type=int, default=10)

@@ -33,7 +33,7 @@ from bench import Parser, as_option, check_count, check_positive, refused  # ben
 
 
 def main(argv=None):
-    ap = Parser(description=__doc__.split("\n")[0])
+    ap = Parser(description=" ".join(__doc__.split("\n\n")[0].split()))
     ap.add_argument("run_dir")
     ap.add_argument("--span", type=float, default=0.002, help="simulated seconds")
     ap.add_argument("--cfl", type=float)

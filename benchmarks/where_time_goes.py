@@ -45,7 +45,7 @@ def scene(dx):
 
 
 def main(argv=None):
-    ap = Parser(description=__doc__.splitlines()[0])
+    ap = Parser(description=" ".join(__doc__.split("\n\n")[0].split()))
     ap.add_argument("--dx", type=float, default=0.01)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--steps", type=int, default=200)

@@ -604,6 +604,8 @@ def test_frames_during_a_run(tmp_path):
     sim = ts.Simulation(scene)
     rec = R.FrameRecorder(os.path.join(out, "frames"), 0.02, size=(320, 180), movie="gif",
                           vrange={"water": (0.0, 1e4)})
+    for old in ("frame_00007.png", "movie.mp4", "movie.gif"):  # an earlier recording's:
+        open(os.path.join(out, "frames", old), "wb").close()  # the movie stayed before
     sim.run(out=out, frames=rec)
     assert rec.canvas.last_scales[0][1].hi == 1e4           # the phase's range, by name
     frames = sorted(os.listdir(os.path.join(out, "frames")))

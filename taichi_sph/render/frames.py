@@ -97,8 +97,9 @@ class FrameRecorder:
     Simulation.run calls it after every step (and at every snapshot); it can be called from
     any loop of one's own (recorder(sim) after each step, recorder.finish() at the end).
     polygons: body outlines in world coordinates: "bodies" (the scene's bodies, where they
-    have a polygon), a list, a function sim -> list, or None.  Frames
-    of an earlier recording in the folder (frame_NNNNN.png) are removed when recording starts.
+    have a polygon), a list, a function sim -> list, or None.  Frames and the movie of an
+    earlier recording in the folder (frame_NNNNN.png, movie.mp4, movie.gif) are removed when
+    recording starts.
     """
 
     def __init__(self, folder, interval, field="pressure", roi=None, size=(1280, 720),
@@ -154,8 +155,10 @@ class FrameRecorder:
         bp = getattr(sim.scene, "background_pressure", None)
         if isinstance(bp, (int, float)) and math.isfinite(bp):
             self.canvas.background_pressure = float(bp)
-        for old in _frame_files(self.folder):
-            os.remove(old)
+        for old in _frame_files(self.folder) + [os.path.join(self.folder, "movie." + m)
+                                                for m in MOVIES]:
+            if os.path.isfile(old):  # (an old movie beside the new frames: a run that
+                os.remove(old)       # stops early makes none)
         self.paths, self.movie_path = [], None
         self.t0 = float(sim.time)
         self.next_t = self.t0

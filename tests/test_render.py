@@ -570,7 +570,8 @@ def test_bad_input_api(tmp_path):
     for kw, name in ((dict(scale="cubic"), "scale"), (dict(phases="some"), "phases"),
                      (dict(interface="dots"), "interface"), (dict(clip=0.7), "clip"),
                      (dict(line_width=0), "line_width"), (dict(linthresh=-1.0), "linthresh"),
-                     (dict(vrange={"air": (1.0, 0.0)}), "vrange")):
+                     (dict(vrange={"air": (1.0, 0.0)}), "vrange"), (dict(h=-1.0), "h"),
+                     (dict(h="abc"), "h"), (dict(h_factor=0.0), "h_factor")):
         with pytest.raises(SceneError) as e:
             R.Canvas(**kw)
         assert e.value.parameter == name, kw

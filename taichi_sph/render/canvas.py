@@ -104,6 +104,10 @@ class Canvas:
         self.vrange = self._check_ranges(vrange)
         if dx is not None and not (isinstance(dx, (int, float)) and math.isfinite(dx) and dx > 0):
             raise SceneError("dx", dx, "a particle spacing > 0 [m]")
+        if h is not None and not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
+            raise SceneError("h", h, "a smoothing length > 0 [m]")
+        if not (isinstance(h_factor, (int, float)) and math.isfinite(h_factor) and h_factor > 0):
+            raise SceneError("h_factor", h_factor, "a ratio h / spacing > 0")
         self.dx, self.h = dx, h
         self.interface = _interface_mode(interface)
         if scale is not None and scale not in SCALES:

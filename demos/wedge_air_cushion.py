@@ -484,11 +484,14 @@ def main(argv=None):
             if e.parameter in ("scale", "phases"):
                 raise ts.SceneError("--" + e.parameter, e.value, e.allowed) from None
             raise
+        try:  # an arch the machine lacks (cuda without a CUDA device): before --out is made
+            ts.init(args.arch)
+        except ts.SceneError as e:
+            raise ts.SceneError("--arch", e.value, e.allowed) from None
         prepare_folder(args.out, "--out")
     except ts.SceneError as e:
         print(f"wedge_air_cushion: error: {e}", file=sys.stderr)
         return 2
-    ts.init(args.arch)
     results, grabs = {}, {}
     progress = sys.stderr.isatty()
     for key, air in RUNS:

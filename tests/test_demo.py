@@ -115,6 +115,24 @@ def test_demo_bad_input_writes_nothing(tmp_path, capsys):
         assert sorted(os.listdir(tmp_path)) == ["afile"]
 
 
+def test_demo_arch_the_machine_lacks_writes_nothing(tmp_path, capsys, monkeypatch):
+    """--arch cuda on a machine without CUDA (runtime.init's refusal, stood in for here):
+    one line naming --arch, exit code 2, no --out folder.  Before, the refusal came after
+    --out was made: a SceneError traceback (exit 1) and an empty folder."""
+    pytest.importorskip("matplotlib")
+    from taichi_sph.core.errors import SceneError
+    demo = load_demo()
+
+    def no_cuda(arch="cpu", **kw):
+        raise SceneError("arch", arch, "an arch this machine has (Taichi found no cuda "
+                         "device and fell back to x64): cpu")
+    monkeypatch.setattr(demo.ts, "init", no_cuda)
+    assert demo.main(["--dx", "0.04", "--arch", "cuda", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "error: --arch = 'cuda'" in err and len(err.strip().splitlines()) == 1, err
+    assert os.listdir(tmp_path) == []
+
+
 @pytest.mark.slow
 def test_demo_scale_and_phases_reach_its_frames(tmp_path, capsys, monkeypatch):
     """--scale log --phases together: the frames, and both panels of the side-by-side

@@ -470,8 +470,7 @@ def main(argv=None):
                                         f"a finite time after the start t0 = "
                                         f"{sc.info['t0']:.4f} s")
                 check_memory(sc)    # a spacing the memory holds, before anything is written
-                sc.validate()       # (after it: the zones' grading check samples their
-                # edges at the spacing, and at --dx 1e-10 ran out of memory in a traceback)
+                sc.validate()       # (after it: a spacing far too fine is named as such)
         except ts.SceneError as e:  # a scene the spacing does not fit (too coarse, or too
             if e.parameter.startswith(("bodies", "dx", "tank", "zones")):  # fine for the
                 raise ts.SceneError("--dx", args.dx, f"a spacing the scene fits ({e})") \

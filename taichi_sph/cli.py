@@ -174,11 +174,11 @@ def cmd_run(args):
         raise SceneError("--out", None, "an output folder: --out DIR")
     settings = parse_settings(args.scene, args.set)
     scene = build(args.scene, **settings)
+    from .preflight import check_memory, check_out_folder
+    check_memory(scene)  # first: a spacing far too fine is named by the memory it needs
     scene.validate()
     out = args.out
-    from .preflight import check_memory, check_out_folder
     check_out_folder(out, overwrite=args.overwrite, name="--out")
-    check_memory(scene)
     from .simulation import Simulation
     check_compression(args.compression)
     sim = Simulation(scene, arch=args.arch)

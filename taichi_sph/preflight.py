@@ -46,7 +46,7 @@ def grid_cells(scene):
     from .scenes.seeding import wall_layers
     cell = scene.h_factor * finest(scene)
     pad = (wall_layers(scene) + 1) * scene.dx
-    return (scene.tank.width + 2 * pad) * (scene.tank.height + 2 * pad) / cell ** 2
+    return (scene.tank.width + 2 * pad) * (scene.tank.height + 2 * pad) / max(cell * cell, 1e-300)
 
 
 def estimated_bytes(scene, n, grid=True):

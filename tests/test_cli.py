@@ -144,6 +144,11 @@ def test_console_script_exit_code_2(tmp_path):
 # ------------------------------------------------------------------ issue 16 item 1
 NO_TRACE = [
     (["run", "dam_break", "--set", "dx=1e-5"], "dx", "particles"),
+    # far too fine: named by the memory it needs, before any scan at that spacing (the
+    # zones' grading check sampled their edges at dx: 60 GiB at 1e-10; at 1e-300 dx^2
+    # underflowed to a ZeroDivisionError)
+    (["run", "oger2005", "--set", "dx=1e-10"], "dx", "memory holds"),
+    (["run", "dam_break", "--set", "dx=1e-300"], "dx", "memory holds"),
     (["run", "zhao1996", "--set", "t_end=0.05"], "t_end", "start time"),
     (["run", "dam_break", "--set", "inclusion_fraction=1"], "inclusion_fraction", "parameter"),
     (["run", "dam_break", "--set", "oil.rho0=800"], "oil.rho0", "water.rho0"),

@@ -156,6 +156,9 @@ def estimate_particles(scene):
     before any lattice is made: fluid area / dx_r^2 per refinement region, tank walls
     perimeter x layers / dx.  Used to refuse a resolution that cannot fit in memory."""
     W, H, dx = scene.tank.width, scene.tank.height, scene.dx
+
+    def per_area(d):  # 1 / d^2, finite for any d > 0 (d^2 underflows below 1e-162)
+        return 1.0 / max(d * d, 1e-300)
     fluid = sum((b.hi[0] - b.lo[0]) * (b.hi[1] - b.lo[1]) for b in scene.blocks)
     fluid += sum(r.shape.area() for r in scene.regions)
     if scene.zones:  # each zone's own area at its spacing, in proportion to the fluid there
@@ -163,13 +166,13 @@ def estimate_particles(scene):
         n = 0.0
         for r in root.walk():
             own = r.area - sum(c.area for c in r.children)
-            n += own / r.dx ** 2
+            n += own * per_area(r.dx)
         n *= min(1.0, fluid / (W * H))
     else:
-        n = fluid / dx ** 2
+        n = fluid * per_area(dx)
     L = wall_layers(scene)
     if scene.tank.walls:  # mostly at the far-field spacing (a zone's walls are finer)
-        n += 2.0 * (W + H + 2.0 * L * dx) * L * dx / dx ** 2
+        n += 2.0 * (W + H + 2.0 * L * dx) * L * dx * per_area(dx)
     return int(n)
 
 

@@ -227,18 +227,23 @@ def innermost(root, pts):
 
 def _check_grading(scene, root):
     """Touching regions: spacing ratio <= 2.  Sampled just outside every edge and corner of
-    every zone (at a quarter of the finest spacing), where the neighbouring region is."""
+    every zone (a quarter of the finest spacing out), where the neighbouring region is:
+    along an edge the region beyond it changes only where another region's box begins or
+    ends, so the samples are the corners, those places and the midpoints between them (a
+    few per zone, whatever the spacing)."""
     W, H = scene.tank.width, scene.tank.height
-    dmin = min(r.dx for r in root.walk())
-    eps = 0.25 * dmin
-    for r in root.walk():
+    regions = list(root.walk())
+    eps = 0.25 * min(r.dx for r in regions)
+    for r in regions:
         if r is root:
             continue
         samples = []
         for axis in (0, 1):
             other = 1 - axis
-            n = max(2, int(round((r.hi[other] - r.lo[other]) / (0.5 * r.dx))))
-            s = np.linspace(r.lo[other] - eps, r.hi[other] + eps, n + 1)  # corners too
+            a, b = r.lo[other] - eps, r.hi[other] + eps
+            cuts = sorted({a, b} | {c for q in regions for c in (q.lo[other], q.hi[other])
+                                    if a < c < b})
+            s = np.concatenate([cuts, 0.5 * (np.array(cuts[:-1]) + np.array(cuts[1:]))])
             for side, v in ((-1, r.lo[axis] - eps), (1, r.hi[axis] + eps)):
                 p = np.empty((len(s), 2))
                 p[:, axis] = v

@@ -11,6 +11,7 @@ import time
 
 import numpy as np
 import pytest
+import taichi as ti
 
 import taichi_sph as ts
 from taichi_sph.scenes import library as scenes
@@ -256,6 +257,128 @@ def test_the_looks_spend_at_most_a_build_between_builds():
             capped += prev[0] >= prev[1]
         prev = now
     assert looked >= 20 and capped >= 1 and kept >= 400, (looked, capped, kept)
+
+
+@ti.kernel
+def _decide(s: ti.template(), n: ti.i32, back: ti.f64, look: ti.template()):
+    s.f_decide_rebuild(n, back, look)
+
+
+def _missing_pair(x_ref, x, xm, h, fluid, S, eps):
+    """Brute force: some pair not listed at the build (x_ref: |r| >= h_i + h_j + S) inside
+    the support now, at x or at the midpoint xm (|r| < h_i + h_j), boundary pairs aside;
+    eps > 0 widens both tests (a pair a rounding away counts as missing), eps < 0 narrows
+    them."""
+    def dist(p):
+        return np.hypot(p[:, None, 0] - p[None, :, 0], p[:, None, 1] - p[None, :, 1])
+    s2 = h[:, None] + h[None, :]
+    unlisted = dist(x_ref) >= (s2 + S) * (1.0 - eps)
+    inside = np.minimum(dist(x), dist(xm)) < s2 * (1.0 + eps)
+    pair = unlisted & inside & (fluid[:, None] | fluid[None, :])
+    np.fill_diagonal(pair, False)
+    return bool(pair.any())
+
+
+@pytest.mark.parametrize("zoned", [False, True])
+def test_the_rebuild_decision_against_brute_force(zoned):
+    """f_decide_rebuild (core/neighbours.py) on lists built at x_ref, then every particle
+    (fluid, wall) moved at random by up to 0.9 S and, for the symplectic density pass's
+    midpoint x - back v, back v by up to 0.9 S more: the symplectic rule (the missing-pair
+    look) keeps the lists exactly when brute force finds no pair the lists lack inside the
+    support, at x or at the midpoint (uniform h and the 4:1 zones, h_ij of each pair).
+    Both outcomes must occur, so that the look is tested both ways; a look that never finds
+    the missing pair (or misses the midpoint, or scans too few cells) fails here, where the
+    runs of test_lists_kept_over_steps_still_hold_every_pair did not tell it.  Below S/2
+    nothing is looked at and the lists are kept; the predictor-corrector (no look) rebuilds
+    past S/2."""
+    scene = _tank(zone_list=NESTED if zoned else (), neighbour_skin=0.1)
+    sim = ts.Simulation(scene)
+    s, n = sim.solver, sim.solver.n
+    S = float(s.prm.skin_length[None])
+    rng = np.random.default_rng(3)
+    # off the lattice (on it, the pairs the lists lack are 2 S beyond them), lists rebuilt
+    x = s.x.to_numpy()
+    x[:n] += rng.uniform(-0.1, 0.1, (n, 2)) * s.h.to_numpy()[:n, None]
+    s.x.from_numpy(x)
+    s.rebuild_grid()
+    x_ref = s.x_ref.to_numpy()[:n].astype(np.float64)
+    h = s.h.to_numpy()[:n].astype(np.float64)
+    fluid = s.phase.to_numpy()[:n] >= 0
+    x_all, v_all = s.x.to_numpy(), s.v.to_numpy()
+
+    def shifted(scale):
+        r = rng.uniform(0.0, scale * S, n)
+        a = rng.uniform(0.0, 2.0 * np.pi, n)
+        return np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
+
+    def decide(d, dm, look=True):
+        x, v = x_all.copy(), v_all.copy()
+        x[:n] = x_ref + d
+        v[:n] = dm  # back = 1: the midpoint is x - v
+        s.x.from_numpy(x)
+        s.v.from_numpy(v)
+        s.look_spent[None] = 0  # each trial may look (the rent-or-buy rule aside)
+        _decide(s, n, 1.0, look)
+        return int(s.rebuild_now[None]), int(s.n_far[None])
+
+    outcomes = set()
+    for trial, spread in enumerate((0.05, 0.2, 0.4, 0.6, 0.8, 1.0) * 2):
+        # a flow: a common motion past S/2 and each particle's own, up to `spread` S; the
+        # midpoint's likewise, so that nothing moves beyond CHECK_UP_TO S
+        common = np.array([rng.uniform(0.55, 0.65), rng.uniform(-0.1, 0.1)]) * S
+        d = common + shifted(spread)
+        dm = rng.uniform(-0.1, 0.1, 2) * S + shifted(min(spread / 2, 0.2))
+        got, far = decide(d, dm)
+        xm = x_ref + d - dm
+        strict = _missing_pair(x_ref, x_ref + d, xm, h, fluid, S, -1e-4)
+        loose = _missing_pair(x_ref, x_ref + d, xm, h, fluid, S, 1e-4)
+        assert far > 0 and float(s.moved[None]) <= neighbours.CHECK_UP_TO * S
+        assert (got == 1) if strict else (got == 0 or loose), (trial, got, strict, loose)
+        outcomes.add(got)
+    assert outcomes == {0, 1}, outcomes
+    # one fluid particle moved 1.5 S towards a fluid particle it does not list (2 h_ij + S
+    # to 2 h_ij + 1.4 S apart), the others still: at x, or at the midpoint only
+    r = np.hypot(*(x_ref[:, None] - x_ref[None]).transpose(2, 0, 1))
+    s2 = h[:, None] + h[None, :]
+    band = (r > (s2 + S) * 1.001) & (r < s2 + 1.4 * S) & fluid[:, None] & fluid[None, :]
+    i, j = np.argwhere(band)[0]
+    u = (x_ref[j] - x_ref[i]) / r[i, j]
+    d, none = np.zeros((n, 2)), np.zeros((n, 2))
+    d[i] = 1.5 * S * u
+    assert decide(d, none) == (1, 1)     # inside the support at x
+    assert decide(none, -d) == (1, 1)    # at x - back v only
+    # all within S/2, at x and at the midpoint: kept without a look
+    assert decide(shifted(0.24), shifted(0.24)) == (0, 0)
+    # the predictor-corrector's S/2 rule: rebuilt as soon as one particle is past S/2
+    d = np.zeros((n, 2))
+    d[0] = (0.6 * S, 0.0)
+    assert decide(d, np.zeros((n, 2)), look=False)[0] == 1
+    assert decide(d * 0.8, np.zeros((n, 2)), look=False)[0] == 0
+
+
+def test_the_look_scans_as_far_as_the_motion():
+    """Two fluid particles alone, 2 h + 3.5 S apart at the list build and three cells apart
+    (the lists' own scan, R = 2 cells, does not reach), each moved 1.9 S towards the other:
+    now inside the support, a pair the lists lack, which only a look reaching 2 moved
+    further than the lists finds (grid.reach_beyond in f_find_missing_pair)."""
+    h, S = 0.015, 0.003
+    cell = (2.0 * h + S) / 2.0
+    x0 = 0.5 - 0.5 % cell + 0.9 * cell  # near the right end of a cell: j is 3 cells on
+    x = np.array([[x0, 0.5], [x0 + 2.0 * h + 3.5 * S, 0.5]])
+    arrays = fluid_arrays(x, np.zeros((2, 2)), np.full(2, 1000.0), np.full(2, 0.1),
+                          np.full(2, h), [0, 0])
+    s = rates_once(arrays, [water(40.0)], "standard", cell, dict(skin_length=S),
+                   n_cells=8192)
+    x_ref = s.x_ref.to_numpy()[:2]
+    c = np.floor((x_ref[:, 0] - s.grid.geom[0]) / cell)
+    assert abs(c[1] - c[0]) == s.grid.R + 1 and s.ncount.to_numpy()[:2].tolist() == [0, 0]
+    order = np.argsort(x_ref[:, 0])  # the solver's order (re-ordered by cell)
+    xs = s.x.to_numpy()
+    xs[order[0], 0] += 1.9 * S
+    xs[order[1], 0] -= 1.9 * S
+    s.x.from_numpy(xs)
+    _decide(s, 2, 0.0, True)
+    assert (s.rebuild_now[None], s.n_far[None], s.missing[None]) == (1, 2, 1)
 
 
 # ------------------------------------------------------------------------------ conservation

@@ -20,9 +20,8 @@ import re
 import sys
 import time
 
-import taichi as ti
-
-import taichi_sph as ts
+import taichi_sph as ts  # before taichi: it keeps Taichi's banner off stdout
+import taichi as ti  # noqa: E402
 from taichi_sph.core.errors import SceneError
 from taichi_sph.scenes import library as scenes
 

@@ -80,7 +80,9 @@ def _bad_paths(tmp):
 
 
 def _script(name, *args, cwd=None):
-    env = dict(os.environ, ENABLE_TAICHI_HEADER_PRINT="0")
+    # as a user runs them: without ENABLE_TAICHI_HEADER_PRINT=0, so that a script that
+    # imports taichi before taichi_sph (which sets it) prints Taichi's banner, and fails
+    env = {k: v for k, v in os.environ.items() if k != "ENABLE_TAICHI_HEADER_PRINT"}
     return subprocess.run([sys.executable, os.path.join(BENCH, name), *args],
                           capture_output=True, text=True, env=env, timeout=120, cwd=cwd)
 

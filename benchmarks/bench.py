@@ -159,6 +159,9 @@ def check_args(a):
                 except SceneError as e:
                     if str(e.parameter).startswith("--"):
                         raise
+                    if e.parameter == "cfl":  # the scene's own cfl, refused for this integrator
+                        raise SceneError("--integrators", integ, f"an integrator the "
+                                         f"{a.scene} scene's cfl allows (here: {e})") from None
                     raise SceneError("--sizes", n, f"a particle count the {a.scene} scene "
                                      f"can be built with (here: {e})") from None
 

@@ -105,6 +105,7 @@ def _script(name, *args, cwd=None):
     ("bench.py", ["--steps", "0"], "--steps"),
     ("bench.py", ["--repeats", "-1"], "--repeats"),
     ("bench.py", ["--precisions", "f16"], "--precisions"),
+    ("bench.py", ["--scene", "oger2005"], "--integrators = 'predictor_corrector'"),  # its cfl
     ("pysph_compare.py", ["--dx", "0"], "--dx"),
     ("pysph_compare.py", ["--dx", "0.02", "-0.01"], "--dx"),
     ("pysph_compare.py", ["--dx", "inf"], "--dx"),

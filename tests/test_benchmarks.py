@@ -139,6 +139,9 @@ def _script(name, *args, cwd=None):
     ("output_size.py", ["--write-particles", "0"], "--write-particles"),
     ("output_size.py", ["--body-rows", "0"], "--body-rows"),
     ("output_size.py", ["--out", "{file}"], "--out"),
+    ("check_xdmf_vtk.py", [], "DIR"),                              # argparse's own, one line
+    ("check_xdmf_vtk.py", ["{missing}"], "DIR"),
+    ("check_xdmf_vtk.py", ["{folder}"], "DIR"),                     # no run.xdmf there
     ("frame_figures.py", ["--dx", "0"], "--dx"),                  # not the coarse preset
     ("frame_figures.py", ["--dx", "5"], "--dx"),
     ("frame_figures.py", ["--t-end", "0.1"], "--t-end"),          # before the start

@@ -281,16 +281,18 @@ def _missing_pair(x_ref, x, xm, h, fluid, S, eps):
 
 @pytest.mark.parametrize("zoned", [False, True])
 def test_the_rebuild_decision_against_brute_force(zoned):
-    """f_decide_rebuild (core/neighbours.py) on lists built at x_ref, then every particle
-    (fluid, wall) moved at random by up to 0.9 S and, for the symplectic density pass's
-    midpoint x - back v, back v by up to 0.9 S more: the symplectic rule (the missing-pair
-    look) keeps the lists exactly when brute force finds no pair the lists lack inside the
-    support, at x or at the midpoint (uniform h and the 4:1 zones, h_ij of each pair).
-    Both outcomes must occur, so that the look is tested both ways; a look that never finds
-    the missing pair (or misses the midpoint, or scans too few cells) fails here, where the
-    runs of test_lists_kept_over_steps_still_hold_every_pair did not tell it.  Below S/2
-    nothing is looked at and the lists are kept; the predictor-corrector (no look) rebuilds
-    past S/2."""
+    """f_decide_rebuild (core/neighbours.py) on lists built at x_ref (a jittered tank),
+    then every particle (fluid, wall) moved by a common motion past S/2 plus its own, up to
+    0.05-1.0 S, and, for the symplectic density pass's midpoint x - back v, back v likewise:
+    the symplectic rule (the missing-pair look) keeps the lists exactly when brute force
+    finds no pair the lists lack inside the support, at x or at the midpoint (uniform h and
+    the 4:1 zones, h_ij of each pair).  Both outcomes must occur, so that the look is
+    tested both ways; then one particle moved 1.5 S towards one it does not list, at x and
+    at the midpoint only.  A look that never finds the missing pair, that misses the
+    midpoint, or a 'listed' test wider than the build's fails here, where
+    test_lists_kept_over_steps_still_hold_every_pair did not tell them.  Below S/2 nothing
+    is looked at and the lists are kept; the predictor-corrector (no look) rebuilds past
+    S/2."""
     scene = _tank(zone_list=NESTED if zoned else (), neighbour_skin=0.1)
     sim = ts.Simulation(scene)
     s, n = sim.solver, sim.solver.n

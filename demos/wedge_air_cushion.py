@@ -35,16 +35,20 @@ once through air (biphasic, the paper's run) and once without air (monophasic). 
     summary.txt                   the summary printed at the end (summary.json: its
                                   figures per run, for scripts)
 
+A re-run replaces all of an earlier run's output in --out; a folder that holds anything the
+demo did not write is refused (exit code 2), so nothing of the user's is replaced.
+
 The default (dx = 0.02 m zoned, to t = 0.40 s: 4771 particles and 896 steps with air, 2765
 and 438 without; air's sound speed sets the step; 60 frames, at 0.3409 s and every 1 ms to
 0.3999 s) takes about a minute on 2 CPU cores (docs/frames.md, "Cost").
 Plotting needs matplotlib: pip install -e '.[plot]'.  Exit code 0; 2 for bad input; 3 if a
 run went unstable (what it produced up to then is still plotted and summarised).
 """
-import argparse
 import json
 import math
 import os
+import re
+import shutil
 import sys
 import time
 
@@ -64,6 +68,34 @@ COMPARE_SIZE = (960, 540)
 COMPARE_GAP = 40      # [px] white between the two panels of compare_<t>.png
 SMOOTH = 1e-3          # [s] width of the moving average of the accelerations
 RUNS = (("air", True), ("no_air", False))
+# what the demo writes into --out: a re-run replaces exactly these (so --no-frames leaves no
+# frames of an earlier run); a folder holding anything else is the user's and is refused
+OWN_FILES = re.compile(r"compare_\d+\.\d{4}\.png|(sensors|accelerations)\.png"
+                       r"|summary\.(txt|json)")
+OWN_RUN = re.compile(r"run\.h5|run\.xdmf|status\.json|snapshots|\..*")  # (+ temporary files)
+OWN_FRAMES = re.compile(r"frame_\d{5}\.png|movie\.(mp4|gif)")
+
+
+def earlier_output(out):
+    """The names in `out` that an earlier run of the demo wrote (to be replaced); SceneError
+    naming --out, before anything is written, if the folder holds anything else."""
+    if not os.path.isdir(out):
+        return []
+    own, other = [], []
+    for name in sorted(os.listdir(out)):
+        path = os.path.join(out, name)
+        if name in ("air", "no_air", "frames") and os.path.isdir(path):
+            pattern = OWN_FRAMES if name == "frames" else OWN_RUN
+            mine = all(pattern.fullmatch(f) for f in os.listdir(path))
+        else:
+            mine = os.path.isfile(path) and OWN_FILES.fullmatch(name) is not None
+        (own if mine else other).append(name)
+    if other:
+        listed = ", ".join(other[:3]) + (", ..." if len(other) > 3 else "")
+        raise ts.SceneError("--out", out, f"an empty folder or one this demo wrote (this one "
+                            f"holds {listed}, which the demo did not write: move them or "
+                            f"choose another --out)")
+    return own
 
 
 def parse(argv):
@@ -487,10 +519,14 @@ def main(argv=None):
             ts.init(args.arch)
         except ts.SceneError as e:
             raise ts.SceneError("--arch", e.value, e.allowed) from None
+        replaced = earlier_output(args.out)  # a folder of the user's: refused
         prepare_folder(args.out, "--out")
     except ts.SceneError as e:
         print(f"wedge_air_cushion: error: {e}", file=sys.stderr)
         return 2
+    for name in replaced:  # an earlier run's output, all of it: nothing stale stays
+        path = os.path.join(args.out, name)
+        shutil.rmtree(path) if os.path.isdir(path) else os.remove(path)
     results, grabs = {}, {}
     progress = sys.stderr.isatty()
     for key, air in RUNS:

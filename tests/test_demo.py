@@ -115,6 +115,46 @@ def test_demo_bad_input_writes_nothing(tmp_path, capsys):
         assert sorted(os.listdir(tmp_path)) == ["afile"]
 
 
+def test_demo_refuses_a_folder_holding_what_it_did_not_write(tmp_path, capsys):
+    """--out holding a file of the user's (beside an earlier run's output, or inside its
+    run folder): one line naming --out and the file, exit code 2, nothing touched."""
+    pytest.importorskip("matplotlib")
+    demo = load_demo()
+    for mine in ("notes.txt", os.path.join("air", "my_mesh.vtu")):
+        out = tmp_path / mine.replace(os.sep, "_")
+        (out / "air").mkdir(parents=True)
+        (out / "summary.txt").write_text("an earlier run")
+        (out / mine).write_text("the user's")
+        before = sorted(str(p.relative_to(out)) for p in out.rglob("*"))
+        assert demo.main(["--dx", "0.04", "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert "error: --out = " in err and os.path.basename(mine.split(os.sep)[0]) in err
+        assert len(err.strip().splitlines()) == 1, err
+        assert sorted(str(p.relative_to(out)) for p in out.rglob("*")) == before
+        assert (out / "summary.txt").read_text() == "an earlier run"
+
+
+@pytest.mark.slow
+def test_demo_rerun_replaces_all_of_its_earlier_output(tmp_path, capsys):
+    """A re-run into an earlier run's folder replaces all of that output: with --no-frames
+    the earlier frames, movie and side-by-side frame go too (they stayed, beside runs they
+    were not made from)."""
+    pytest.importorskip("matplotlib")
+    demo = load_demo()
+    out = tmp_path / "wac"
+    for name in ("frames/frame_00000.png", "frames/movie.mp4", "compare_0.3500.png",
+                 "sensors.png", "air/run.h5", "air/snapshots/snapshot_00000.h5"):
+        (out / name).parent.mkdir(parents=True, exist_ok=True)
+        (out / name).write_text("stale")
+    assert demo.main(["--dx", "0.04", "--t-end", "0.3415", "--no-frames",
+                      "--out", str(out)]) == 0
+    capsys.readouterr()
+    files = set(os.listdir(out))
+    assert "frames" not in files and "compare_0.3500.png" not in files, files
+    assert {"air", "no_air", "summary.txt", "summary.json", "accelerations.png"} <= files
+    assert not (out / "air" / "snapshots" / "snapshot_00000.h5").read_bytes() == b"stale"
+
+
 def test_demo_arch_the_machine_lacks_writes_nothing(tmp_path, capsys, monkeypatch):
     """--arch cuda on a machine without CUDA (runtime.init's refusal, stood in for here):
     one line naming --arch, exit code 2, no --out folder.  Before, the refusal came after

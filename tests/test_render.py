@@ -102,6 +102,40 @@ def test_scales():
     assert e.value.parameter == "scale"
 
 
+def test_the_log_scale_is_linear_within_a_hundredth_of_its_range_by_default():
+    """colour.py's log scale without linthresh: L = a / 100 (two decades below the largest
+    |d|, the default frames.md and --linthresh's help state), so t(c + L) = 1/2 + ln 2 /
+    (2 ln 101), whatever the centre."""
+    log = R.Scale("log", 1e5 - 2e5, 1e5 + 3e5, centre=1e5)      # a = 3e5 about 1e5
+    assert log.linthresh == pytest.approx(3e3)
+    assert log.t(1e5 + 3e3) == pytest.approx(0.5 + 0.5 * np.log(2.0) / np.log(101.0))
+    assert log.t(1e5 - 3e3) == pytest.approx(0.5 - 0.5 * np.log(2.0) / np.log(101.0))
+
+
+@pytest.mark.parametrize("background", [0.0, 1e5])
+def test_pressure_is_centred_on_the_background_pressure(background):
+    """The default pressure scale is symmetric about the scene's background pressure P_b
+    (Canvas background_pressure; FrameRecorder and render_run pass the scene's): with
+    p = P_b + rho g (H - y), the water just under the free surface is the diverging map's
+    light centre and the bottom its red end, for P_b = 0 and for 1e5 Pa alike (centred on 0,
+    the water at 1e5 Pa would all be red)."""
+    nx, ny = 40, 20
+    p = tank(nx=nx, ny=ny)
+    H, g = ny * DX, 9.81
+    fluid = p["kind"] == 0
+    p["pressure"] = np.where(fluid, background + 1000.0 * g * (H - p["position"][:, 1]), 0.0)
+    roi = (0.0, 0.0, nx * DX, ny * DX)
+    cv = R.Canvas((800, 480), "pressure", roi=roi, clip=0.0, interface="none",
+                  background_pressure=background)
+    assert cv.kind_and_centre() == ("symmetric", background)
+    img = cv.render(p)
+    lut = R.MAPS["blue_red"]
+    top = lut_index(img[pixel(cv, roi, (0.4, H - 1.5 * DX))], lut)[0]
+    bottom = lut_index(img[pixel(cv, roi, (0.4, 0.5 * DX))], lut)[0]
+    assert abs(int(top) - 128) <= 12, top           # 1.5 dx under the surface: 0.075 of a
+    assert bottom >= 245, bottom
+
+
 # ----------------------------------------------------------------------------- the field
 def test_hydrostatic_field_renders_its_colour_between_the_particles():
     """p = rho g (H - y) on a lattice (linear scale 0 .. rho g H): interior pixels, on the

@@ -377,16 +377,17 @@ class Grab:
 
     def __call__(self, sim):
         if self.state is None and sim.time >= self.t - 1e-12:
-            from taichi_sph.render import body_polygons, sim_particles
-            self.state = (sim_particles(sim), float(sim.time), body_polygons(sim))
+            self._keep(sim)
         self.last = sim
 
     def finish(self):
         """The run ended before t: keep its last state."""
         if self.state is None and getattr(self, "last", None) is not None:
-            from taichi_sph.render import body_polygons, sim_particles
-            sim = self.last
-            self.state = (sim_particles(sim), float(sim.time), body_polygons(sim))
+            self._keep(self.last)
+
+    def _keep(self, sim):
+        from taichi_sph.render import body_polygons, sim_particles
+        self.state = (sim_particles(sim), float(sim.time), body_polygons(sim))
 
 
 class Both:

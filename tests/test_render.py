@@ -102,6 +102,26 @@ def test_scales():
     assert e.value.parameter == "scale"
 
 
+def test_a_canvas_refuses_a_phase_range_it_cannot_draw():
+    """Canvas.render with a per-phase vrange: a key that names no phase of the snapshot, or
+    a phase's range where one bar covers every phase (phases='together'), is a SceneError
+    naming vrange (before, the range was dropped without a word and the bar ranged
+    itself); a phase's own range on its own bar is drawn."""
+    p = tank(nx=20, ny=10, air_rows=4)
+    names = ["water", "air"]
+    for kw, key in (({"vrange": {"Water": (0.0, 1e3)}}, "Water"),
+                    ({"vrange": {"water": (0.0, 1e3), "air": (-5.0, 5.0)},
+                      "phases": "together"}, None)):
+        cv = R.Canvas((400, 300), "pressure", phase_names=names, **kw)
+        with pytest.raises(SceneError) as e:
+            cv.render(p)
+        assert e.value.parameter == "vrange" and (key is None or e.value.value == key)
+    cv = R.Canvas((400, 300), "pressure", phase_names=names, vrange={"water": (-2e3, 2e3)})
+    cv.render(p)
+    bars = dict(cv.last_scales)
+    assert (bars["water"].lo, bars["water"].hi) == (-2e3, 2e3)
+
+
 def test_the_log_scale_is_linear_within_a_hundredth_of_its_range_by_default():
     """colour.py's log scale without linthresh: L = a / 100 (two decades below the largest
     |d|, the default frames.md and --linthresh's help state), so t(c + L) = 1/2 + ln 2 /

@@ -152,7 +152,6 @@ class Canvas:
             raise SceneError("size", size, f"at least {self.panel_w + self.left + 64} x "
                              f"{self.top + self.bottom + 48} pixels (room for the colour bar, "
                              "the axes and the labels)")
-        self.last_range = None
         self.last_scales = None
         self.last_seen = set()
 
@@ -237,6 +236,30 @@ class Canvas:
             centre = self.background_pressure if self.field == "pressure" else 0.0
         return kind, centre
 
+    def phase_ranges(self, vrange, ids):
+        """{phase id: (vmin, vmax)} of a per-phase vrange {phase name or index: range}, each key
+        one of the fluid phases `ids` (by its name or index) or a colour bar's label ('' for
+        the one bar of all phases); SceneError if not, or if a phase's range is asked for
+        where one bar covers several phases (phases='together': one range for it)."""
+        bars = dict(self._groups(ids))
+        labels = {self._name(p): p for p in ids}
+        out = {}
+        for k, v in vrange.items():
+            if isinstance(k, str) and k in bars and k not in labels:  # the one bar's ''
+                out.update({p: v for p in bars[k]})
+                continue
+            p = labels.get(k, k if isinstance(k, int) and not isinstance(k, bool) and k in ids
+                           else None)
+            if p is None:
+                raise SceneError("vrange", k, "a phase of this run: " + ", ".join(
+                    f"{name} ({p})" for name, p in labels.items()) + " (name or index)")
+            if len(ids) > 1 and len(bars) == 1:
+                raise SceneError("vrange", vrange, "one (vmin, vmax) for the one colour bar "
+                                 "of all phases (phases='together'); a range per phase needs "
+                                 "a bar per phase")
+            out[p] = v
+        return out
+
     def _scale_for(self, label, ids, values, pos, fluid, phase, roi, vrange):
         kind, centre = self.kind_and_centre()
         vr = vrange
@@ -285,6 +308,8 @@ class Canvas:
             h[:] = float(self.h)
         n_ph = (max(ids) + 1) if ids else 0
         groups = self._groups(ids)
+        if isinstance(vrange, dict):
+            self.phase_ranges(vrange, ids)  # every key a phase here, one bar per phase
         made = [self._scale_for(lab, g, values, pos, fluid, phase, roi, vrange)
                 for lab, g in groups]
         scales = [m[0] for m in made]
@@ -353,7 +378,6 @@ class Canvas:
                 scales[k] = self._pixel_scale(scales[k], real[mine & (own == 0)])
             view[mine] = colormap(scales[k].t(real[mine]), map_for(scales[k].kind, k))
         self.last_scales = list(zip([lab for lab, _ in groups], scales))
-        self.last_range = (scales[0].lo, scales[0].hi)
         # what the frame shows, for tests and analysis: per pixel of the view box (rows from
         # the top) its class (a phase id, kernels.EMPTY / COVERED / WALL_CAT / BODY_CAT) and
         # the interpolated field (NaN off the fluid)
@@ -538,10 +562,10 @@ def _dilate(mask, r):
     return res
 
 
-def interface_pixels(cat, density_of_phase, width=1, side="heavier"):
+def interface_pixels(cat, density_of_phase, width=1):
     """Boolean mask of the fluid pixels (cat >= 0, a phase id) within `width` pixels
     (Chebyshev) of an EMPTY pixel (the free surface) or of a pixel of a lighter phase (the
-    interface, drawn on the heavier side; side='both': of any other phase)."""
+    interface, drawn on the heavier side)."""
     out = np.zeros(cat.shape, bool)
     empty = cat == K.EMPTY
     for p, rho in density_of_phase.items():
@@ -550,7 +574,7 @@ def interface_pixels(cat, density_of_phase, width=1, side="heavier"):
             continue
         near = empty.copy()
         for q, rq in density_of_phase.items():
-            if q != p and (side == "both" or rq < rho):
+            if q != p and rq < rho:
                 near |= cat == q
         out |= mine & _dilate(near, width)
     return out

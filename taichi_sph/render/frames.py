@@ -147,7 +147,7 @@ class FrameRecorder:
                 check_roi(self.canvas.roi, p["position"])
             if isinstance(self.canvas.vrange, dict):
                 ids = fluid_phases(p["kind"], p.get("phase"))[2]
-                _phase_ranges(self.canvas.vrange, self.canvas, ids)
+                self.canvas.phase_ranges(self.canvas.vrange, ids)
         except SceneError:
             for d in self._created:  # leave nothing behind
                 shutil.rmtree(d, ignore_errors=True)
@@ -208,7 +208,6 @@ def body_polygons(sim):
 def h5_body_polygons(f, t):
     """World outlines at time t of the bodies of an open run.h5: the body-frame polygon from
     the config, placed by the /bodies/<name> position and angle series (interpolated)."""
-    import json
     out = []
     try:
         bodies = json.loads(f.attrs.get("config", "{}")).get("bodies") or []
@@ -266,25 +265,6 @@ def _frame_polygons(polygons, f, key, t):
     return polygons(int(key), t) if callable(polygons) else polygons
 
 
-def _phase_ranges(vrange, canvas, ids):
-    """{phase id: (vmin, vmax)} of a per-phase vrange {phase name or index: range}, each key
-    one of the run's fluid phases `ids` (by the canvas's label or index); SceneError if not,
-    or if one colour bar covers several phases (phases='together': one range for it)."""
-    labels = {canvas._name(p): p for p in ids}
-    out = {}
-    for k, v in vrange.items():
-        p = labels.get(k, k if isinstance(k, int) and not isinstance(k, bool) and k in ids
-                       else None)
-        if p is None:
-            raise SceneError("vrange", k, "a phase of this run: " + ", ".join(
-                f"{name} ({p})" for name, p in labels.items()) + " (name or index)")
-        out[p] = v
-    if out and len(ids) > 1 and len(canvas._groups(ids)) == 1:
-        raise SceneError("vrange", vrange, "one (vmin, vmax) for the one colour bar of all "
-                         "phases (phases='together'); a range per phase needs a bar per phase")
-    return out
-
-
 def render_run(run_dir, field="pressure", roi=None, size=(1280, 720), every=1, vrange=None,
                movie="auto", fps=10, out=None, polygons="bodies", interface=True, **canvas_kw):
     """Frames of every `every`-th snapshot of run_dir/run.h5 into out (default
@@ -316,7 +296,7 @@ def render_run(run_dir, field="pressure", roi=None, size=(1280, 720), every=1, v
     if not os.path.isdir(parent):
         why = "is a file" if os.path.exists(parent) else "does not exist"
         raise SceneError("out", out, f"a folder that can be written (its parent {parent} {why})")
-    from ..io.hdf5 import open_run, snapshot_keys
+    from ..io.hdf5 import snapshot_keys
     try:
         f = open_run(h5_path)
     except OSError as e:
@@ -344,7 +324,7 @@ def render_run(run_dir, field="pressure", roi=None, size=(1280, 720), every=1, v
         if canvas.vrange is None or isinstance(canvas.vrange, dict):
             _, _, ids = fluid_phases(first["kind"][()],
                                      first["phase"][()] if "phase" in first else None)
-            given = _phase_ranges(canvas.vrange or {}, canvas, ids)
+            given = canvas.phase_ranges(canvas.vrange or {}, ids)
             auto = run_ranges(f, keys, canvas, polygons)
             canvas.vrange = {label: given[g[0]] if g and g[0] in given else auto[label]
                              for label, g in canvas._groups(ids) if label in auto

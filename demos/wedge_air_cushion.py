@@ -239,8 +239,8 @@ def plot(path, results, th, info, t_end, plt):
         ax.axvline(tc, color="k", lw=1, ls=":")
         ax.axhline(0.0, color="k", lw=0.5)
         ax.grid(alpha=0.3)
-    ax1.text(tc, 0.98, f" keel contact {tc:.4f} s", transform=ax1.get_xaxis_transform(),
-             va="top", fontsize=9)
+    ax1.text(tc, 0.02, f"keel contact {tc:.4f} s ", transform=ax1.get_xaxis_transform(),
+             va="bottom", ha="right", fontsize=9)  # left of the line, clear of the band
     ax1.set_ylabel("vertical acceleration  F$_y$ / M  [m/s²]")
     ax2.set_ylabel("angular acceleration  [rad/s²]")
     ax2.set_xlabel("time from release  t  [s]")
@@ -473,7 +473,8 @@ def plot_sensors(path, sensors, info, plt):
                         not sensors.get("air") else None)
     ax.plot([], [], "-", color="0.3", label="with air")
     ax.plot([], [], "--", color="0.3", label="without air")
-    ax.axvline(info["contact_time"], color="k", lw=1, ls=":")
+    ax.axvline(info["contact_time"], color="k", lw=1, ls=":",
+               label=f"keel contact (free fall) {info['contact_time']:.4f} s")
     ax.set_xlabel("time from release  t  [s]")
     ax.set_ylabel("hull pressure  [kPa]")
     ax.set_title("hull pressure sensors (body frame positions)", fontsize=10)

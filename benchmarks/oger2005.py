@@ -115,8 +115,10 @@ def line(r):
             f"{r['t_reached']:.4f} s in {r['steps']} steps, {r['wall']:.1f} s wall "
             f"({r['wall'] / 60:.1f} min; setup {r['setup']:.1f} s), {ps / 1e6:.2f} M "
             f"particle-steps/s, {ni / 1e6:.1f} M neighbour interactions/s, "
-            f"{r['builds']} list builds, put back {kept}, peak a_y {r['peak']:.1f} m/s^2 "
-            f"at {r['t_peak']:.4f} s" + (f"  STOPPED: {r['stopped']}" if r["stopped"] else ""))
+            f"{r['builds']} list builds, put back {kept}, "
+            + (f"peak a_y {r['peak']:.1f} m/s^2 at {r['t_peak']:.4f} s"
+               if math.isfinite(r["peak"]) else "no impact peak yet")
+            + (f"  STOPPED: {r['stopped']}" if r["stopped"] else ""))
 
 
 def main(argv=None):

@@ -32,7 +32,8 @@ running as configured, and its round left out of the ratios.  The first `--warm`
 particles, particle-steps/s counted both ways, our neighbour interactions/s (pairs within
 the kernel support evaluated per step, bench.pairs_per_step); the ratios use fluid
 particle-steps/s (the boundary treatments differ: 4 layers against 3) and are taken within a
-round (our run / the PySPH run of the same round): the median of the rounds' ratios and
+round (our run / the PySPH run of the same round; round k starts with the k-th of PySPH,
+predictor_corrector, symplectic, so no code always runs after the same one): the median of the rounds' ratios and
 their range, each round's ratio listed.  The table's M/s and CPU/wall columns are medians
 over the rounds kept for the ratios (all rounds where PySPH ran off its threads in every
 one; the table says which); its seconds per run lists every round, a round left out
@@ -165,17 +166,22 @@ def _run(cmd, env):
 OURS = ("taichi-sph predictor_corrector", "taichi-sph symplectic")
 
 
-def run_round(pysph_py, dx, steps, warm, threads, workdir):
-    """One PySPH run and one of each of our integrators, in that order (fresh processes)."""
+def run_round(pysph_py, dx, steps, warm, threads, workdir, first=0):
+    """One PySPH run and one of each of our integrators (fresh processes), returned in that
+    order; run in it rotated by `first` (round k starts with code k mod 3, so that no code
+    always follows the same one)."""
     env = dict(os.environ, OMP_NUM_THREADS=str(threads))
     with tempfile.NamedTemporaryFile("w", suffix=".py", delete=False, dir=workdir) as f:
         f.write(PYSPH_DRIVER)
         pysph_script = f.name
-    out = [_run([pysph_py, pysph_script, str(dx), str(steps), str(warm),
-                 os.path.join(workdir, f"pysph_{dx}")], env)]
-    for code in OURS:
-        out.append(_run([sys.executable, "-c", OURS_DRIVER, str(dx), str(steps), str(warm),
-                         str(threads), code.split()[1], HERE], env))
+    jobs = [[pysph_py, pysph_script, str(dx), str(steps), str(warm),
+             os.path.join(workdir, f"pysph_{dx}")]]
+    jobs += [[sys.executable, "-c", OURS_DRIVER, str(dx), str(steps), str(warm),
+              str(threads), code.split()[1], HERE] for code in OURS]
+    out = [None] * len(jobs)
+    for k in range(len(jobs)):
+        i = (k + first) % len(jobs)
+        out[i] = _run(jobs[i], env)
     return out
 
 
@@ -256,9 +262,9 @@ def main(argv=None):
         run_round(pysph_py, max(a.dx), 2, 1, a.threads, work)
         for dx in a.dx:
             runs = {c: [] for c in codes}
-            for _ in range(a.repeats):
+            for k in range(a.repeats):
                 for code, r in zip(codes, run_round(pysph_py, dx, a.steps, a.warm, a.threads,
-                                                    work)):
+                                                    work, first=k)):
                     runs[code].append(r)
             row = {"dx": dx}
             # the table's medians: over the rounds kept for the ratios (all where none is)

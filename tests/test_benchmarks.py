@@ -28,8 +28,11 @@ def test_pysph_ratio_is_taken_within_each_round(monkeypatch, capsys):
     ours = [3.0, 8.0, 8.0, 10.0]
     rounds = iter(range(-1, 4))  # -1: the compile round
 
-    def fake_round(py, dx, steps, warm, threads, work):
+    firsts = []
+
+    def fake_round(py, dx, steps, warm, threads, work, first=0):
         k = next(rounds)
+        firsts.append(first)
         p_rate, p_cpu = pysph[max(k, 0)]
         o_rate = ours[max(k, 0)]
 
@@ -61,6 +64,25 @@ def test_pysph_ratio_is_taken_within_each_round(monkeypatch, capsys):
     assert pysph_line.split()[4:6] == ["2.000", "2.000"], pysph_line
     assert "[10, 5, 2.5, 10*]" in pysph_line, pysph_line
     assert "(medians over the 3 of 4 rounds kept for the ratios" in out, out
+    assert firsts == [0, 0, 1, 2, 3]  # the compile round, then each round rotated by one
+
+
+def test_pysph_rounds_rotate_the_order_of_the_codes(monkeypatch, tmp_path):
+    """run_round(first=k) runs PySPH, predictor_corrector and symplectic starting with the
+    k-th (mod 3) and returns them in that canonical order."""
+    pc = _module("pysph_compare", monkeypatch)
+    ran = []
+
+    def fake_run(argv, env):
+        ran.append("pysph" if argv[0] == "py" else argv[-2])
+        return ran[-1]
+    monkeypatch.setattr(pc, "_run", fake_run)
+    for first, order in ((0, ["pysph", "predictor_corrector", "symplectic"]),
+                         (1, ["predictor_corrector", "symplectic", "pysph"]),
+                         (5, ["symplectic", "pysph", "predictor_corrector"])):
+        ran.clear()
+        out = pc.run_round("py", 0.01, 10, 1, 2, str(tmp_path), first=first)
+        assert ran == order and out == ["pysph", "predictor_corrector", "symplectic"]
 
 
 def _bad_paths(tmp):

@@ -658,6 +658,22 @@ def test_spacing_ratio_above_two(no_kernels):
     assert e.parameter == "zones[coarse].dx"
 
 
+def test_zones_meeting_where_a_finer_one_ends_pass_the_grading(no_kernels):
+    """'inner' (2:1 in 'mid') reaches mid's right edge, where the sibling 'beyond' (2:1 too)
+    abuts mid: every region it touches is within a factor 2.  The line x = 1.0 where mid and
+    beyond meet is strictly inside neither, so a grading sample there (at the end of inner's
+    top and bottom edges) found the far field (4:1) and refused the zones."""
+    scene = _tank(zone_list=[Zone("mid", (0.2, 0.2), (1.0, 1.0), 0.025),
+                             Zone("inner", (0.6, 0.4), (1.0, 0.8), 0.0125),
+                             Zone("beyond", (1.0, 0.2), (1.4, 1.0), 0.025)])
+    zones.validate(scene)
+    # the same inner zone with no zone beyond does touch the far field at 4:1
+    scene.zones = scene.zones[:2]
+    with pytest.raises(ts.SceneError, match="factor 2") as e:
+        zones.validate(scene)
+    assert e.value.parameter == "zones[inner].dx" and "far field" in str(e.value)
+
+
 def test_zone_outside_the_tank(no_kernels):
     e = _bad([Zone("out", (1.8, 0.2), (2.2, 0.6), 0.025)], "inside the tank")
     assert e.parameter == "zones[out]"

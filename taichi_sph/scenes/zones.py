@@ -229,8 +229,10 @@ def _check_grading(scene, root):
     """Touching regions: spacing ratio <= 2.  Sampled just outside every edge and corner of
     every zone (a quarter of the finest spacing out), where the neighbouring region is:
     along an edge the region beyond it changes only where another region's box begins or
-    ends, so the samples are the corners, those places and the midpoints between them (a
-    few per zone, whatever the spacing)."""
+    ends, so the samples are the corners and the midpoints between those places (a few per
+    zone, whatever the spacing).  Not the places themselves: a point on the line where two
+    abutting regions meet is strictly inside neither (innermost gives their parent, which
+    has no lattice there), and would name a region the zone does not touch."""
     W, H = scene.tank.width, scene.tank.height
     regions = list(root.walk())
     eps = 0.25 * min(r.dx for r in regions)
@@ -243,7 +245,7 @@ def _check_grading(scene, root):
             a, b = r.lo[other] - eps, r.hi[other] + eps
             cuts = sorted({a, b} | {c for q in regions for c in (q.lo[other], q.hi[other])
                                     if a < c < b})
-            s = np.concatenate([cuts, 0.5 * (np.array(cuts[:-1]) + np.array(cuts[1:]))])
+            s = np.concatenate([[a, b], 0.5 * (np.array(cuts[:-1]) + np.array(cuts[1:]))])
             for side, v in ((-1, r.lo[axis] - eps), (1, r.hi[axis] + eps)):
                 p = np.empty((len(s), 2))
                 p[:, axis] = v

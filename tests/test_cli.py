@@ -149,6 +149,15 @@ NO_TRACE = [
     # underflowed to a ZeroDivisionError)
     (["run", "oger2005", "--set", "dx=1e-10"], "dx", "memory holds"),
     (["run", "dam_break", "--set", "dx=1e-300"], "dx", "memory holds"),
+    # the memory check runs on an unvalidated scene: the fields it reads are checked
+    # first, and a scene its estimate cannot size is named by validate (before: h_factor
+    # nan / inf an OverflowError or ValueError traceback, h_factor=0 named the tank's grid,
+    # 1e30 named dx; dam_break dx=1e300 a ValueError traceback)
+    (["run", "oger2005", "--set", "h_factor=nan"], "h_factor", "1 <= h_factor <= 2"),
+    (["run", "dam_break", "--set", "h_factor=inf"], "h_factor", "1 <= h_factor <= 2"),
+    (["run", "dam_break", "--set", "h_factor=0"], "h_factor", "1 <= h_factor <= 2"),
+    (["run", "zhao1996", "--set", "h_factor=1e30"], "h_factor", "1 <= h_factor <= 2"),
+    (["run", "dam_break", "--set", "dx=1e300"], "blocks[0]", "particle spacing"),
     (["run", "zhao1996", "--set", "t_end=0.05"], "t_end", "start time"),
     (["run", "dam_break", "--set", "inclusion_fraction=1"], "inclusion_fraction", "parameter"),
     (["run", "dam_break", "--set", "oil.rho0=800"], "oil.rho0", "water.rho0"),

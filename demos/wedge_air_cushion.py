@@ -70,32 +70,47 @@ SMOOTH = 1e-3          # [s] width of the moving average of the accelerations
 RUNS = (("air", True), ("no_air", False))
 # what the demo writes into --out: a re-run replaces exactly these (so --no-frames leaves no
 # frames of an earlier run); a folder holding anything else is the user's and is refused
-OWN_FILES = re.compile(r"compare_\d+\.\d{4}\.png|(sensors|accelerations)\.png"
-                       r"|summary\.(txt|json)")
-OWN_RUN = re.compile(r"run\.h5|run\.xdmf|status\.json|snapshots|\..*")  # (+ temporary files)
-OWN_FRAMES = re.compile(r"frame_\d{5}\.png|movie\.(mp4|gif)")
+OWN_FILES = re.compile(r"compare_\d+\.\d{4}\.png|(sensors|accelerations)\.png(\.tmp\.png)?"
+                       r"|summary\.(txt|json)|\.tmp-.*")  # (+ the temporary files a killed
+# run leaves: the plots' <name>.tmp.png, io/files.atomic_path's .tmp-* of the frames, movie)
+OWN_RUN = re.compile(r"run\.h5|run\.xdmf|status\.json|\..*")  # (+ temporary files)
+OWN_SNAPSHOTS = re.compile(r"snapshot_\d{5}\.h5|\..*")  # a run's snapshots/ (io/hdf5.py)
+OWN_FRAMES = re.compile(r"frame_\d{5}\.png|movie\.(mp4|gif)|\.tmp-.*")
+# the folders it writes: name -> (the pattern of their files, their own folders)
+OWN_FOLDERS = {"frames": (OWN_FRAMES, {}),
+               **{key: (OWN_RUN, {"snapshots": (OWN_SNAPSHOTS, {})}) for key, _ in RUNS}}
+
+
+def _not_written(path, pattern, folders, rel=""):
+    """The paths under the folder `path` (relative to --out) that the demo did not write:
+    all but plain files whose names match `pattern`, and the folders of `folders` holding
+    only what it wrote.  A link is never the demo's (it writes none; its target may be the
+    user's, and removing it would not remove what the name showed)."""
+    other = []
+    for name in sorted(os.listdir(path)):
+        p, r = os.path.join(path, name), rel + name
+        if os.path.islink(p):
+            other.append(r)
+        elif name in folders and os.path.isdir(p):
+            other += _not_written(p, *folders[name], rel=r + "/")
+        elif not (os.path.isfile(p) and pattern.fullmatch(name)):
+            other.append(r)
+    return other
 
 
 def earlier_output(out):
     """The names in `out` that an earlier run of the demo wrote (to be replaced); SceneError
-    naming --out, before anything is written, if the folder holds anything else."""
+    naming --out and what is there, before anything is written, if the folder holds
+    anything else (a link included)."""
     if not os.path.isdir(out):
         return []
-    own, other = [], []
-    for name in sorted(os.listdir(out)):
-        path = os.path.join(out, name)
-        if name in ("air", "no_air", "frames") and os.path.isdir(path):
-            pattern = OWN_FRAMES if name == "frames" else OWN_RUN
-            mine = all(pattern.fullmatch(f) for f in os.listdir(path))
-        else:
-            mine = os.path.isfile(path) and OWN_FILES.fullmatch(name) is not None
-        (own if mine else other).append(name)
+    other = _not_written(out, OWN_FILES, OWN_FOLDERS)
     if other:
         listed = ", ".join(other[:3]) + (", ..." if len(other) > 3 else "")
         raise ts.SceneError("--out", out, f"an empty folder or one this demo wrote (this one "
                             f"holds {listed}, which the demo did not write: move them or "
                             f"choose another --out)")
-    return own
+    return sorted(os.listdir(out))
 
 
 def parse(argv):

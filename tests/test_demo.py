@@ -134,6 +134,51 @@ def test_demo_refuses_a_folder_holding_what_it_did_not_write(tmp_path, capsys):
         assert (out / "summary.txt").read_text() == "an earlier run"
 
 
+def test_demo_refuses_links_and_folders_inside_its_output(tmp_path, capsys):
+    """What earlier_output would have removed though the demo did not write it: a link named
+    air or frames to a folder of the user's (the re-run then ended in rmtree's OSError
+    traceback, part of the folder removed), a folder inside a run folder (air/.git: any
+    name starting with '.' was taken for a temporary file, air/snapshots for the run's,
+    whatever they held) or named as a frame.  Each is refused, named, nothing touched; the
+    temporary files a killed run leaves are the demo's."""
+    pytest.importorskip("matplotlib")
+    demo = load_demo()
+    user = tmp_path / "user"
+    (user / "frames").mkdir(parents=True)
+    (user / "frames" / "frame_00000.png").write_text("the user's")
+    (user / "run.h5").write_text("the user's")
+    cases = {"air": lambda o: (o / "air").symlink_to(user, target_is_directory=True),
+             "frames": lambda o: (o / "frames").symlink_to(user / "frames"),
+             "summary.txt": lambda o: (o / "summary.txt").symlink_to(user / "run.h5"),
+             "air/.git": lambda o: (o / "air" / ".git").mkdir(parents=True),
+             "no_air/snapshots/thesis.tex": lambda o: (
+                 (o / "no_air" / "snapshots").mkdir(parents=True),
+                 (o / "no_air" / "snapshots" / "thesis.tex").write_text("the user's")),
+             "frames/frame_00001.png": lambda o: (o / "frames" / "frame_00001.png").mkdir(
+                 parents=True)}
+    for k, (named, make) in enumerate(cases.items()):
+        out = tmp_path / f"o{k}"
+        out.mkdir()
+        (out / "accelerations.png").write_text("an earlier run")
+        make(out)
+        before = sorted(str(p.relative_to(out)) for p in out.rglob("*"))
+        assert demo.main(["--dx", "0.04", "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert f"holds {named}, which" in err and len(err.strip().splitlines()) == 1, err
+        assert sorted(str(p.relative_to(out)) for p in out.rglob("*")) == before
+        assert (out / "accelerations.png").read_text() == "an earlier run"
+    assert sorted(str(p.relative_to(user)) for p in user.rglob("*")) == [
+        "frames", "frames/frame_00000.png", "run.h5"]
+    out = tmp_path / "killed"
+    for name in ("accelerations.png.tmp.png", ".tmp-ab12.png", "frames/frame_00000.png",
+                 "frames/.tmp-x1.mp4", "air/run.h5", "air/.tmp-y2.h5",
+                 "air/snapshots/snapshot_00000.h5", "air/snapshots/.tmp-z3.h5"):
+        (out / name).parent.mkdir(parents=True, exist_ok=True)
+        (out / name).write_text("")
+    assert demo.earlier_output(str(out)) == [".tmp-ab12.png", "accelerations.png.tmp.png",
+                                             "air", "frames"]
+
+
 @pytest.mark.slow
 def test_demo_rerun_replaces_all_of_its_earlier_output(tmp_path, capsys):
     """A re-run into an earlier run's folder replaces all of that output: with --no-frames

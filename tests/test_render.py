@@ -120,6 +120,16 @@ def test_a_canvas_refuses_a_phase_range_it_cannot_draw():
     cv.render(p)
     bars = dict(cv.last_scales)
     assert (bars["water"].lo, bars["water"].hi) == (-2e3, 2e3)
+    # a phase by a NumPy index (np.unique's) is drawn as by its int; a phase given two
+    # ranges (by its name and its index) is refused: which one would be drawn is not said
+    cv = R.Canvas((400, 300), "pressure", phase_names=names, vrange={np.int64(1): (-5.0, 5.0)})
+    cv.render(p)
+    assert (dict(cv.last_scales)["air"].lo, dict(cv.last_scales)["air"].hi) == (-5.0, 5.0)
+    cv = R.Canvas((400, 300), "pressure", phase_names=names,
+                  vrange={0: (-1e3, 1e3), "water": (-2e3, 2e3)})
+    with pytest.raises(SceneError, match="given two") as e:
+        cv.render(p)
+    assert e.value.parameter == "vrange"
 
 
 def test_the_log_scale_is_linear_within_a_hundredth_of_its_range_by_default():

@@ -246,18 +246,23 @@ class Canvas:
         out = {}
         for k, v in vrange.items():
             if isinstance(k, str) and k in bars and k not in labels:  # the one bar's ''
-                out.update({p: v for p in bars[k]})
-                continue
-            p = labels.get(k, k if isinstance(k, int) and not isinstance(k, bool) and k in ids
-                           else None)
-            if p is None:
-                raise SceneError("vrange", k, "a phase of this run: " + ", ".join(
-                    f"{name} ({p})" for name, p in labels.items()) + " (name or index)")
-            if len(ids) > 1 and len(bars) == 1:
-                raise SceneError("vrange", vrange, "one (vmin, vmax) for the one colour bar "
-                                 "of all phases (phases='together'); a range per phase needs "
-                                 "a bar per phase")
-            out[p] = v
+                phases = bars[k]
+            else:
+                index = isinstance(k, (int, np.integer)) and not isinstance(k, bool)
+                p = labels.get(k, int(k) if index and k in ids else None)  # np.int64 too
+                if p is None:
+                    raise SceneError("vrange", k, "a phase of this run: " + ", ".join(
+                        f"{name} ({p})" for name, p in labels.items()) + " (name or index)")
+                if len(ids) > 1 and len(bars) == 1:
+                    raise SceneError("vrange", vrange, "one (vmin, vmax) for the one colour "
+                                     "bar of all phases (phases='together'); a range per "
+                                     "phase needs a bar per phase")
+                phases = [p]
+            for p in phases:
+                if p in out:  # by its name and its index (or bar): which would be drawn?
+                    raise SceneError("vrange", vrange, f"one range for each phase (phase "
+                                     f"{self._name(p)} ({p}) is given two)")
+                out[p] = v
         return out
 
     def _scale_for(self, label, ids, values, pos, fluid, phase, roi, vrange):

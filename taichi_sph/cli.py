@@ -174,18 +174,9 @@ def cmd_run(args):
         raise SceneError("--out", None, "an output folder: --out DIR")
     settings = parse_settings(args.scene, args.set)
     scene = build(args.scene, **settings)
-    from .preflight import check_memory, check_out_folder
-    from .scenes.model import SPECS
-    for name, spec in SPECS.items():  # the fields the estimate reads (h_factor, precision)
-        spec.check(name, getattr(scene, name))  # named first, as validate does
-    try:  # then the memory: a spacing far too fine is named by the memory it needs
-        check_memory(scene)
-    except SceneError:
-        raise
-    except (ArithmeticError, ValueError):  # an estimate over a scene validate refuses
-        scene.validate()  # (dam_break dx=1e300: no block a spacing wide) names it
-        raise
     scene.validate()
+    from .preflight import check_memory, check_out_folder
+    check_memory(scene)  # (validate is cheap at any spacing: nothing in it scans at dx)
     out = args.out
     check_out_folder(out, overwrite=args.overwrite, name="--out")
     from .simulation import Simulation

@@ -149,10 +149,9 @@ NO_TRACE = [
     # underflowed to a ZeroDivisionError)
     (["run", "oger2005", "--set", "dx=1e-10"], "dx", "memory holds"),
     (["run", "dam_break", "--set", "dx=1e-300"], "dx", "memory holds"),
-    # the memory check runs on an unvalidated scene: the fields it reads are checked
-    # first, and a scene its estimate cannot size is named by validate (before: h_factor
-    # nan / inf an OverflowError or ValueError traceback, h_factor=0 named the tank's grid,
-    # 1e30 named dx; dam_break dx=1e300 a ValueError traceback)
+    # the scene is validated before its memory is estimated (run on an unvalidated scene,
+    # the estimate gave for h_factor nan / inf an OverflowError or ValueError traceback,
+    # for h_factor=0 the tank's grid, for 1e30 dx; for dam_break dx=1e300 a ValueError)
     (["run", "oger2005", "--set", "h_factor=nan"], "h_factor", "1 <= h_factor <= 2"),
     (["run", "dam_break", "--set", "h_factor=inf"], "h_factor", "1 <= h_factor <= 2"),
     (["run", "dam_break", "--set", "h_factor=0"], "h_factor", "1 <= h_factor <= 2"),

@@ -446,7 +446,9 @@ def compare_frame(out, grabs, made, scale=None, phases="auto"):
         if key not in states:
             continue
         parts, t, polys = states[key]
-        cv = Canvas(COMPARE_SIZE, phase_names=names[key], vrange={0: (lo, hi)},
+        together = phases == "together"  # one bar for all phases: its range, not water's
+        cv = Canvas(COMPARE_SIZE, phase_names=names[key],
+                    vrange=(lo, hi) if together else {0: (lo, hi)},
                     title="pressure, with air" if key == "air" else "pressure, without air",
                     **frame_view(made[key], scale, phases))
         panels.append(cv.render(parts, time=t, polygons=polys))

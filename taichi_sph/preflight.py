@@ -46,12 +46,14 @@ def grid_cells(scene):
     from .scenes.seeding import wall_layers
     cell = scene.h_factor * finest(scene)
     pad = (wall_layers(scene) + 1) * scene.dx
-    return (scene.tank.width + 2 * pad) * (scene.tank.height + 2 * pad) / max(cell * cell, 1e-300)
+    cell = max(cell, 1e-300)
+    return ((scene.tank.width + 2 * pad) / cell) * ((scene.tank.height + 2 * pad) / cell)
 
 
 def estimated_bytes(scene, n, grid=True):
     cap = 1 << int(math.ceil(math.log2(max(n, 1024))))  # simulation._bucket
-    cells = 1 << int(math.ceil(math.log2(max(grid_cells(scene), 256))))
+    cells = grid_cells(scene)  # (inf: a tank of 1e300 cells, more than any memory)
+    cells = 1 << (int(math.ceil(math.log2(max(cells, 256)))) if math.isfinite(cells) else 1000)
     return cap * device_bytes_per_particle(scene.precision) + n * HOST_BYTES \
         + (cells * CELL_BYTES if grid else 0)
 

@@ -149,6 +149,11 @@ NO_TRACE = [
     # underflowed to a ZeroDivisionError)
     (["run", "oger2005", "--set", "dx=1e-10"], "dx", "memory holds"),
     (["run", "dam_break", "--set", "dx=1e-300"], "dx", "memory holds"),
+    # values so large that the arithmetic fails (ValueError / OverflowError tracebacks
+    # before): the count of a 1e300 m column, a builder's overflow named by its argument
+    (["run", "dam_break", "--set", "column_width=1e300"], "dx", "memory holds"),
+    (["run", "wedge_drop", "--set", "entry_velocity=1e300"], "entry_velocity",
+     "floating point"),
     # the scene is validated before its memory is estimated (run on an unvalidated scene,
     # the estimate gave for h_factor nan / inf an OverflowError or ValueError traceback,
     # for h_factor=0 the tank's grid, for 1e30 dx; for dam_break dx=1e300 a ValueError)

@@ -96,6 +96,15 @@ def checked(builder):
                 PARAMS["dx"].check(key, value)
         try:
             return builder(*args, **kwargs)
+        except (ArithmeticError, ValueError) as e:  # checked values whose arithmetic fails:
+            numbers_given = {k: v for k, v in bound.arguments.items()  # one too large (1e300
+                             if isinstance(v, (int, float)) and not isinstance(v, bool)}
+            if not numbers_given:                                      # overflows): named,
+                raise                                                  # the largest given
+            key = max(numbers_given, key=lambda k: abs(numbers_given[k]))
+            raise SceneError(key, numbers_given[key], f"a value {builder.__name__} can be "
+                             f"built with in floating point ({type(e).__name__}: {e})") \
+                from None
         except SceneError as e:  # from a builder it calls (oger2005 and zhao1996 build a
             if e.parameter in sig.parameters or "dx" not in sig.parameters:  # wedge_drop):
                 raise                          # a value of its own that the scene's dx

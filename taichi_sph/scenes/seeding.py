@@ -18,6 +18,7 @@ particles start with the region's velocity and, where given, its pressure (densi
 inverse of eq. 3).  A tank with walls=False has no wall particles.
 """
 import math
+import sys
 
 import numpy as np
 
@@ -173,7 +174,7 @@ def estimate_particles(scene):
     L = wall_layers(scene)
     if scene.tank.walls:  # mostly at the far-field spacing (a zone's walls are finer)
         n += 2.0 * (W + H + 2.0 * L * dx) * L * dx * per_area(dx)
-    return int(n)
+    return int(n) if math.isfinite(n) else sys.maxsize  # (a tank of 1e300 m: no count)
 
 
 def build_particles(scene):

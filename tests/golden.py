@@ -6,7 +6,7 @@ and one that changes it fails.
     dam_break   dam_break(dx=0.05), 200 steps: fluid, walls, the symplectic step, delta-SPH
     oger2005    oger2005(dx=0.02, air=True) from its start (t0 = 0.3409 s) to 0.356 s, past
                 keel contact: air and water, the refinement zones (variable h), the free
-                wedge (Newton-Euler, hull pressure, contact), the neighbour skin
+                wedge (Newton-Euler, hull pressure and sensors, contact), the neighbour skin
 
 A change that is meant to change the results regenerates the file, with the reason in its
 commit message:
@@ -37,7 +37,7 @@ def cases():
 def end_state(scene, how_far):
     """The run's end state: the particles' fields (creation order), the clock, the step
     count and, with bodies, the last row of the body history (t, pose, velocities,
-    accelerations, force, torque)."""
+    accelerations, force, torque, then the hull sensors' pressures)."""
     from taichi_sph import Simulation
     sim = Simulation(scene)
     kind, value = how_far
@@ -51,7 +51,8 @@ def end_state(scene, how_far):
     out["time"] = np.float64(sim.time)
     out["steps"] = np.int64(sim.steps)
     if scene.bodies:
-        out["body"] = sim.body_history()[-1, :, :13].astype(np.float64)
+        n_sensors = max(len(b.sensors) for b in scene.bodies)
+        out["body"] = sim.body_history()[-1, :, :13 + n_sensors].astype(np.float64)
     return out
 
 

@@ -3,7 +3,8 @@ change them): two short float64 runs on one thread against their end states stor
 tests/data/golden.npz (tests/golden.py says what they cover and how a change that is meant
 to change the results regenerates the file).
 
-The bound, 1e-9 of each field's largest magnitude, sits between round-off and physics, as
+The bound, 1e-9 of each field's largest magnitude (each body series and hull sensor its
+own), sits between round-off and physics, as
 measured on the two cases (2026-12-24): the same runs on two threads, where the particles'
 order within a cell and so the order of the pair sums changes, differ from the one-thread
 states by at most 5.6e-12 of the scale (the wedge's velocities; 0 for the dam break); delta
@@ -32,7 +33,12 @@ def test_end_state_matches_the_stored_one_to_round_off(name, stored):
     for key, value in got.items():
         ref = stored[f"{name}/{key}"]
         assert np.shape(value) == np.shape(ref), (key, np.shape(value), np.shape(ref))
-        scale = float(np.abs(ref).max())
-        worst = float(np.abs(np.asarray(value) - ref).max())
-        assert worst <= BOUND * scale, (f"{name} {key}: max |change| {worst:.3g} is "
-                                        f"{worst / scale:.3g} of its scale {scale:.4g}")
+        # each body series (t, pose, velocities, loads, each sensor) against its own scale:
+        # the angle (0.09 rad) is not judged on the sensors' 3e5 Pa
+        columns = ([(f"{key}[{c}]", ref[..., c], np.asarray(value)[..., c])
+                    for c in range(ref.shape[-1])] if key == "body" else [(key, ref, value)])
+        for what, r, v in columns:
+            scale = float(np.abs(r).max())
+            worst = float(np.abs(np.asarray(v) - r).max())
+            assert worst <= BOUND * scale, (f"{name} {what}: max |change| {worst:.3g} is "
+                                            f"{worst / scale:.3g} of its scale {scale:.4g}")

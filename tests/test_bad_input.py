@@ -324,6 +324,12 @@ def test_every_builder_parameter_is_checked_before_the_builder_runs(no_kernels):
         wedge_drop(tank_half_width=0.43)
     assert e.value.parameter == "tank_half_width"
     wedge_drop(tank_half_width=0.45)
+    # with other (larger) numbers given, the builder's own refusal still names its parameter
+    # (b51b46b's ArithmeticError/ValueError catch took SceneError, a ValueError, for an
+    # arithmetic failure and named the largest number given: mass = 990)
+    with pytest.raises(ts.SceneError) as e:
+        wedge_drop(cog_height=0.3, mass=990.0, water_depth=1.0)
+    assert e.value.parameter == "cog_height" and "floating point" not in str(e.value), e.value
 
 
 def test_a_scene_built_on_another_names_its_own_parameter(no_kernels):
@@ -334,3 +340,7 @@ def test_a_scene_built_on_another_names_its_own_parameter(no_kernels):
         with pytest.raises(ts.SceneError) as e:
             build(dx=dx)
         assert e.value.parameter == "dx" and "tank_half_width" in str(e.value)
+        assert "a spacing the scene fits" in str(e.value), str(e.value)
+    with pytest.raises(ts.SceneError) as e:  # a value of its own that wedge_drop refuses
+        oger2005(gap=0.7, heel_deg=5.0)       # (gap > the 0.61 m drop)
+    assert e.value.parameter == "gap" and "floating point" not in str(e.value), e.value

@@ -96,7 +96,15 @@ def checked(builder):
                 PARAMS["dx"].check(key, value)
         try:
             return builder(*args, **kwargs)
-        except (ArithmeticError, ValueError) as e:  # checked values whose arithmetic fails:
+        except SceneError as e:  # from a builder it calls (oger2005 and zhao1996 build a
+            if e.parameter in sig.parameters or "dx" not in sig.parameters:  # wedge_drop):
+                raise                          # a value of its own that the scene's dx
+            dx = bound.arguments.get("dx", sig.parameters["dx"].default)  # makes, not one
+            raise SceneError("dx", dx,                                    # the user gave
+                             f"a spacing the scene fits ({e})") from None
+        except (ArithmeticError, ValueError) as e:  # checked values whose arithmetic fails
+            # (after SceneError, itself a ValueError: a builder's own refusal names its
+            # parameter, not the largest number given):
             numbers_given = {k: v for k, v in bound.arguments.items()  # one too large (1e300
                              if isinstance(v, (int, float)) and not isinstance(v, bool)}
             if not numbers_given:                                      # overflows): named,
@@ -105,10 +113,4 @@ def checked(builder):
             raise SceneError(key, numbers_given[key], f"a value {builder.__name__} can be "
                              f"built with in floating point ({type(e).__name__}: {e})") \
                 from None
-        except SceneError as e:  # from a builder it calls (oger2005 and zhao1996 build a
-            if e.parameter in sig.parameters or "dx" not in sig.parameters:  # wedge_drop):
-                raise                          # a value of its own that the scene's dx
-            dx = bound.arguments.get("dx", sig.parameters["dx"].default)  # makes, not one
-            raise SceneError("dx", dx,                                    # the user gave
-                             f"a spacing the scene fits ({e})") from None
     return build_checked

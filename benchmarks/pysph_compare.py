@@ -33,7 +33,8 @@ particles, particle-steps/s counted both ways, our neighbour interactions/s (pai
 the kernel support evaluated per step, bench.pairs_per_step); the ratios use fluid
 particle-steps/s (the boundary treatments differ: 4 layers against 3) and are taken within a
 round (our run / the PySPH run of the same round; round k starts with the k-th of PySPH,
-predictor_corrector, symplectic, so no code always runs after the same one): the median of the rounds' ratios and
+predictor_corrector, symplectic, so over three rounds each code runs first, second and third
+once): the median of the rounds' ratios and
 their range, each round's ratio listed.  The table's M/s and CPU/wall columns are medians
 over the rounds kept for the ratios (all rounds where PySPH ran off its threads in every
 one; the table says which); its seconds per run lists every round, a round left out
@@ -168,8 +169,8 @@ OURS = ("taichi-sph predictor_corrector", "taichi-sph symplectic")
 
 def run_round(pysph_py, dx, steps, warm, threads, workdir, first=0):
     """One PySPH run and one of each of our integrators (fresh processes), returned in that
-    order; run in it rotated by `first` (round k starts with code k mod 3, so that no code
-    always follows the same one)."""
+    order; run in it rotated by `first` (round k starts with code k mod 3, so that over three
+    rounds each code runs first, second and third once)."""
     env = dict(os.environ, OMP_NUM_THREADS=str(threads))
     with tempfile.NamedTemporaryFile("w", suffix=".py", delete=False, dir=workdir) as f:
         f.write(PYSPH_DRIVER)

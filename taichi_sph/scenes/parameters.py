@@ -102,9 +102,9 @@ def checked(builder):
             dx = bound.arguments.get("dx", sig.parameters["dx"].default)  # makes, not one
             raise SceneError("dx", dx,                                    # the user gave
                              f"a spacing the scene fits ({e})") from None
-        except (ArithmeticError, ValueError) as e:  # checked values whose arithmetic fails
-            # (after SceneError, itself a ValueError: a builder's own refusal names its
-            # parameter, not the largest number given):
+        except ArithmeticError as e:  # checked values whose arithmetic overflows (after
+            # SceneError, so that a builder's own refusal names its parameter; a ValueError
+            # stays a traceback, a bug rather than an input):
             numbers_given = {k: v for k, v in bound.arguments.items()  # one too large (1e300
                              if isinstance(v, (int, float)) and not isinstance(v, bool)}
             if not numbers_given:                                      # overflows): named,

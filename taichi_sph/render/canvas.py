@@ -265,14 +265,13 @@ class Canvas:
                 out[p] = v
         return out
 
-    def _scale_for(self, label, ids, values, pos, fluid, phase, roi, vrange):
+    def _scale_for(self, ids, values, pos, fluid, phase, roi, vrange):
+        """The scale of the bar of phases `ids`: vrange (one range, or phase_ranges' {phase
+        id: range}) where it gives one, else automatic (and then said so)."""
         kind, centre = self.kind_and_centre()
         vr = vrange
-        if isinstance(vrange, dict):  # by the bar's label, a phase's index or its name (the
-            vr = None                 # one bar of a single phase is labelled '')
-            for key in [label] + ids + [self._name(p) for p in ids]:
-                if key in vrange:
-                    vr = vrange[key]
+        if isinstance(vrange, dict):
+            vr = next((vrange[p] for p in ids if p in vrange), None)
         auto = vr is None
         if auto:
             r = fluid_range(values, pos, fluid & np.isin(phase, ids), roi, self.clip,
@@ -313,10 +312,9 @@ class Canvas:
             h[:] = float(self.h)
         n_ph = (max(ids) + 1) if ids else 0
         groups = self._groups(ids)
-        if isinstance(vrange, dict):
-            self.phase_ranges(vrange, ids)  # every key a phase here, one bar per phase
-        made = [self._scale_for(lab, g, values, pos, fluid, phase, roi, vrange)
-                for lab, g in groups]
+        if isinstance(vrange, dict):  # by phase id: every key a phase here, one bar each
+            vrange = self.phase_ranges(vrange, ids)
+        made = [self._scale_for(g, values, pos, fluid, phase, roi, vrange) for _, g in groups]
         scales = [m[0] for m in made]
 
         W, H = self.width, self.height

@@ -128,10 +128,8 @@ def probe_scheduler(address, timeout):
     """Connect to `address` as dask does (its handshake) and ask for its identity, all within
     `timeout` seconds, on a thread of its own with its own event loop; returns None where a
     dask scheduler answered, else what happened (a short text).  A deadline both inside
-    (asyncio.wait_for cancels the pending read) and outside (the thread is left behind,
-    a daemon, should it not come back)."""
-    result = {}
-
+    (asyncio.wait_for cancels the pending read) and outside (_within: the thread is left
+    behind, a daemon, should it not come back)."""
     async def ask():
         from distributed.comm import connect
         comm = await connect(address, timeout=timeout)
@@ -141,27 +139,18 @@ def probe_scheduler(address, timeout):
         finally:
             comm.abort()
 
-    def go():
-        try:
-            reply = asyncio.run(asyncio.wait_for(ask(), timeout))
-        except (asyncio.TimeoutError, TimeoutError):
-            result["why"] = f"none answered there within {timeout:g} s"
-        except OSError as e:  # refused, unreachable, closed by the other end, timed out
-            result["why"] = f"no dask scheduler answered: {_short(e)}"
-        except BaseException as e:  # noqa: BLE001 -- whatever a stranger sends us
-            result["why"] = f"what answered there does not speak dask's protocol: {_short(e)}"
-        else:
-            if isinstance(reply, dict) and reply.get("type") == "Scheduler":
-                result["why"] = None
-            else:
-                result["why"] = (f"what answered there is no dask scheduler: its identity is "
-                                 f"{str(reply)[:80]!r}")
-    t = threading.Thread(target=go, name="taichi-sph-probe", daemon=True)
-    t.start()
-    t.join(timeout + 2.0)
-    if t.is_alive() or "why" not in result:
+    try:
+        reply = _within(lambda: asyncio.run(asyncio.wait_for(ask(), timeout)), timeout + 2.0,
+                        "taichi-sph-probe")
+    except (_NoAnswer, asyncio.TimeoutError, TimeoutError):
         return f"none answered there within {timeout:g} s"
-    return result["why"]
+    except OSError as e:  # refused, unreachable, closed by the other end, timed out
+        return f"no dask scheduler answered: {_short(e)}"
+    except BaseException as e:  # noqa: BLE001 -- whatever a stranger sends us
+        return f"what answered there does not speak dask's protocol: {_short(e)}"
+    if isinstance(reply, dict) and reply.get("type") == "Scheduler":
+        return None
+    return f"what answered there is no dask scheduler: its identity is {str(reply)[:80]!r}"
 
 
 def _short(e):
@@ -281,30 +270,35 @@ def _check_workers(client, address):
 
 
 class _NoAnswer(Exception):
-    """client.run past its deadline (_run_within)."""
+    """A call past its deadline (_within)."""
+
+
+def _within(fn, timeout, name):
+    """fn() under a deadline: its value, or what it raised, or _NoAnswer after `timeout`
+    seconds.  fn runs on a daemon thread of its own, left behind should it not come back."""
+    result = {}
+
+    def go():
+        try:
+            result["value"] = fn()
+        except BaseException as e:  # noqa: BLE001 -- raised again on the caller's thread
+            result["error"] = e
+    t = threading.Thread(target=go, name=name, daemon=True)
+    t.start()
+    t.join(timeout)
+    if t.is_alive() or not result:
+        raise _NoAnswer(f"no answer within {timeout:g} s")
+    if "error" in result:
+        raise result["error"]
+    return result["value"]
 
 
 def _run_within(client, fn, timeout):
     """client.run(fn) under a deadline: _NoAnswer after `timeout` seconds.  Client.run
     has no timeout of its own (distributed 2026.11: run(function, *args, workers, wait,
     nanny, on_error, **kwargs), the kwargs going to `fn`), and a worker that hangs in `fn`
-    would hang the study; the call runs on a daemon thread of its own, left behind should
-    it not come back (closing the client ends it)."""
-    result = {}
-
-    def go():
-        try:
-            result["value"] = client.run(fn)
-        except BaseException as e:  # noqa: BLE001 -- raised again on the caller's thread
-            result["error"] = e
-    t = threading.Thread(target=go, name="taichi-sph-workers", daemon=True)
-    t.start()
-    t.join(timeout)
-    if t.is_alive():
-        raise _NoAnswer(f"client.run did not return within {timeout:g} s")
-    if "error" in result:
-        raise result["error"]
-    return result["value"]
+    would hang the study (closing the client ends the thread left behind)."""
+    return _within(lambda: client.run(fn), timeout, "taichi-sph-workers")
 
 
 def _worker_threads():

@@ -263,4 +263,3 @@ def polygon_cover(cover: ti.types.ndarray(dtype=ti.i32, ndim=2),
         hit = _polygon_hit(seg, h2, ti.cast(i, ti.f32) + 0.5, ti.cast(j, ti.f32) + 0.5)
         if hit == 2 or (fill == 1 and hit == 1):
             cover[j - j0, i - i0] = 1
-

@@ -276,10 +276,7 @@ def _air_water_phases(air_density, water_sound_speed, air_sound_speed):
 def _snap(length, dx):
     """length rounded to a whole number of particle spacings (the lattice that seeding and
     the tank walls use): 3.22 m at dx = 0.04 becomes 3.24 m."""
-    count = length / dx
-    if not math.isfinite(count):  # dx = 5e-324: no count of particles (nor memory) for it
-        raise SceneError("dx", dx, "a spacing whose particle count is a finite number")
-    return max(1, int(math.floor(count + 0.5))) * dx
+    return max(1, int(math.floor(length / dx + 0.5))) * dx
 
 
 @checked

@@ -520,8 +520,8 @@ def main(argv=None):
                     raise ts.SceneError("--t-end", args.t_end,  # as the demo's flag
                                         f"a finite time after the start t0 = "
                                         f"{sc.info['t0']:.4f} s")
+                sc.validate()
                 check_memory(sc)    # a spacing the memory holds, before anything is written
-                sc.validate()       # (after it: a spacing far too fine is named as such)
         except ts.SceneError as e:  # a scene the spacing does not fit (too coarse, or too
             if e.parameter.startswith(("bodies", "dx", "tank", "zones")):  # fine for the
                 raise ts.SceneError("--dx", args.dx, f"a spacing the scene fits ({e})") \

@@ -163,6 +163,9 @@ NO_TRACE = [
     (["run", "zhao1996", "--set", "h_factor=1e30"], "h_factor", "1 <= h_factor <= 2"),
     (["run", "dam_break", "--set", "dx=1e300"], "blocks[0]", "particle spacing"),
     (["run", "zhao1996", "--set", "t_end=0.05"], "t_end", "start time"),
+    # oger2005's t_end has no "0: auto" (its default is 0.40 s, its table says t_end > 0);
+    # it passed 0 on to wedge_drop, which made it contact + 40 ms without a word
+    (["run", "oger2005", "--set", "t_end=0"], "t_end", "t_end > 0"),
     (["run", "dam_break", "--set", "inclusion_fraction=1"], "inclusion_fraction", "parameter"),
     (["run", "dam_break", "--set", "oil.rho0=800"], "oil.rho0", "water.rho0"),
     (["run", "dam_break", "--set", "water.c0=-1"], "water.c0", "c0 > 0"),

@@ -224,6 +224,7 @@ def oger2005(dx: float = 0.0, resolution: str = "coarse", zones: bool = True,
                        gap=gap, air=air, water_depth=depth, tank_half_width=half_width,
                        air_height=air_height, dx=d, t_end=t_end)
     scene.name = "oger2005"
+    scene.t_end = t_end  # as given: 0 is no "auto" here (wedge_drop's), Scene.validate refuses it
     scene.cfl = 0.40
     from .body import wedge_bottom_sensors
     # hull pressure: keel, both bottoms every 0.1 m, both chines (keel first)

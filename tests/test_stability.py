@@ -93,6 +93,22 @@ def test_released_wedge_fits_its_tank(kw):
     assert sc.tank.height - sc.info["water_level"] == pytest.approx(sc.info["auto"]["air_height"])
     assert sc.info["auto"]["air_height"] > 0.9
 
+
+@pytest.mark.parametrize("kw", [dict(gap=0.0), dict(gap=0.61), dict(gap=0.45),
+                                dict(heel_deg=60.0), dict(gap=0.0, zones=False),
+                                dict(gap=0.0, resolution="paper")])
+def test_oger2005_whole_drop_fits_its_tank(kw):
+    """oger2005 with gap 0 (the whole 0.61 m drop, docs/theory.md section 13), a gap near
+    the drop height or a large heel: documented values, so valid scenes (the file's fixed
+    0.9 m of air refused them, naming bodies[wedge].position or zones[impact].dx, which the
+    user never set): the air layer grows for them alone; the default tank is unchanged."""
+    sc = scenes.oger2005(**kw)
+    sc.validate()
+    assert sc.tank.height - sc.info["water_level"] > 0.9
+    assert sc.info["auto"]["air_height"] == pytest.approx(sc.tank.height - sc.info["water_level"])
+    assert scenes.oger2005().tank.height == pytest.approx(1.9)  # depth 1 + the file's 0.9
+
+
 def test_free_drop_speed_scale_is_the_entry_speed():
     """A drop from rest (gap = 0) starts at zero speed: the speed scale is the entry speed."""
     for gap in (0.0, 0.04):

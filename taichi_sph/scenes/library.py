@@ -204,7 +204,9 @@ def oger2005(dx: float = 0.0, resolution: str = "coarse", zones: bool = True,
     interface state it runs from release to 0.40 s at every preset with the peak unchanged
     within the spread between runs, in about a third of the steps of 0.15 (the runs:
     docs/design.md, "cfl in air-water scenes");
-    predictor_corrector needs cfl <= 0.25 (set it with the integrator)."""
+    predictor_corrector needs cfl <= 0.25 (set it with the integrator).
+    gap 0 is the whole 0.61 m drop: a start too high for the file's air layer (0.9 m; gap
+    0 or near it, or a heel of 60 deg and more) gets a taller one (info['auto'])."""
     if resolution not in OGER2005_RESOLUTIONS:
         raise SceneError("resolution", resolution, f"one of {sorted(OGER2005_RESOLUTIONS)}")
     d = _spacing(dx, OGER2005_RESOLUTIONS[resolution])
@@ -218,11 +220,39 @@ def oger2005(dx: float = 0.0, resolution: str = "coarse", zones: bool = True,
         air_height = _snap(depth + air_height, 4.0 * d) - depth
     breadth, deadrise, cog = (chosen["breadth_m"], chosen["deadrise_deg"],
                               chosen["centre_of_gravity_above_keel_m"])
-    scene = wedge_drop(breadth=breadth, deadrise_deg=deadrise, side_height=chosen["side_height_m"],
-                       mass=chosen["mass_kg_per_m"], inertia=chosen["inertia_kg_m2_per_m"],
-                       cog_height=cog, heel_deg=heel_deg, drop_height=paper["drop_height_m"],
-                       gap=gap, air=air, water_depth=depth, tank_half_width=half_width,
-                       air_height=air_height, dx=d, t_end=t_end)
+
+    def make(air_height):
+        scene = wedge_drop(breadth=breadth, deadrise_deg=deadrise,
+                           side_height=chosen["side_height_m"], mass=chosen["mass_kg_per_m"],
+                           inertia=chosen["inertia_kg_m2_per_m"], cog_height=cog,
+                           heel_deg=heel_deg, drop_height=paper["drop_height_m"], gap=gap,
+                           air=air, water_depth=depth, tank_half_width=half_width,
+                           air_height=air_height, dx=d, t_end=t_end)
+        if zones:
+            from .zones import wedge_impact_zones
+            wedge_impact_zones(scene, d)
+            scene.kernel, scene.h_factor = "wendland_c2", 1.5
+            scene.delta_hydrostatic = True
+        return scene
+
+    scene = make(air_height)
+    try:
+        scene.validate()
+    except SceneError as e:
+        if not str(e.parameter).startswith(("bodies[", "zones[")):
+            raise
+        # a start too high for the data's air layer (the whole drop, gap = 0 or near the
+        # drop height, or a large heel): the wedge would overlap the lid, or the impact
+        # zone reach it.  Only then a taller layer: the wedge's top at the start plus the
+        # impact zone's margin and six far-field spacings (what this preset's dx allows;
+        # every scene the data's layer holds is built as before)
+        far = 4.0 * d if zones else d
+        top = float(scene.bodies[0].world_vertices()[:, 1].max()) - depth
+        taller = _snap(depth + top + 0.06 + 6.0 * far, far) - depth
+        if taller <= air_height:
+            raise
+        scene = make(taller)
+        scene.info["auto"] = dict(scene.info.get("auto", {}), air_height=taller)
     scene.name = "oger2005"
     scene.t_end = t_end  # as given: 0 is no "auto" here (wedge_drop's), Scene.validate refuses it
     scene.cfl = 0.40
@@ -231,12 +261,7 @@ def oger2005(dx: float = 0.0, resolution: str = "coarse", zones: bool = True,
     scene.bodies[0].sensors = wedge_bottom_sensors(breadth, deadrise, cog, spacing=0.1)
     scene.info["paper_peak_time"] = paper["time_of_max_load_s"]
     scene.info["resolution"] = resolution if not dx else f"dx = {dx}"
-    scene.info["auto"] = {"dx": d}  # dx: the finest spacing (scene.dx: the far field's)
-    if zones:
-        from .zones import wedge_impact_zones
-        wedge_impact_zones(scene, d)
-        scene.kernel, scene.h_factor = "wendland_c2", 1.5
-        scene.delta_hydrostatic = True
+    scene.info["auto"] = dict(scene.info.get("auto", {}), dx=d)  # dx: the finest spacing
     return scene
 
 

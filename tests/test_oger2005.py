@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import taichi_sph as ts
+from taichi_sph import data
 from taichi_sph.analysis import impact
 from taichi_sph.io.hdf5 import open_run
 from taichi_sph.scenes import library as scenes
@@ -68,3 +69,19 @@ def test_oger2005_medium_with_air_runs_to_0_40_s():
           f"{sim.wall_seconds:.0f} s; put back {sim.corrections['kept_out']}")
     m = _check_oger_peak(scene, h, "oger2005 medium with air")  # band, time, righting
     assert math.isfinite(m["load_at_contact"])
+
+
+def test_the_scene_uses_the_papers_phases_and_drop():
+    """oger2005's water and air (core.eos.water(), air(): rho0, c0, gamma) and its drop
+    height are the paper's, as the package's data file records them (data/oger2005_wedge.json,
+    from_paper): the phases' constants are written in core/eos.py too, which may not read
+    the data (it lies above core), so this is what keeps the two from drifting apart."""
+    paper = data.load("oger2005_wedge")["from_paper"]
+    sc = scenes.oger2005()
+    assert [p.name for p in sc.phases] == ["water", "air"]
+    for ph in sc.phases:
+        ref = paper[ph.name]
+        assert (ph.rho0, ph.c0, ph.gamma) == (ref["rho0"], ref["c0"], ref["gamma"]), ph
+    assert sc.info["drop_height"] == paper["drop_height_m"]
+    v = math.sqrt(2 * 9.81 * paper["drop_height_m"])
+    assert sc.info["entry_velocity"] == pytest.approx(v, rel=1e-3)

@@ -415,7 +415,8 @@ def main(argv=None):
                    help="movie of the frames (auto, the default: mp4 with imageio-ffmpeg, "
                         "else gif)")
     add_render_view_options(d)
-    d.add_argument("--fps", type=float, default=10.0)
+    d.add_argument("--fps", type=float, default=10.0,
+                   help="frames per second of the movie (0.01 to 100; default 10)")
     d.add_argument("--out", metavar="FOLDER", help="frames folder (default DIR/frames)")
     d.add_argument("--quiet", action="store_true")
     st = sub.add_parser("study", help="speed against accuracy: sweep settings of a scene, "

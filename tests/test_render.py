@@ -578,6 +578,11 @@ BAD_VIEW = [  # render options: (argv, the error line's start, a word of what is
     (["--linthresh", "-1", "--scale", "log"], "linthresh = -1.0", "> 0"),
     (["--linthresh", "abc", "--scale", "log"], "linthresh = 'abc'", "> 0"),
     (["--linthresh", "100"], "linthresh = 100.0", "--scale log"),
+    # a rate no movie holds: refused before any frame is drawn (inf was an OverflowError
+    # traceback from imageio once every frame was drawn, 1e-9 an ffmpeg error)
+    (["--fps", "inf"], "fps = inf", "from 0.01 to 100"),
+    (["--fps", "1e-9"], "fps = 1e-09", "from 0.01 to 100"),
+    (["--fps", "0"], "fps = 0.0", "from 0.01 to 100"),
 ]
 
 
@@ -650,6 +655,11 @@ def test_bad_input_api(tmp_path):
     with pytest.raises(SceneError) as e:
         R.FrameRecorder(str(tmp_path / "f"), 0.0)
     assert e.value.parameter == "frames interval"
+    assert sorted(os.listdir(tmp_path)) == ["afile"]
+    for fps in (float("inf"), 1e-3, 1e3, True):  # (GIF: OverflowError at 1e-3 fps)
+        with pytest.raises(SceneError) as e:
+            R.FrameRecorder(str(tmp_path / "f"), 0.01, fps=fps)
+        assert e.value.parameter == "fps", fps
     assert sorted(os.listdir(tmp_path)) == ["afile"]
 
 

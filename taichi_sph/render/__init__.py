@@ -16,7 +16,7 @@ from .fields import (FIELDS, UNITS, check_field, check_roi, field_names, field_v
                      particle_sizes)
 from .frames import (FrameRecorder, body_polygons, h5_body_polygons, open_run,
                      prepare_folder, render_run, sim_particles)
-from .images import assemble_movie, check_movie, encode_png, have_ffmpeg, save_png
+from .images import assemble_movie, check_fps, check_movie, encode_png, have_ffmpeg, save_png
 from .interface import detect_interface
 from .text import draw_text, format_value, text_mask
 
@@ -25,5 +25,5 @@ __all__ = ["BLACK", "BODY_COLOUR", "WALL_GREY", "WHITE", "Canvas", "interface_pi
            "map_for", "FIELDS", "UNITS", "check_field", "check_roi", "field_names",
            "field_values", "particle_sizes", "FrameRecorder", "body_polygons",
            "h5_body_polygons", "open_run", "prepare_folder", "render_run", "sim_particles",
-           "assemble_movie", "check_movie", "encode_png", "have_ffmpeg", "save_png",
+           "assemble_movie", "check_fps", "check_movie", "encode_png", "have_ffmpeg", "save_png",
            "detect_interface", "draw_text", "format_value", "text_mask"]

@@ -22,7 +22,7 @@ import numpy as np
 from ..core.errors import SceneError
 from .canvas import Canvas
 from .fields import check_field, check_roi, fluid_phases
-from .images import MOVIES, assemble_movie, check_movie, save_png
+from .images import MOVIES, assemble_movie, check_fps, check_movie, save_png
 from .interface import ensure_taichi
 
 
@@ -109,9 +109,7 @@ class FrameRecorder:
         self.interval = float(interval)
         self.canvas = Canvas(size, field, roi, vrange, interface=interface, **canvas)
         self.movie = check_movie(movie)
-        if not (isinstance(fps, (int, float)) and fps > 0):
-            raise SceneError("fps", fps, "a frame rate > 0")
-        self.fps = fps
+        self.fps = check_fps(fps)
         self.polygons = polygons
         self.folder = os.fspath(folder)
         self._created = prepare_folder(self.folder, "frames folder")
@@ -287,8 +285,7 @@ def render_run(run_dir, field="pressure", roi=None, size=(1280, 720), every=1, v
         raise SceneError("every", every, "an integer >= 1")
     canvas = Canvas(size, field, roi, vrange, interface=interface, **canvas_kw)
     movie = check_movie(movie)
-    if not (isinstance(fps, (int, float)) and fps > 0):
-        raise SceneError("fps", fps, "a frame rate > 0")
+    fps = check_fps(fps)
     out = os.fspath(out) if out is not None else os.path.join(os.fspath(run_dir), "frames")
     parent = os.path.dirname(os.path.abspath(out))
     if os.path.exists(out) and not os.path.isdir(out):

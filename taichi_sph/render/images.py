@@ -63,6 +63,20 @@ def check_movie(movie):
     return movie
 
 
+FPS_RANGE = (0.01, 100.0)  # frames per second a movie can hold: a GIF's delay is a whole
+# number of 1/100 s up to 655 s (PIL: OverflowError under 0.0016 fps, a zero delay over
+# 100), and an MP4 over ~1000 fps reads back at 0 fps, under ~1e-6 not at all
+
+
+def check_fps(fps):
+    """fps as a float; SceneError unless it is a number in FPS_RANGE (frames per second)."""
+    lo, hi = FPS_RANGE
+    if not (isinstance(fps, (int, float, np.integer, np.floating)) and not isinstance(fps, bool)
+            and math.isfinite(fps) and lo <= fps <= hi):
+        raise SceneError("fps", fps, f"a frame rate from {lo:g} to {hi:g} frames per second")
+    return float(fps)
+
+
 def assemble_movie(paths, out_path, fps=10, max_width=640):
     """GIF (frames box-filtered down to at most max_width pixels wide) or MP4 (full size,
     needs imageio-ffmpeg) of PNG frames, by imageio.  Returns out_path, or None if no frames."""

@@ -546,17 +546,22 @@ def test_cli_render_bad_input_writes_nothing(tmp_path, capsys):
     d = saved_run(str(tmp_path / "run"), n_snap=1)
     before = sorted(os.listdir(d))
     (tmp_path / "afile").write_text("x")
+    os.symlink(tmp_path / "nowhere", tmp_path / "dangling")
     for argv, word in ((["--roi", "0", "0", "0", "1"], "roi"),
                        (["--roi", "5", "5", "6", "6"], "roi"),
                        (["--field", "nope"], "field"),
                        (["--out", str(tmp_path / "afile" / "frames")], "out"),
                        (["--scale", "cubic"], "scale"), (["--phases", "some"], "phases"),
-                       (["--interface", "dots"], "interface")):
+                       (["--interface", "dots"], "interface"),
+                       # a link to nothing (was a FileExistsError traceback from
+                       # os.makedirs once every frame was drawn)
+                       (["--out", str(tmp_path / "dangling")], "out")):
         assert main(["render", d, "--size", "320", "180"] + argv) == 2
         err = capsys.readouterr().err
         assert f"error: {word} = " in err and len(err.strip().splitlines()) == 1, err
         assert sorted(os.listdir(d)) == before
-    assert sorted(os.listdir(tmp_path)) == ["afile", "run"]
+    assert sorted(os.listdir(tmp_path)) == ["afile", "dangling", "run"]
+    assert os.readlink(tmp_path / "dangling") == str(tmp_path / "nowhere")
     assert main(["render", str(tmp_path / "empty")]) == 2
     assert "DIR" in capsys.readouterr().err
 
@@ -652,6 +657,11 @@ def test_bad_input_api(tmp_path):
         R.FrameRecorder(str(tmp_path / "afile" / "frames"), 0.01)
     assert e.value.parameter == "frames folder"
     assert sorted(os.listdir(tmp_path)) == ["afile"]
+    os.symlink(tmp_path / "nowhere", tmp_path / "dangling")
+    with pytest.raises(SceneError) as e:
+        R.FrameRecorder(str(tmp_path / "dangling"), 0.01)
+    assert e.value.parameter == "frames folder" and "link to" in str(e.value)
+    os.remove(tmp_path / "dangling")
     with pytest.raises(SceneError) as e:
         R.FrameRecorder(str(tmp_path / "f"), 0.0)
     assert e.value.parameter == "frames interval"

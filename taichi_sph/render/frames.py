@@ -54,12 +54,21 @@ def scene_labels(phases):
     return out or None
 
 
+def _check_folder(folder, parameter):
+    """SceneError unless `folder` is a folder or nothing: not a file, nor a link to nothing
+    (os.makedirs cannot make a folder through it)."""
+    if os.path.exists(folder) and not os.path.isdir(folder):
+        raise SceneError(parameter, folder, "a folder (this is a file)")
+    if os.path.islink(folder) and not os.path.exists(folder):
+        raise SceneError(parameter, folder, f"a folder (this is a link to "
+                         f"{os.readlink(folder)}, which does not exist)")
+
+
 def prepare_folder(folder, parameter="folder"):
     """Create `folder` if needed and check a file can be written there; SceneError if not
     (a folder this call created is removed again).  Returns the folders it created."""
     folder = os.fspath(folder)
-    if os.path.exists(folder) and not os.path.isdir(folder):
-        raise SceneError(parameter, folder, "a folder (this is a file)")
+    _check_folder(folder, parameter)
     created = []
     p = os.path.abspath(folder)
     while not os.path.exists(p):
@@ -288,8 +297,7 @@ def render_run(run_dir, field="pressure", roi=None, size=(1280, 720), every=1, v
     fps = check_fps(fps)
     out = os.fspath(out) if out is not None else os.path.join(os.fspath(run_dir), "frames")
     parent = os.path.dirname(os.path.abspath(out))
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise SceneError("out", out, "a folder (this is a file)")
+    _check_folder(out, "out")
     if not os.path.isdir(parent):
         why = "is a file" if os.path.exists(parent) else "does not exist"
         raise SceneError("out", out, f"a folder that can be written (its parent {parent} {why})")

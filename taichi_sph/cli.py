@@ -266,7 +266,10 @@ def parse_ranges(groups):
         if not key or ":" not in value:
             raise SceneError("range", t, RANGE_FORMS)
         lo, _, hi = value.partition(":")
-        out[int(key) if key.isdigit() else key] = _pair("range", t, lo, hi)
+        key = int(key) if key.isdigit() else key
+        if key in out:  # which one would be drawn? (as a phase named and indexed: refused)
+            raise SceneError("range", t, f"one range for each phase ({key} is given two)")
+        out[key] = _pair("range", t, lo, hi)
     return out
 
 

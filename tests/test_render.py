@@ -577,6 +577,7 @@ BAD_VIEW = [  # render options: (argv, the error line's start, a word of what is
     (["--range", "oil=0:1"], "range = 'oil'", "water (0), air (1)"),
     (["--range", "7=0:1"], "range = 7", "water (0), air (1)"),
     (["--range", "water=0:1", "--phases", "together"], "range = ", "a bar per phase"),
+    (["--range", "air=0:1", "--range", "air=-2:2"], "range = 'air=-2:2'", "given two"),
     (["--clip", "0.7"], "clip = 0.7", "[0, 0.5)"),
     (["--clip", "abc"], "clip = 'abc'", "[0, 0.5)"),
     (["--clip", "nan"], "clip = 'nan'", "[0, 0.5)"),

@@ -419,6 +419,27 @@ def test_run_range_skips_a_snapshot_with_nothing_in_view(tmp_path):
     assert got["water"] == pytest.approx((999.5, 1000.5)), got
     assert got["air"] == pytest.approx((0.7, 1.7)), got
 
+def test_run_range_is_not_widened_by_a_frame_of_uniform_field(tmp_path):
+    """A run that starts at rest (speed 0 everywhere in its first snapshot, as every run's
+    first) and then flows at up to 0.2 m/s: the run's speed bar is 0 .. 0.17 m/s (the
+    pixels' largest, measured), not widened by the first frame's placeholder range (0 -+ 1/2,
+    which the Scale gives a zero-width range: -0.5 .. 0.17 m/s before the fix, the flow in
+    the top quarter of the colours)."""
+    from taichi_sph.render import frames
+    p = tank()
+    w = RunWriter(str(tmp_path / "run.h5"), {"dx": DX})
+    w.write_snapshot(0.0, 0, dict(p, velocity=np.zeros_like(p["velocity"])))
+    v = np.zeros_like(p["velocity"])
+    v[:, 0] = 0.2 * p["position"][:, 0] / p["position"][:, 0].max()
+    w.write_snapshot(0.1, 10, dict(p, velocity=v))
+    w.close()
+    cv = R.Canvas((640, 400), "speed", roi=(0.0, 0.0, 20 * DX, 10 * DX), clip=0.0)
+    with h5py.File(tmp_path / "run.h5", "r") as f:
+        got = frames.run_ranges(f, sorted(f["particles"].keys()), cv, None)
+    lo, hi = got[""]
+    assert 0.0 <= lo < 0.01 and 0.15 < hi <= 0.2, got
+
+
 def test_synthetic_frame_walls_body_background_and_text():
     body = np.array([[0.2, 0.32], [0.22, 0.32], [0.2, 0.34]])
     p = tank(body=body)

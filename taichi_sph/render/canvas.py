@@ -154,6 +154,7 @@ class Canvas:
                              "the axes and the labels)")
         self.last_scales = None
         self.last_seen = set()
+        self.last_auto = {}
 
     def ranging_copy(self):
         """A Canvas that colours like this one (field, roi, scale, phases, sizes, clip) at half
@@ -283,15 +284,21 @@ class Canvas:
         """An automatic range from the visible pixels' values v: the fraction `clip` of the
         phase's area may lie outside it (not of its particles: a spike at a keel covers few
         pixels, and must not wash out the cushion around it)."""
+        r = self._pixel_range(scale, v)
+        return scale if r is None else Scale(scale.kind, *r, scale.centre, self.linthresh)
+
+    def _pixel_range(self, scale, v):
+        """(lo, hi) of _pixel_scale before the Scale widens a zero-width one (a uniform field:
+        all at rest), None without finite values."""
         v = v[np.isfinite(v)]
         if not v.size:
-            return scale
+            return None
         if scale.kind == "linear":
             lo, hi = np.quantile(v, [0.5 * self.clip, 1.0 - 0.5 * self.clip])
         else:
             a = float(np.quantile(np.abs(v - scale.centre), 1.0 - self.clip))
             lo, hi = scale.centre - a, scale.centre + a
-        return Scale(scale.kind, lo, hi, scale.centre, self.linthresh)
+        return float(lo), float(hi)
 
     # -------------------------------------------------------------- drawing
     def render(self, particles, time=None, polygons=None, roi=None, vrange=None):
@@ -372,13 +379,18 @@ class Canvas:
             m = cat == p
             real[m] = val[m] * spans[p] + centres[p]
         self.last_seen = set()  # the bars whose phases show at least one pixel
+        self.last_auto = {}  # label: (lo, hi) of an automatic bar as its pixels give it,
+        # before a zero-width one is widened (frames.run_ranges combines these)
         for k, (label, g) in enumerate(groups):
             mine = np.isin(cat, g)
             if mine.any():
                 self.last_seen.add(label)
             if made[k][1]:  # automatic: ranged on the pixels seen (not under a body), the
                 # spray discs left out: a few particles' values, like the spikes `clip` leaves
-                scales[k] = self._pixel_scale(scales[k], real[mine & (own == 0)])
+                r = self._pixel_range(scales[k], real[mine & (own == 0)])
+                if r is not None:
+                    self.last_auto[label] = r
+                    scales[k] = Scale(scales[k].kind, *r, scales[k].centre, self.linthresh)
             view[mine] = colormap(scales[k].t(real[mine]), map_for(scales[k].kind, k))
         self.last_scales = list(zip([lab for lab, _ in groups], scales))
         # what the frame shows, for tests and analysis: per pixel of the view box (rows from

@@ -260,8 +260,11 @@ def run_ranges(f, keys, canvas, polygons="bodies"):
         for label, scale in probe.last_scales:
             if label not in probe.last_seen:  # nothing of it in view: no range from here
                 continue
+            # the range its pixels give, not the Scale's widening of a zero-width one (a
+            # run's first frame at rest: speed 0 -+ 1/2 made a run's speed bar -0.5 .. max)
+            a, b = probe.last_auto.get(label, (scale.lo, scale.hi))
             lo, hi = out.get(label, (math.inf, -math.inf))
-            out[label] = (min(lo, scale.lo), max(hi, scale.hi))
+            out[label] = (min(lo, a), max(hi, b))
     return {k: (lo, hi) if hi > lo else (lo - 0.5, lo + 0.5) for k, (lo, hi) in out.items()}
 
 

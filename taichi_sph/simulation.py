@@ -377,12 +377,6 @@ class Simulation:
                              f"{self.time:.6g} s")
         progress_mode(progress)  # a bad progress argument: SceneError before any file
         check_compression(compression)
-        if frames is not None:  # checked before any file is written
-            if not callable(frames):
-                from .render.frames import FrameRecorder
-                frames = FrameRecorder.from_option(frames, out)
-            if hasattr(frames, "bind"):
-                frames.bind(self)
         writer = None
         restart = self.restarted
         append = (restart is not None and out is not None
@@ -392,6 +386,12 @@ class Simulation:
                              f"snapshot {restart['index']} to {restart['path']} would drop "
                              f"its later snapshots")
         preflight.check_out_folder(out, overwrite=overwrite, append=append)
+        if frames is not None:  # checked before any file is written, after out: a refused
+            if not callable(frames):  # out keeps the frames of its run (bind removes them)
+                from .render.frames import FrameRecorder
+                frames = FrameRecorder.from_option(frames, out)
+            if hasattr(frames, "bind"):
+                frames.bind(self)
         self.restarted = None
         if out is not None:
             os.makedirs(out, exist_ok=True)

@@ -720,6 +720,19 @@ def test_frames_during_a_run(tmp_path):
     check_xdmf(os.path.join(out, "run.xdmf"), os.path.join(out, "run.h5"), 2)
     cfg = json.loads(h5py.File(os.path.join(out, "run.h5"), "r").attrs["config"])
     assert cfg["dx"] == 0.1
+    # a re-run into the same out without overwrite is refused, and leaves the earlier
+    # run's frames and movie as they were (bind removed them before out was checked)
+    before = {f: os.path.getmtime(os.path.join(out, "frames", f)) for f in frames}
+    with pytest.raises(SceneError) as e:
+        ts.Simulation(scene).run(out=out, frames=dict(interval=0.02, size=(320, 180)))
+    assert e.value.parameter == "out" and "overwrite" in str(e.value)
+    assert {f: os.path.getmtime(os.path.join(out, "frames", f))
+            for f in sorted(os.listdir(os.path.join(out, "frames")))} == before
+    (tmp_path / "other").mkdir()       # a folder holding another run: no frames/ made in it
+    open(tmp_path / "other" / "run.h5", "wb").close()
+    with pytest.raises(SceneError) as e:
+        ts.Simulation(scene).run(out=str(tmp_path / "other"), frames=0.02)
+    assert e.value.parameter == "out" and os.listdir(tmp_path / "other") == ["run.h5"]
 
 
 def test_the_drawn_outline_holds_the_body_particles_of_a_run(tmp_path):

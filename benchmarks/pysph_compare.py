@@ -40,7 +40,8 @@ over the rounds kept for the ratios (all rounds where PySPH ran off its threads 
 one; the table says which); its seconds per run lists every round, a round left out
 marked *.
 
-Bad arguments (a --dx not above 0 or one the dam break cannot be built with, --steps or
+Bad arguments (a --dx not above 0, one the dam break cannot be built with or one whose
+particles this machine's memory does not hold, --steps or
 --repeats below 1, --warm below 0, --threads below 1, a --pysph-venv that is a file or a
 folder with other things in it than a virtual environment, a --json in a folder that does
 not exist) stop the script before anything is installed or run: one line naming the
@@ -200,6 +201,7 @@ def check_args(a):
     """Every argument before anything is installed or run (SceneError naming the option)."""
     import taichi_sph as ts
     from taichi_sph.core.errors import SceneError
+    from taichi_sph.preflight import check_memory
     for dx in a.dx:
         if not (math.isfinite(dx) and dx > 0):
             raise SceneError("--dx", dx, "finite spacings > 0 (m; the column is 1 x 2 m)")
@@ -207,6 +209,7 @@ def check_args(a):
             sc = ts.dam_break(dx=dx)
             sc.t_end = 1e9
             sc.validate()
+            check_memory(sc)  # a spacing the memory does not hold: before PySPH runs
         except SceneError as e:
             raise SceneError("--dx", dx, f"a spacing the dam break can be built with "
                              f"(here: {e})") from None

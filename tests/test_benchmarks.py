@@ -132,6 +132,7 @@ def _script(name, *args, cwd=None):
     ("pysph_compare.py", ["--dx", "0.02", "-0.01"], "--dx"),
     ("pysph_compare.py", ["--dx", "inf"], "--dx"),
     ("pysph_compare.py", ["--dx", "5"], "--dx"),                # wider than the column
+    ("pysph_compare.py", ["--dx", "1e-9"], "--dx"),   # beyond the memory (was: PySPH ran)
     ("pysph_compare.py", ["--steps", "0"], "--steps"),
     ("pysph_compare.py", ["--repeats", "0"], "--repeats"),
     ("pysph_compare.py", ["--warm", "-1"], "--warm"),

@@ -243,6 +243,38 @@ def test_study_on_a_local_cluster_equals_in_process(tmp_path, capsys):
     assert (out / "study.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+_DIES = """
+import os
+from taichi_sph.lab.parallel import run_remote as _run_remote
+
+def dies_on_run_1(i, *args):
+    if i == 1:
+        os._exit(1)  # the worker process dies, as one killed for its memory would
+    return _run_remote(i, *args)
+"""
+
+
+def test_study_case_whose_worker_dies_is_one_line(tmp_path, capsys, monkeypatch):
+    """A case whose worker process dies each time it runs it (here os._exit; in use, a run
+    killed for its memory): `taichi-sph study` stops with one line naming the run, exit
+    code 3, the rows of the runs that finished written.  Before, dask's KilledWorker came
+    out as a traceback (exit 1)."""
+    pytest.importorskip("distributed")
+    import dask
+    from taichi_sph.lab import parallel
+    ns = {"__name__": "taichi_sph_test_dies"}  # no importable module: pickled by value
+    exec(_DIES, ns)
+    monkeypatch.setattr(parallel, "run_remote", ns["dies_on_run_1"])
+    out = tmp_path / "st"
+    argv = ["study", "hydrostatic_tank", "--sweep", "dx=0.2,0.15,0.1", "--set", "t_end=0.45",
+            "--set", "gravity_ramp=0.2", "--workers", "3", "--out", str(out)]
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        assert cli.main(argv) == 3
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "run 1 of the study (dx=0.15)" in err[0], err
+    assert "worker process it was on died" in err[0] and "Traceback" not in err[0], err
+
+
 def test_scheduler_choice():
     """auto: a local cluster with dask, two cases or more and the CPU, else in-process;
     --workers at most one per case; without dask auto is in-process."""

@@ -409,9 +409,12 @@ def run_cases(client, scene_name, cases, fixed, arch, repeat, done):
     """Every case on the cluster; done(i, row, band) in the order they finish.  Each case
     goes to the worker placement() gives it, loosely (an idle worker may take it over).
     The first failure other than an unstable run (recorded in its row) cancels the rest
-    and raises."""
+    and raises: a case whose workers died (dask's KilledWorker: it was on
+    distributed.scheduler.allowed-failures + 1 workers that died, killed for the memory of
+    a run or in a crash) as a SimulationError naming the run, one line from the CLI."""
     import uuid
-    from distributed import as_completed
+    from distributed import KilledWorker, as_completed
+    from ..core.errors import SimulationError
     workers = sorted(client.scheduler_info()["workers"])
     token = uuid.uuid4().hex[:8]
     futures = {}
@@ -423,8 +426,16 @@ def run_cases(client, scene_name, cases, fixed, arch, repeat, done):
             futures[fut] = i
     try:
         for fut in as_completed(futures):
-            row, band = fut.result()
-            done(futures[fut], row, band)
+            i = futures[fut]
+            try:
+                row, band = fut.result()
+            except KilledWorker as e:
+                what = ", ".join(f"{k}={v}" for k, v in cases[i][0].items())
+                raise SimulationError(f"run {i} of the study ({what}): the dask worker "
+                                      f"process it was on died ({_short(e)}); the runs "
+                                      f"that finished are written, the others cancelled"
+                                      ) from None
+            done(i, row, band)
     except BaseException:
         client.cancel(list(futures))
         raise

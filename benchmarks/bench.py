@@ -243,7 +243,32 @@ def main(argv=None):
             mean = sum(c) / len(c)
             print(f"# {prec} {integ}: cost per particle-step {min(c):.1f}-{max(c):.1f} ns over "
                   f"the sizes, largest / smallest {max(c) / min(c):.2f}, "
-                  f"{min(c) / mean - 1:+.0%} .. {max(c) / mean - 1:+.0%} of their mean")
+                  f"{min(c) / mean - 1:+.0%} .. {max(c) / mean - 1:+.0%} of their mean; "
+                  + scaling_verdict(c, a.sizes))
+    if a.arch == "cuda":
+        for (n_target, prec, integ) in cases:
+            r = runs[(n_target, prec, integ)][0]
+            if r["particles"] >= 1_000_000:
+                best = max(q["particles"] * q["steps"] / q["wall_s"]
+                           for q in runs[(n_target, prec, integ)])
+                print(f"# target >= {GPU_TARGET:.0e} particle-steps/s at >= 1M particles "
+                      f"(issue 17): {r['particles']} {prec} {integ}: "
+                      f"{'met' if best >= GPU_TARGET else 'NOT met'} ({best:.3g}, the best run)")
+
+
+SCALING_TARGET = 0.20  # issue 17: cost per particle-step within +-20 % from 10k to 1M
+GPU_TARGET = 1e8       # issue 17: particle-steps/s at >= 1M particles on a GPU
+
+
+def scaling_verdict(costs, sizes):
+    """Issue 17's scaling target on the cost per particle-step of one precision and
+    integrator over the sizes: every size within SCALING_TARGET of their mean."""
+    mean = sum(costs) / len(costs)
+    ok = all(abs(c / mean - 1) <= SCALING_TARGET for c in costs)
+    span = "" if min(sizes) <= 10000 and max(sizes) >= 1_000_000 else (
+        " (these sizes do not span the target's 10k to 1M)")
+    return (f"target within +-{SCALING_TARGET:.0%} of the mean: "
+            f"{'met' if ok else 'NOT met'}{span}")
 
 
 if __name__ == "__main__":

@@ -121,6 +121,24 @@ def line(r):
             + (f"  STOPPED: {r['stopped']}" if r["stopped"] else ""))
 
 
+# issue 17's targets for `paper` with air, release -> 0.40 s: (minutes, where)
+TARGET_MINUTES = {"cpu": (20.0, "on 2 cores"), "cuda": (2.0, "on an H100")}
+
+
+def target_line(r, arch, threads, t_end):
+    """The issue's verdict on a `paper` run with air to 0.40 s (None for any other case):
+    'met' or 'NOT met' and the minutes, with what differs from the target's setting."""
+    if not (r["resolution"] == "paper" and r["air"]):
+        return None
+    minutes, where = TARGET_MINUTES.get(arch, TARGET_MINUTES["cpu"])
+    done = r["stopped"] is None and t_end >= 0.40
+    verdict = ("not judged (stopped or t_end < 0.40 s)" if not done else
+               "met" if r["wall"] / 60 <= minutes else "NOT met")
+    differs = f" (this run on {threads} threads)" if arch == "cpu" and threads != 2 else ""
+    return (f"  target: paper with air to 0.40 s in <= {minutes:g} min {where}: {verdict} "
+            f"({r['wall'] / 60:.1f} min){differs}")
+
+
 def main(argv=None):
     ap = Parser(description=" ".join(__doc__.split("\n\n")[0].split()))
     ap.add_argument("--resolution", default="coarse,medium,fine,paper",
@@ -153,6 +171,9 @@ def main(argv=None):
         for air in airs:
             r = run_case(res, air, a.t_end, a.cfl, a.neighbour_skin)
             print(line(r), flush=True)
+            verdict = target_line(r, a.arch, a.threads or os.cpu_count(), a.t_end)
+            if verdict:
+                print(verdict, flush=True)
             failed += r["stopped"] is not None
     return 1 if failed else 0
 

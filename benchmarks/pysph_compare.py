@@ -295,6 +295,8 @@ def main(argv=None):
                 row["round ratios " + code] = [round(q, 4) for q in per]
                 row["ratio " + code] = statistics.median(kept) if kept else None
                 row["ratio range " + code] = (min(kept), max(kept)) if kept else None
+                row["target met " + code] = (row["ratio " + code] >= TARGET_RATIO
+                                             if kept else None)
             results.append(row)
     print(f"{'dx':>6} {'code':>33} {'particles':>9} {'fluid':>7} {'M p-steps/s':>11} "
           f"{'M fluid p-steps/s':>17} {'M interactions/s':>16} {'CPU/wall':>8} "
@@ -330,10 +332,24 @@ def main(argv=None):
             print(f"{'':>6} {'ratio':>33} {code} / PySPH of the same round: {what}; fluid "
                   f"particle-steps/s; per round: {per}"
                   + ("  (* PySPH off its threads, left out)" if left else ""))
+            print(f"{'':>6} {'target':>33} {target_verdict(r['ratio ' + code], a.threads)}")
     if a.json:
         with open(a.json, "w") as f:
             json.dump(results, f, indent=1)
     return results
+
+
+TARGET_RATIO = 3.0  # issue 17: at least 3x PySPH's particle-steps/s on 2 threads, each integrator
+
+
+def target_verdict(ratio, threads):
+    """The issue's target judged on a median round ratio: 'met' or 'NOT met', and what the
+    run was if it is not the target's (2 threads)."""
+    if ratio is None:
+        return f">= {TARGET_RATIO:g}x PySPH: not judged (no round kept)"
+    verdict = "met" if ratio >= TARGET_RATIO else "NOT met"
+    where = "" if threads == 2 else f" (this run on {threads} threads; the target is on 2)"
+    return f">= {TARGET_RATIO:g}x PySPH on 2 threads: {verdict} ({ratio:.2f}x){where}"
 
 
 def seconds(values, left):

@@ -65,6 +65,9 @@ def test_pysph_ratio_is_taken_within_each_round(monkeypatch, capsys):
     assert "[10, 5, 2.5, 10*]" in pysph_line, pysph_line
     assert "(medians over the 3 of 4 rounds kept for the ratios" in out, out
     assert firsts == [0, 0, 1, 2, 3]  # the compile round, then each round rotated by one
+    for code in pc.OURS:  # the issue's target judged on the median ratio, 3.00 >= 3
+        assert row["target met " + code] is True
+    assert out.count(">= 3x PySPH on 2 threads: met (3.00x)") == len(pc.OURS), out
 
 
 def test_pysph_rounds_rotate_the_order_of_the_codes(monkeypatch, tmp_path):
@@ -219,3 +222,25 @@ def test_bench_row_is_the_median_and_the_range_fastest_first(monkeypatch, capsys
     row = capsys.readouterr().out.splitlines()[-1].split()
     assert row[5] == "2.50" and row[11] == "250000.0", row      # wall s, ns/p-step
     assert row[12:14] == ["(100000.0-400000.0", "ns"], row
+
+
+def test_benchmarks_judge_issue_17s_targets(monkeypatch):
+    """Each script prints the verdict on its target from its own figures: a ratio just
+    under 3 is not met; `paper` with air to 0.40 s in 19.9 min is met, in 20.1 min not,
+    and a run that stopped is not judged; one size off the mean by more than 20 % fails
+    the scaling target, and sizes short of 10k..1M are said to be so."""
+    pc = _module("pysph_compare", monkeypatch)
+    assert "NOT met (2.99x)" in pc.target_verdict(2.99, 2)
+    assert ": met (3.01x) (this run on 1 threads" in pc.target_verdict(3.01, 1)
+    og = _module("oger2005", monkeypatch)
+    r = dict(resolution="paper", air=True, wall=19.9 * 60, stopped=None)
+    assert ": met (19.9 min)" in og.target_line(r, "cpu", 2, 0.40)
+    assert ": NOT met (20.1 min)" in og.target_line(dict(r, wall=20.1 * 60), "cpu", 2, 0.40)
+    assert "not judged" in og.target_line(dict(r, stopped="NaN at t = 0.36 s"), "cpu", 2, 0.4)
+    assert og.target_line(dict(r, air=False), "cpu", 2, 0.40) is None
+    assert "<= 2 min on an H100: NOT met" in og.target_line(r, "cuda", 2, 0.40)
+    bench = _module("bench", monkeypatch)
+    sizes = [10000, 50000, 1000000]
+    assert bench.scaling_verdict([100.0, 110.0, 120.0], sizes).endswith(": met")
+    assert "NOT met" in bench.scaling_verdict([100.0, 100.0, 150.0], sizes)  # +29 % of mean
+    assert "do not span" in bench.scaling_verdict([100.0, 100.0], [10000, 230000])

@@ -11,6 +11,7 @@ tiny validation report (level smoke, two cases) writes its Markdown page and fig
 import csv
 import json
 import math
+import subprocess
 import sys
 
 import numpy as np
@@ -273,6 +274,46 @@ def test_study_case_whose_worker_dies_is_one_line(tmp_path, capsys, monkeypatch)
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "run 1 of the study (dx=0.15)" in err[0], err
     assert "worker process it was on died" in err[0] and "Traceback" not in err[0], err
+
+
+_DIES_ONCE = """
+import os, sys
+from taichi_sph import cli
+from taichi_sph.lab import parallel
+
+_run_remote = parallel.run_remote
+
+def dies_once(i, *args):
+    marker = os.path.join(MARKERS, f"died_{i}")
+    if not os.path.exists(marker):  # each case's first run: its worker process dies
+        open(marker, "w").close()
+        os._exit(1)
+    return _run_remote(i, *args)
+
+if __name__ == "__main__":
+    parallel.run_remote = dies_once
+    sys.exit(cli.main(sys.argv[1:]))
+"""
+
+
+@pytest.mark.slow
+def test_study_whose_workers_all_die_once_finishes(tmp_path):
+    """Every case's first run kills its worker process (both workers die, their nannies
+    start new ones at new addresses): each case runs again and the study finishes with
+    all its rows.  Before, the cases placed on the dead workers waited for ever in dask's
+    'no-worker' state (the study hung; run_cases now submits them again unplaced)."""
+    pytest.importorskip("distributed")
+    script = tmp_path / "dies_once.py"
+    script.write_text(f"MARKERS = {str(tmp_path)!r}\n" + _DIES_ONCE)
+    out = tmp_path / "st"
+    r = subprocess.run([sys.executable, str(script), "study", "hydrostatic_tank", "--sweep",
+                        "dx=0.2,0.15,0.1", "--set", "t_end=0.45", "--set", "gravity_ramp=0.2",
+                        "--workers", "2", "--out", str(out)],
+                       capture_output=True, text=True, timeout=150)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert sorted(p.name for p in tmp_path.glob("died_*")) == ["died_0", "died_1", "died_2"]
+    rows = list(csv.DictReader(open(out / "study.csv")))
+    assert [row["status"] for row in rows] == ["ok"] * 3, rows
 
 
 def test_scheduler_choice():

@@ -405,37 +405,64 @@ def placement(cases, n_slots):
     return out
 
 
+REPLACE_AFTER = 5.0  # s: how often run_cases looks for cases placed on a worker now gone
+
+
 def run_cases(client, scene_name, cases, fixed, arch, repeat, done):
     """Every case on the cluster; done(i, row, band) in the order they finish.  Each case
     goes to the worker placement() gives it, loosely (an idle worker may take it over).
+    A case whose placed worker has left the cluster (died, or restarted by its nanny at a
+    new address) before the case started is submitted again once, without a placement:
+    dask keeps a task restricted to a worker that is gone waiting ('no-worker') for a
+    worker of that address, even a loose restriction once every worker has died
+    (dask/distributed#7346), and the study would wait for ever.
     The first failure other than an unstable run (recorded in its row) cancels the rest
     and raises: a case whose workers died (dask's KilledWorker: it was on
     distributed.scheduler.allowed-failures + 1 workers that died, killed for the memory of
     a run or in a crash) as a SimulationError naming the run, one line from the CLI."""
+    import asyncio
     import uuid
-    from distributed import KilledWorker, as_completed
+    from distributed import KilledWorker, wait
     from ..core.errors import SimulationError
     workers = sorted(client.scheduler_info()["workers"])
     token = uuid.uuid4().hex[:8]
-    futures = {}
+    futures, placed = {}, {}  # future: case index; future: its worker (None: anywhere)
+
+    def submit(i, w, key):
+        fut = client.submit(run_remote, i, scene_name, cases[i][0], fixed, arch, repeat,
+                            key=key, **(dict(workers=[w], allow_other_workers=True)
+                                        if w else {}))
+        futures[fut], placed[fut] = i, w
+        return fut
+
     for w, idx in zip(workers, placement(cases, len(workers))):
         for i in idx:
-            fut = client.submit(run_remote, i, scene_name, cases[i][0], fixed, arch, repeat,
-                                key=f"taichi-sph-study-{token}-{i}", workers=[w],
-                                allow_other_workers=True)
-            futures[fut] = i
+            submit(i, w, f"taichi-sph-study-{token}-{i}")
+    pending = set(futures)
     try:
-        for fut in as_completed(futures):
-            i = futures[fut]
+        while pending:
             try:
-                row, band = fut.result()
-            except KilledWorker as e:
-                what = ", ".join(f"{k}={v}" for k, v in cases[i][0].items())
-                raise SimulationError(f"run {i} of the study ({what}): the dask worker "
-                                      f"process it was on died ({_short(e)}); the runs "
-                                      f"that finished are written, the others cancelled"
-                                      ) from None
-            done(i, row, band)
+                finished, pending = wait(pending, timeout=REPLACE_AFTER,
+                                         return_when="FIRST_COMPLETED")
+            except (TimeoutError, asyncio.TimeoutError):  # (the same class from 3.11)
+                finished = set()
+            for fut in finished:
+                i = futures[fut]
+                try:
+                    row, band = fut.result()
+                except KilledWorker as e:
+                    what = ", ".join(f"{k}={v}" for k, v in cases[i][0].items())
+                    raise SimulationError(f"run {i} of the study ({what}): the dask worker "
+                                          f"process it was on died ({_short(e)}); the runs "
+                                          f"that finished are written, the others "
+                                          f"cancelled") from None
+                done(i, row, band)
+            alive = set(client.scheduler_info()["workers"])
+            for fut in [f for f in pending if placed[f] and placed[f] not in alive]:
+                pending.discard(fut)
+                fut.cancel()
+                pending.add(submit(futures[fut], None,
+                                   f"taichi-sph-study-{token}-{futures[fut]}-again"))
     except BaseException:
         client.cancel(list(futures))
         raise

@@ -238,21 +238,20 @@ def oger2005(dx: float = 0.0, resolution: str = "coarse", zones: bool = True,
     scene = make(air_height)
     try:
         scene.validate()
-    except SceneError as e:
-        if not str(e.parameter).startswith(("bodies[", "zones[")):
-            raise
-        # a start too high for the data's air layer (the whole drop, gap = 0 or near the
-        # drop height, or a large heel): the wedge would overlap the lid, or the impact
-        # zone reach it.  Only then a taller layer: the wedge's top at the start plus the
-        # impact zone's margin and six far-field spacings (what this preset's dx allows;
-        # every scene the data's layer holds is built as before)
-        far = 4.0 * d if zones else d
-        top = float(scene.bodies[0].world_vertices()[:, 1].max()) - depth
-        taller = _snap(depth + top + 0.06 + 6.0 * far, far) - depth
-        if taller <= air_height:
-            raise
-        scene = make(taller)
-        scene.info["auto"] = dict(scene.info.get("auto", {}), air_height=taller)
+    except SceneError as e:  # any other refusal is left to the caller's own validate (which
+        if str(e.parameter).startswith(("bodies[", "zones[")):  # names it in its terms)
+            # a start too high for the data's air layer (the whole drop, gap = 0 or near
+            # the drop height, or a large heel): the wedge would overlap the lid, or the
+            # impact zone reach it.  Only then a taller layer: the wedge's top at the start
+            # plus the impact zone's margin and six far-field spacings (what this preset's
+            # dx allows; every scene the data's layer holds is built as before)
+            far = 4.0 * d if zones else d
+            top = float(scene.bodies[0].world_vertices()[:, 1].max()) - depth
+            taller = _snap(depth + top + 0.06 + 6.0 * far, far) - depth
+            if taller <= air_height:
+                raise
+            scene = make(taller)
+            scene.info["auto"] = dict(scene.info.get("auto", {}), air_height=taller)
     scene.name = "oger2005"
     scene.t_end = t_end  # as given: 0 is no "auto" here (wedge_drop's), Scene.validate refuses it
     scene.cfl = 0.40

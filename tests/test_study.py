@@ -316,6 +316,47 @@ def test_study_whose_workers_all_die_once_finishes(tmp_path):
     assert [row["status"] for row in rows] == ["ok"] * 3, rows
 
 
+_TAKEN_OVER = """
+import os, time
+
+def case(i, scene_name, settings, fixed, arch, repeat):
+    if i == 0 and not os.path.exists(os.path.join(MARKERS, "died_0")):
+        open(os.path.join(MARKERS, "died_0"), "w").close()
+        time.sleep(0.5)
+        os._exit(1)  # worker 0 dies; case 2, placed behind case 0, goes to worker 1
+    with open(os.path.join(MARKERS, f"start_{i}"), "a") as f:
+        f.write("x")
+    time.sleep(0.1 if i == 1 else 3.0)
+    return {"run": i}, None
+"""
+
+
+def test_case_another_worker_took_over_is_not_run_again(tmp_path, monkeypatch):
+    """Worker 0 dies in case 0; dask gives cases 0 and 2 (placed on it) to worker 1, which
+    starts them: run_cases leaves them there, each case started once and done once.  Before,
+    every pending case placed on the dead worker was cancelled and submitted again at the
+    next look, a case running on worker 1 too (it started twice, its first run lost)."""
+    pytest.importorskip("distributed")
+    import logging
+    from distributed import Client, LocalCluster
+    from taichi_sph.lab import parallel
+    ns = {"__name__": "taichi_sph_test_taken_over", "MARKERS": str(tmp_path)}
+    exec(_TAKEN_OVER, ns)  # no importable module: pickled by value
+    monkeypatch.setattr(parallel, "run_remote", ns["case"])
+    monkeypatch.setattr(parallel, "REPLACE_AFTER", 0.5)
+    cases = [({"dx": v}, None) for v in (0.1, 0.2, 0.3)]  # placed: 0 and 2 on worker 0
+    assert parallel.placement(cases, 2) == [[0, 2], [1]]
+    done = []
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None, memory_limit=0,
+                      silence_logs=logging.CRITICAL) as cluster, Client(cluster) as client:
+        parallel.run_cases(client, "x", cases, {}, "cpu", 1,
+                           lambda i, row, band: done.append((i, row["run"])))
+    assert sorted(done) == [(0, 0), (1, 1), (2, 2)], done
+    assert {i: (tmp_path / f"start_{i}").read_text() for i in range(3)} == \
+        {0: "x", 1: "x", 2: "x"}
+
+
 def test_scheduler_choice():
     """auto: a local cluster with dask, two cases or more and the CPU, else in-process;
     --workers at most one per case; without dask auto is in-process."""

@@ -412,7 +412,8 @@ def run_cases(client, scene_name, cases, fixed, arch, repeat, done):
     """Every case on the cluster; done(i, row, band) in the order they finish.  Each case
     goes to the worker placement() gives it, loosely (an idle worker may take it over).
     A case whose placed worker has left the cluster (died, or restarted by its nanny at a
-    new address) before the case started is submitted again once, without a placement:
+    new address) and that no live worker has taken over (running it or next to) is
+    submitted again once, without a placement:
     dask keeps a task restricted to a worker that is gone waiting ('no-worker') for a
     worker of that address, even a loose restriction once every worker has died
     (dask/distributed#7346), and the study would wait for ever.
@@ -458,7 +459,13 @@ def run_cases(client, scene_name, cases, fixed, arch, repeat, done):
                                           f"cancelled") from None
                 done(i, row, band)
             alive = set(client.scheduler_info()["workers"])
-            for fut in [f for f in pending if placed[f] and placed[f] not in alive]:
+            gone = [f for f in pending if placed[f] and placed[f] not in alive]
+            # dask gives a loosely placed case to another worker while there is one: such a
+            # case is processing there (running, or next), and is left to it; only one that
+            # no worker holds (dask's no-worker state) is submitted again
+            busy = ({k for keys in client.processing().values() for k in keys}
+                    if gone else set())
+            for fut in [f for f in gone if f.key not in busy and not f.done()]:
                 pending.discard(fut)
                 fut.cancel()
                 pending.add(submit(futures[fut], None,

@@ -101,6 +101,9 @@ def check_out_folder(out, overwrite=False, append=False, name="out"):
         raise SceneError(name, out, "a folder (this is a file)")
     probe = path
     while not os.path.exists(probe):  # the nearest folder that exists must be writable
+        if os.path.islink(probe):  # os.makedirs cannot make a folder through it
+            raise SceneError(name, out, f"a folder path ({probe} is a link to "
+                             f"{os.readlink(probe)}, which does not exist)")
         parent = os.path.dirname(probe)
         if parent == probe:
             break

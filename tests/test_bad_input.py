@@ -190,6 +190,14 @@ def test_out_folder_checks_write_nothing(tmp_path):
     assert "overwrite=True" in str(e.value)
     check_out_folder(str(run), overwrite=True)
     check_out_folder(str(tmp_path / "new" / "deeper"))
+    # a link to nothing, as out or above it: refused here (os.makedirs raised
+    # FileExistsError through it, a traceback from Simulation.run and `taichi-sph run`)
+    os.symlink(tmp_path / "nowhere", tmp_path / "dangling")
+    for out in (tmp_path / "dangling", tmp_path / "dangling" / "sub"):
+        with pytest.raises(ts.SceneError) as e:
+            check_out_folder(str(out))
+        assert e.value.parameter == "out" and "which does not exist" in str(e.value), out
+    os.remove(tmp_path / "dangling")
     assert sorted(os.listdir(tmp_path)) == sorted(before + ["file", "run"])
     assert os.listdir(run) == ["run.h5"]
 

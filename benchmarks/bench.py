@@ -249,11 +249,12 @@ def main(argv=None):
         for (n_target, prec, integ) in cases:
             r = runs[(n_target, prec, integ)][0]
             if r["particles"] >= 1_000_000:
-                best = max(q["particles"] * q["steps"] / q["wall_s"]
-                           for q in runs[(n_target, prec, integ)])
+                rate = statistics.median(q["particles"] * q["steps"] / q["wall_s"]
+                                         for q in runs[(n_target, prec, integ)])
                 print(f"# target >= {GPU_TARGET:.0e} particle-steps/s at >= 1M particles "
                       f"(issue 17): {r['particles']} {prec} {integ}: "
-                      f"{'met' if best >= GPU_TARGET else 'NOT met'} ({best:.3g}, the best run)")
+                      f"{'met' if rate >= GPU_TARGET else 'NOT met'} ({rate:.3g}, the median "
+                      f"run, as its row)")
 
 
 SCALING_TARGET = 0.20  # issue 17: cost per particle-step within +-20 % from 10k to 1M

@@ -86,6 +86,20 @@ def check_memory(scene, available=None):
                      f"dx >= {dx_min:.3g} m")
 
 
+def dangling_link(path):
+    """The first link to nothing on the way from `path` up to the nearest folder that
+    exists (os.makedirs cannot make a folder through one), or None."""
+    probe = os.path.abspath(os.fspath(path))
+    while not os.path.exists(probe):
+        if os.path.islink(probe):
+            return probe
+        parent = os.path.dirname(probe)
+        if parent == probe:
+            break
+        probe = parent
+    return None
+
+
 def check_out_folder(out, overwrite=False, append=False, name="out"):
     """SceneError(name, out, ...) unless `out` is (or can be made) a writable folder that
     holds no earlier run: run.h5 there is refused unless overwrite (append: a continued
@@ -99,11 +113,12 @@ def check_out_folder(out, overwrite=False, append=False, name="out"):
         raise SceneError(name, out, "a folder path (text)") from None
     if os.path.exists(path) and not os.path.isdir(path):
         raise SceneError(name, out, "a folder (this is a file)")
+    link = dangling_link(path)
+    if link:
+        raise SceneError(name, out, f"a folder path ({link} is a link to "
+                         f"{os.readlink(link)}, which does not exist)")
     probe = path
     while not os.path.exists(probe):  # the nearest folder that exists must be writable
-        if os.path.islink(probe):  # os.makedirs cannot make a folder through it
-            raise SceneError(name, out, f"a folder path ({probe} is a link to "
-                             f"{os.readlink(probe)}, which does not exist)")
         parent = os.path.dirname(probe)
         if parent == probe:
             break

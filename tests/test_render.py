@@ -682,7 +682,10 @@ def test_bad_input_api(tmp_path):
     os.symlink(tmp_path / "nowhere", tmp_path / "dangling")
     with pytest.raises(SceneError) as e:
         R.FrameRecorder(str(tmp_path / "dangling"), 0.01)
-    assert e.value.parameter == "frames folder" and "link to" in str(e.value)
+    assert e.value.parameter == "frames folder" and "this is a link to" in str(e.value)
+    with pytest.raises(SceneError) as e:  # under one: named, not 'a folder that can be
+        R.FrameRecorder(str(tmp_path / "dangling" / "frames"), 0.01)  # written (File exists)'
+    assert f"{tmp_path / 'dangling'} is a link to" in str(e.value), str(e.value)
     os.remove(tmp_path / "dangling")
     with pytest.raises(SceneError) as e:
         R.FrameRecorder(str(tmp_path / "f"), 0.0)

@@ -20,6 +20,7 @@ import time as _time
 import numpy as np
 
 from ..core.errors import SceneError
+from ..preflight import dangling_link
 from .canvas import Canvas
 from .fields import check_field, check_roi, fluid_phases
 from .images import MOVIES, assemble_movie, check_fps, check_movie, save_png
@@ -56,12 +57,14 @@ def scene_labels(phases):
 
 def _check_folder(folder, parameter):
     """SceneError unless `folder` is a folder or nothing: not a file, nor a link to nothing
-    (os.makedirs cannot make a folder through it)."""
+    or under one (os.makedirs cannot make a folder through it)."""
     if os.path.exists(folder) and not os.path.isdir(folder):
         raise SceneError(parameter, folder, "a folder (this is a file)")
-    if os.path.islink(folder) and not os.path.exists(folder):
-        raise SceneError(parameter, folder, f"a folder (this is a link to "
-                         f"{os.readlink(folder)}, which does not exist)")
+    link = dangling_link(folder)
+    if link:
+        what = "this is" if link == os.path.abspath(folder) else f"{link} is"
+        raise SceneError(parameter, folder, f"a folder ({what} a link to "
+                         f"{os.readlink(link)}, which does not exist)")
 
 
 def prepare_folder(folder, parameter="folder"):

@@ -125,16 +125,20 @@ def line(r):
 TARGET_MINUTES = {"cpu": (20.0, "on 2 cores"), "cuda": (2.0, "on an H100")}
 
 
-def target_line(r, arch, threads, t_end):
+def target_line(r, arch, threads, t_end, overrides=()):
     """The issue's verdict on a `paper` run with air to 0.40 s (None for any other case):
-    'met' or 'NOT met' and the minutes, with what differs from the target's setting."""
+    'met' or 'NOT met' and the minutes of the stepping (setup apart), with what differs
+    from the target's setting: the threads, the options given that change the scene
+    (overrides: e.g. ['--cfl 0.5'])."""
     if not (r["resolution"] == "paper" and r["air"]):
         return None
     minutes, where = TARGET_MINUTES.get(arch, TARGET_MINUTES["cpu"])
     done = r["stopped"] is None and t_end >= 0.40
     verdict = ("not judged (stopped or t_end < 0.40 s)" if not done else
                "met" if r["wall"] / 60 <= minutes else "NOT met")
-    differs = f" (this run on {threads} threads)" if arch == "cpu" and threads != 2 else ""
+    differs = [f"{threads} threads"] if arch == "cpu" and threads != 2 else []
+    differs = ", ".join(differs + list(overrides))
+    differs = f" (this run: {differs}; the target: the scene as built)" if differs else ""
     return (f"  target: paper with air to 0.40 s in <= {minutes:g} min {where}: {verdict} "
             f"({r['wall'] / 60:.1f} min){differs}")
 
@@ -171,7 +175,9 @@ def main(argv=None):
         for air in airs:
             r = run_case(res, air, a.t_end, a.cfl, a.neighbour_skin)
             print(line(r), flush=True)
-            verdict = target_line(r, a.arch, a.threads or os.cpu_count(), a.t_end)
+            verdict = target_line(r, a.arch, a.threads or os.cpu_count(), a.t_end,
+                                  [f"{o} {v:g}" for o, v in (("--cfl", a.cfl), (
+                                      "--neighbour-skin", a.neighbour_skin)) if v is not None])
             if verdict:
                 print(verdict, flush=True)
             failed += r["stopped"] is not None

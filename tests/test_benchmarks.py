@@ -239,6 +239,8 @@ def test_benchmarks_judge_issue_17s_targets(monkeypatch):
     assert "not judged" in og.target_line(dict(r, stopped="NaN at t = 0.36 s"), "cpu", 2, 0.4)
     assert og.target_line(dict(r, air=False), "cpu", 2, 0.40) is None
     assert "<= 2 min on an H100: NOT met" in og.target_line(r, "cuda", 2, 0.40)
+    assert "(this run: 1 threads, --cfl 0.5; the target" in og.target_line(
+        r, "cpu", 1, 0.40, ["--cfl 0.5"])
     bench = _module("bench", monkeypatch)
     sizes = [10000, 50000, 1000000]
     assert bench.scaling_verdict([100.0, 110.0, 120.0], sizes).endswith(": met")

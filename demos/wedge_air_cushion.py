@@ -2,7 +2,7 @@
 
     python demos/wedge_air_cushion.py [--dx 0.02] [--t-end 0.40] [--out out/wedge_air_cushion]
                                       [--arch cpu] [--no-frames]
-                                      [--scale symmetric|log|linear]
+                                      [--scale symmetric|log|linear] [--linthresh PA]
                                       [--phases auto|separate|together]
 
 The heeled wedge of Oger, Ferrant & Alessandrini falls 0.61 m onto still water (it starts
@@ -127,6 +127,9 @@ def parse(argv):
     ap.add_argument("--scale", metavar="symmetric|log|linear",
                     help="the frames' colour scale (default symmetric about the atmosphere's "
                          "pressure; log: a symmetric logarithm, linear: min to max)")
+    ap.add_argument("--linthresh", type=float, metavar="VALUE",
+                    help="with --scale log: the linear part about the centre, in Pa (default "
+                         "1/100 of each bar)")
     ap.add_argument("--phases", default="auto", metavar="auto|separate|together",
                     help="a colour bar per phase (auto, separate: air and water each ranged on "
                          "its own) or one for both (together)")
@@ -331,13 +334,14 @@ def summary_text(results, th, info, args, wall, sensors=False):
     return "\n".join(L) + "\n"
 
 
-def frame_view(scene, scale=None, phases="auto"):
+def frame_view(scene, scale=None, phases="auto", linthresh=None):
     """The frames' view (render.Canvas keywords): 1 m x 0.4 m around the keel, pressure per
     phase (the defaults: symmetric about the background pressure, ranged on each frame);
-    scale and phases as --scale and --phases (render.Canvas checks them)."""
+    scale, phases and linthresh as --scale, --phases and --linthresh (render.Canvas checks
+    them)."""
     x0, lvl = scene.tank.width / 2, scene.info["water_level"]
     return dict(field="pressure", roi=(x0 - 0.5, lvl - 0.16, x0 + 0.5, lvl + 0.24),
-                scale=scale, phases=phases)
+                scale=scale, phases=phases, linthresh=linthresh)
 
 
 def cushion_contrast(canvas, polygons, scene):
@@ -426,7 +430,7 @@ class Both:
                 p.finish()
 
 
-def compare_frame(out, grabs, made, scale=None, phases="auto"):
+def compare_frame(out, grabs, made, scale=None, phases="auto", linthresh=None):
     """compare_<t>.png: the grabbed instant with air (left) and without (right), side by
     side, the water on one colour scale (the wider of the two automatic ranges; with
     phases='together', the one bar)."""
@@ -438,7 +442,7 @@ def compare_frame(out, grabs, made, scale=None, phases="auto"):
     lo, hi = np.inf, -np.inf
     for key, (parts, t, polys) in states.items():   # first pass: each run's water range
         cv = Canvas(COMPARE_SIZE, phase_names=names[key],
-                    **frame_view(made[key], scale, phases))
+                    **frame_view(made[key], scale, phases, linthresh))
         cv.render(parts, time=t, polygons=polys)
         a = cv.last_scales[0][1]                     # the water's (the first phase's) bar
         lo, hi = min(lo, a.lo), max(hi, a.hi)
@@ -450,7 +454,7 @@ def compare_frame(out, grabs, made, scale=None, phases="auto"):
         cv = Canvas(COMPARE_SIZE, phase_names=names[key],
                     vrange=(lo, hi) if together else {0: (lo, hi)},
                     title="pressure, with air" if key == "air" else "pressure, without air",
-                    **frame_view(made[key], scale, phases))
+                    **frame_view(made[key], scale, phases, linthresh))
         panels.append(cv.render(parts, time=t, polygons=polys))
     path = os.path.join(out, f"compare_{COMPARE_TIME:.4f}.png")
     gap = np.full((COMPARE_SIZE[1], COMPARE_GAP, 3), 255, np.uint8)  # the left panel's title
@@ -529,9 +533,13 @@ def main(argv=None):
             raise
         from taichi_sph.render import Canvas
         try:
-            Canvas(FRAME_SIZE, **frame_view(made["air"], args.scale, args.phases))  # checks
-        except ts.SceneError as e:  # them, named as the demo's flags
-            if e.parameter in ("scale", "phases"):
+            if args.linthresh is not None and args.scale != "log":
+                raise ts.SceneError("--linthresh", args.linthresh, "a value with --scale log "
+                                    "(the log scale's linear part; the other scales have none)")
+            Canvas(FRAME_SIZE, **frame_view(made["air"], args.scale, args.phases,
+                                            args.linthresh))  # checks them, named as the
+        except ts.SceneError as e:  # demo's flags
+            if e.parameter in ("scale", "phases", "linthresh"):
                 raise ts.SceneError("--" + e.parameter, e.value, e.allowed) from None
             raise
         try:  # an arch the machine lacks (cuda without a CUDA device): before --out is made
@@ -556,7 +564,7 @@ def main(argv=None):
             grab = Grab(COMPARE_TIME)
             frames = grab if not air else Both(grab, FrameRecorder(
                 os.path.join(args.out, "frames"), FRAME_INTERVAL, size=FRAME_SIZE,
-                **frame_view(scene, args.scale, args.phases)))
+                **frame_view(scene, args.scale, args.phases, args.linthresh)))
             grabs[key] = grab
         print(f"{key}: {sim.solver.n} particles "
               f"({', '.join(f'{v} {k}' for k, v in sim.info['per_phase'].items())}), "
@@ -576,7 +584,7 @@ def main(argv=None):
                 start_velocity=-made["air"].bodies[0].velocity[1])
     th = theory_curves(info)
     if grabs:
-        compare_frame(args.out, grabs, made, args.scale, args.phases)
+        compare_frame(args.out, grabs, made, args.scale, args.phases, args.linthresh)
     sensors = {key: read_sensors(os.path.join(args.out, key, "run.h5")) for key, _ in RUNS}
     if any(sensors.values()):
         plot_sensors(os.path.join(args.out, "sensors.png"), sensors, info, plt)

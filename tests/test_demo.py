@@ -106,7 +106,10 @@ def test_demo_bad_input_writes_nothing(tmp_path, capsys):
                        (["--t-end", "0.2"], "--t-end"),
                        (["--dx", "0.04", "--out", str(tmp_path / "afile" / "x")], "--out"),
                        (["--dx", "0.04", "--scale", "cubic"], "--scale"),
-                       (["--dx", "0.04", "--phases", "some"], "--phases")):
+                       (["--dx", "0.04", "--phases", "some"], "--phases"),
+                       (["--dx", "0.04", "--linthresh", "100"], "--linthresh"),  # no log
+                       (["--dx", "0.04", "--scale", "log", "--linthresh", "-1"],
+                        "--linthresh")):
         (tmp_path / "afile").write_text("x")
         assert demo.main(argv + ["--out", str(tmp_path / "o")] if "--out" not in argv
                          else argv) == 2
@@ -220,8 +223,9 @@ def test_demo_arch_the_machine_lacks_writes_nothing(tmp_path, capsys, monkeypatc
 
 @pytest.mark.slow
 def test_demo_scale_and_phases_reach_its_frames(tmp_path, capsys, monkeypatch):
-    """--scale log --phases together: the frames, and both panels of the side-by-side
-    frame, are drawn with one log colour bar for air and water (a run of 1.5 ms from the
+    """--scale log --phases together --linthresh 500: the frames, and both panels of the
+    side-by-side frame, are drawn with one log colour bar for air and water, linear within
+    500 Pa of its centre (a run of 1.5 ms from the
     start at dx = 0.04: two frames)."""
     pytest.importorskip("matplotlib")
     from taichi_sph import render
@@ -238,13 +242,14 @@ def test_demo_scale_and_phases_reach_its_frames(tmp_path, capsys, monkeypatch):
     out = str(tmp_path / "wac")
     t0 = library.oger2005(dx=0.04).info["t0"]
     assert demo.main(["--dx", "0.04", "--t-end", f"{t0 + 0.0015:.6f}", "--out", out,
-                      "--scale", "log", "--phases", "together"]) == 0
+                      "--scale", "log", "--phases", "together", "--linthresh", "500"]) == 0
     capsys.readouterr()
     frames = [f for f in os.listdir(os.path.join(out, "frames")) if f.startswith("frame_")]
     assert len(frames) == 2 and os.path.exists(os.path.join(out, "compare_0.3500.png"))
     assert len(seen) == 2 + 4                      # the frames; compare: two runs, two passes
     for scales in seen:
         assert [lab for lab, _ in scales] == [""] and scales[0][1].kind == "log"
+        assert scales[0][1].linthresh == 500.0  # --linthresh: the log scale's linear part
 
 
 def test_demo_without_matplotlib_says_how_to_install(monkeypatch):

@@ -884,3 +884,15 @@ def test_every_frame_names_its_time_field_and_unit():
     assert shows_text(img, "pressure", cv.width - cv.pad, cv.pad, s, "right")
     for label, (bx0, by0, _, _) in zip(("water [kPa]", "air [Pa]"), cv.bar_boxes()):
         assert shows_text(img, label, bx0 - 1, by0 - 1 - cv.pad - cv.char_h, s), label
+
+
+def test_frame_larger_than_the_memory_is_refused(monkeypatch):
+    """A --size whose frame the memory does not hold is refused before anything is drawn,
+    naming size (16384 x 16384 was accepted and would take ~5-8 GB); with 100 MB available
+    the default 1280 x 720 (~30 MB) still draws."""
+    from taichi_sph import preflight
+    monkeypatch.setattr(preflight, "available_memory", lambda: 100e6)
+    with pytest.raises(SceneError) as e:
+        R.Canvas(size=(4096, 4096))
+    assert e.value.parameter == "size" and "GB available" in str(e.value), str(e.value)
+    R.Canvas(size=(1280, 720))

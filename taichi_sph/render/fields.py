@@ -7,6 +7,7 @@ import re
 
 import numpy as np
 
+from .. import preflight
 from ..core.errors import SceneError
 from ..core.kinds import FLUID
 
@@ -89,7 +90,16 @@ def check_size(size):
         raise SceneError("size", size, "two integers (width, height) in pixels") from None
     if w < 160 or h < 90 or w > 16384 or h > 16384:
         raise SceneError("size", size, "width 160..16384 and height 90..16384 pixels")
+    need = w * h * BYTES_PER_PIXEL
+    available = preflight.available_memory()
+    if need > available:
+        raise SceneError("size", size, f"a frame the memory holds (about {need / 1e9:.1f} GB "
+                         f"to draw {w} x {h} pixels, {available / 1e9:.1f} GB available)")
     return w, h
+
+
+BYTES_PER_PIXEL = 32  # what drawing and saving a frame takes per pixel: 18-22 B measured
+# (the peak resident memory over a 2048^2 and a 4096^2 frame of oger2005, 2026-12-24)
 
 
 def estimate_dx(particles):

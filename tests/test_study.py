@@ -94,6 +94,32 @@ def test_cli_study_bad_input_exit_code_2(tmp_path, capsys, no_runs):
     assert not out.exists()
 
 
+@pytest.mark.parametrize("where", ["under_file", "dangling", "under_dangling"])
+@pytest.mark.parametrize("command", ["study", "validate", "convergence"])
+def test_out_that_cannot_be_a_folder_is_one_line_before_any_run(command, where, tmp_path,
+                                                                 capsys, no_runs):
+    """--out under a regular file or through a link to nothing: exit code 2 naming --out,
+    before any run (study passed these to its first CSV write, after the first run, and
+    validate and convergence to os.makedirs: a traceback, exit 1)."""
+    (tmp_path / "file").write_text("mine")
+    os_link = tmp_path / "dangling"
+    os_link.symlink_to(tmp_path / "nowhere")
+    out = {"under_file": tmp_path / "file" / "sub", "dangling": os_link,
+           "under_dangling": os_link / "sub"}[where]
+    (tmp_path / "runs").mkdir()
+    argv = {"study": ["study", "hydrostatic_tank", "--sweep", "dx=0.15", "--set",
+                      "t_end=0.45", "--set", "gravity_ramp=0.2", "--scheduler", "none"],
+            "validate": ["validate", "--level", "smoke", "--case", "hydrostatic_tank"],
+            "convergence": ["convergence", "--runs", str(tmp_path / "runs"),
+                            "--resolutions", "coarse"]}[command]
+    assert cli.main(argv + ["--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--out" in err and str(out) in err, err
+    assert (tmp_path / "file").read_text() == "mine"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dangling", "file", "runs"]
+    assert not list((tmp_path / "runs").iterdir())
+
+
 def test_sweep_parsing_and_combinations():
     sw = study.parse_sweeps("dam_break", ["dx=0.1,0.05", "precision=f32,f64", "delta=on,off",
                                           "integrator=symplectic"])
@@ -912,10 +938,13 @@ def test_headline_convergence_from_run_folders(tmp_path):
 
 
 def test_headline_convergence_bad_input(tmp_path, capsys, no_runs):
+    (tmp_path / "f").write_text("mine")
     for argv, word in ((["--runs", str(tmp_path / "none")], "--runs"),
                        (["--runs", str(tmp_path), "--resolutions", "coarse,huge"], "huge"),
                        (["--runs", str(tmp_path), "--resolutions", ","], "--resolutions"),
-                       (["--runs", str(tmp_path), "--resolutions", "fine,fine"], "distinct")):
+                       (["--runs", str(tmp_path), "--resolutions", "fine,fine"], "distinct"),
+                       # --run-missing writes under RUNS: a file there is refused first
+                       (["--runs", str(tmp_path / "f"), "--run-missing"], "--runs")):
         assert cli.main(["convergence", *argv, "--out", str(tmp_path / "o")]) == 2, argv
         assert word in capsys.readouterr().err
     assert not (tmp_path / "o").exists()

@@ -136,8 +136,11 @@ def check_arguments(runs, resolutions, out, run_missing):
     if not run_missing and not os.path.isdir(runs):
         raise SceneError("--runs", runs, "a folder holding oger2005_<resolution>_<air|water> "
                          "run folders (or --run-missing to run them)")
-    if out is not None and os.path.exists(out) and not os.path.isdir(out):
-        raise SceneError("--out", out, "a folder (this is a file)")
+    from ..preflight import check_out_folder
+    if out is not None:  # a file, under a file, a link to nothing: before anything is read
+        check_out_folder(out, overwrite=True, name="--out")
+    if run_missing:  # the runs are written under RUNS
+        check_out_folder(runs, overwrite=True, name="--runs")
     return list(resolutions)
 
 

@@ -270,11 +270,11 @@ def _run_cases_on(client, res, cases, fixed, arch, repeat, progress, out):
 
 
 def _check_out(out):
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise SceneError("--out", out, "a folder (this is a file)")
-    parent = os.path.abspath(os.path.join(out, os.pardir))
-    if not os.access(out if os.path.exists(out) else parent, os.W_OK):
-        raise SceneError("--out", out, "a folder that can be written")
+    """--out: a folder that can be made and written (preflight.check_out_folder: not a file,
+    not under a file or a link to nothing), checked before the first run; a study writes
+    its CSV after the first run, where os.makedirs raised a traceback for these."""
+    from ..preflight import check_out_folder
+    check_out_folder(out, overwrite=True, name="--out")
 
 
 def _label(c):

@@ -525,8 +525,8 @@ def run_validation(level="quick", out="validation", arch="cpu", cases=None, prog
             raise SceneError("case", missing[0], f"a case run at level {level!r} "
                              f"(it has {sorted(SETTINGS[missing[0]])})")
         names = [n for n in names if n in cases]
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise SceneError("--out", out, "a folder (this is a file)")
+    from ..preflight import check_out_folder
+    check_out_folder(out, overwrite=True, name="--out")  # a file, under a file, a dead link
     os.makedirs(out, exist_ok=True)
     t0 = time.perf_counter()
     results = []

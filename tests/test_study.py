@@ -88,6 +88,9 @@ def test_cli_study_bad_input_exit_code_2(tmp_path, capsys, no_runs):
                  ["study", "wedge_drop", "--sweep", "dx=0.1,0.05", "--out", str(out)],
                  ["study", "hydrostatic_tank", "--sweep", "cfl=2", "--out", str(out)],
                  ["study", "hydrostatic_tank", "--sweep", "dx=0.1", "--set", "nope=1",
+                  "--out", str(out)],
+                 # a key both fixed and swept: the sweep silently replaced the --set value
+                 ["study", "hydrostatic_tank", "--sweep", "dx=0.1", "--set", "dx=0.05",
                   "--out", str(out)]):
         assert cli.main(argv) == 2, argv
         assert "error" in capsys.readouterr().err

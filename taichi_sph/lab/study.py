@@ -190,6 +190,9 @@ def run_study(scene_name, sweeps, fixed=None, out=None, combine="product", arch=
         if k not in known and k not in STUDY_KEYS:
             raise SceneError(k, v, f"a parameter of scene {scene_name}: "
                              f"{sorted(set(known) | set(STUDY_KEYS))}")
+        if k in sweeps:  # the sweep's values would silently replace it in every run
+            raise SceneError(k, v, f"a setting that is not also swept (--sweep {k}=... "
+                             "gives its values; drop one of the two)")
         fixed_parsed[k] = _parse(k, v, known.get(k), scene_name)
     combos = combinations(sweeps, combine)
     cases = []

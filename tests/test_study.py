@@ -615,6 +615,27 @@ def test_validation_report_smoke(tmp_path, monkeypatch):
         validate.run_validation("smoke", str(out), cases=["nope"])
 
 
+def test_validation_report_summary_links_reach_their_sections(tmp_path, monkeypatch):
+    """The summary table's links point at the ids GitHub and Python-Markdown give the case
+    headings (`## hydrostatic_tank` -> #hydrostatic_tank: underscores are kept); they
+    pointed at #hydrostatic-tank, which no heading has."""
+    import re
+    case = lambda lv, out, arch: {"title": "t", "figure": None, "setup": "", "wall": 0.0,
+                                  "checks": [validate.Check("n", 1.0, "< 2", True)]}
+    for name in ("my_case_one", "two"):
+        monkeypatch.setitem(validate.CASES, name, case)
+        monkeypatch.setitem(validate.SETTINGS, name, {"smoke": {}})
+    validate.run_validation("smoke", str(tmp_path), cases=["my_case_one", "two"],
+                            progress=None)
+    text = (tmp_path / "validation.md").read_text()
+
+    def github_id(h):
+        return re.sub(r"[^\w\- ]", "", h.strip().lower()).replace(" ", "-")
+    ids = {github_id(h) for h in re.findall(r"^## (.+)$", text, re.M)}
+    links = re.findall(r"\]\(#([^)]+)\)", text)
+    assert links == ["my_case_one", "two"] and set(links) <= ids, (links, ids)
+
+
 def test_still_air_check_tells_hydrostatic_air_from_flat_air():
     """validate's air_water_tank air check on the quick level's seeded tank (dx = 0.025):
     air at its hydrostatic pressure scores 0; air at one pressure, the column's mean (no

@@ -563,6 +563,14 @@ def run_validation(level="quick", out="validation", arch="cpu", cases=None, prog
     return {"path": path, "passed": passed, "total": len(results), "cases": results}
 
 
+def _anchor(heading):
+    """The id GitHub (and Python-Markdown's toc) gives a heading: lower case, characters
+    other than letters, digits, `_`, `-` and spaces dropped, spaces made `-` -- underscores
+    kept, so `## hydrostatic_tank` is #hydrostatic_tank, not #hydrostatic-tank."""
+    import re
+    return re.sub(r"[^\w\- ]", "", heading.strip().lower()).replace(" ", "-")
+
+
 def _markdown(results, level, elapsed):
     passed = sum(r["passed"] for r in results)
     lines = [f"# taichi-sph validation report ({level})", "",
@@ -577,7 +585,7 @@ def _markdown(results, level, elapsed):
     lines += [f"**{passed} of {len(results)} cases pass.**", "",
               "| case | result | time loop [s] | case total [s] |", "|---|---|---|---|"]
     for r in results:
-        lines.append(f"| [{r['name']}](#{r['name'].replace('_', '-')}) | "
+        lines.append(f"| [{r['name']}](#{_anchor(r['name'])}) | "
                      f"{'PASS' if r['passed'] else 'FAIL'} | {_fmt(r['wall'])} | "
                      f"{r['elapsed']:.0f} |")
     for r in results:

@@ -232,6 +232,35 @@ def test_bad_body_input():
         scenes.wedge_drop(drop_height=0.1, gap=0.2)
 
 
+@pytest.mark.parametrize("key, value", [
+    ("position", (math.nan, 0.8)),       # passed: every comparison with NaN is false
+    ("position", ("0.5", "0.8")),
+    ("position", (0.5, 0.8, 0.0)),
+    ("velocity", (math.inf, 0.0)),       # passed, and the run started from it
+    ("velocity", (0.0,)),
+    ("angle", math.nan),
+    ("angle", "x"),                      # TypeError in initial_state
+    ("angular_velocity", math.inf),
+    ("polygon", [(0, 0), (0.1, math.nan), (0.1, 0.1), (0, 0)]),
+    ("polygon", [("a", 0), (0.1, 0), (0.1, 0.1), ("a", 0)]),  # ValueError from NumPy
+    ("sensors", ["x"]),                  # ValueError from NumPy
+    ("sensors", [(0.1, 0.05, 0.0)]),
+])
+def test_body_start_state_must_be_finite_numbers(key, value):
+    """A body's position, velocity, angle, angular velocity, outline and sensors: finite
+    numbers of the right shape, refused naming bodies[NAME].KEY (not a TypeError, not a
+    run started from NaN)."""
+    kw = dict(mass=1.0, inertia=1.0, position=(0.5, 0.8))
+    kw[key] = value
+    body = RigidBody("b", kw.pop("polygon", box(0.2, 0.1)), **kw)
+    with pytest.raises(ts.SceneError) as e:
+        pool_scene([body]).validate()
+    assert e.value.parameter == f"bodies[b].{key}", str(e.value)
+    pool_scene([RigidBody("b", box(0.2, 0.1), mass=1.0, inertia=1.0, position=(0.5, 0.8),
+                          angle=0, velocity=np.array([0.0, -1.0]),
+                          sensors=[(0.1, 0.0)])]).validate()  # ints, arrays: fine
+
+
 def test_body_leaving_the_tank_stops_the_run():
     body = RigidBody("b", box(0.1, 0.1), mass=1.0, inertia=1.0, position=(0.5, 0.8),
                      velocity=(30.0, 0.0), motion="velocity")

@@ -22,6 +22,20 @@ MAX_VERTICES = 16
 MAX_SENSORS = 24  # core.solver.MAX_SENSORS
 
 
+def _finite_numbers(value, shape):
+    """value as a float array of `shape` (None: any) with every entry finite, else None."""
+    try:
+        a = np.asarray(value)
+        if a.dtype.kind not in "iuf":  # text ('1.5' too), bools, objects, ragged lists
+            return None
+        a = a.astype(float)
+    except (TypeError, ValueError):
+        return None
+    if (shape is not None and a.shape != shape) or not np.all(np.isfinite(a)):
+        return None
+    return a
+
+
 @dataclass
 class RigidBody:
     name: str
@@ -56,7 +70,19 @@ class RigidBody:
                 raise SceneError(f"{nm}.{key}", val, "a finite number > 0")
         if self.motion not in MOTIONS:
             raise SceneError(f"{nm}.motion", self.motion, f"one of {sorted(MOTIONS)}")
-        ring = np.asarray(self.polygon, dtype=float)
+        # the start state: a NaN position or an infinite speed passed the checks below (a
+        # comparison with NaN is false) and the run started from it; a text raised TypeError
+        for key in ("position", "velocity"):
+            if _finite_numbers(getattr(self, key), (2,)) is None:
+                raise SceneError(f"{nm}.{key}", getattr(self, key), "two finite numbers (x, y)")
+        for key in ("angle", "angular_velocity"):
+            val = getattr(self, key)
+            if _finite_numbers(val, ()) is None:
+                raise SceneError(f"{nm}.{key}", val, "a finite number")
+        ring = _finite_numbers(self.polygon, None)
+        if ring is None:
+            raise SceneError(f"{nm}.polygon", self.polygon,
+                             "a closed ring of finite (x, y) vertices")
         if ring.ndim != 2 or ring.shape[1] != 2 or len(ring) < 4:
             raise SceneError(f"{nm}.polygon", self.polygon,
                              "a closed ring of at least 3 vertices plus the first one repeated")
@@ -70,8 +96,9 @@ class RigidBody:
             raise SceneError(f"{nm}.polygon", self.polygon, "a simple polygon (it self-intersects)")
         if abs(_signed_area(v)) < 1e-12:
             raise SceneError(f"{nm}.polygon", self.polygon, "a polygon with non-zero area")
-        sens = np.asarray(self.sensors, dtype=float).reshape(-1, 2) if len(self.sensors) else \
-            np.zeros((0, 2))
+        sens = _finite_numbers(self.sensors, None) if len(self.sensors) else np.zeros((0, 2))
+        if sens is None or sens.ndim != 2 or sens.shape[1] != 2:
+            raise SceneError(f"{nm}.sensors", self.sensors, "a list of finite (x, y) points")
         if len(self.sensors) and (sens.ndim != 2 or len(sens) != len(self.sensors)):
             raise SceneError(f"{nm}.sensors", self.sensors, "a list of (x, y) points")
         if len(sens) > MAX_SENSORS:

@@ -352,3 +352,18 @@ def test_a_scene_built_on_another_names_its_own_parameter(no_kernels):
     with pytest.raises(ts.SceneError) as e:  # a value of its own that wedge_drop refuses
         oger2005(gap=0.7, heel_deg=5.0)       # (gap > the 0.61 m drop)
     assert e.value.parameter == "gap" and "floating point" not in str(e.value), e.value
+
+
+@pytest.mark.parametrize("field, value, parameter", [
+    ("phases", None, "phases"), ("phases", ["water"], "phases[0]"),
+    ("blocks", "water", "blocks"), ("blocks", [{"phase": "water"}], "blocks[0]"),
+    ("blocks", [Block("water", (0.0, float("nan")), (1.0, 0.4))], "blocks[0].lo"),
+    ("blocks", [Block("water", (0.0, 0.0), ("1", 0.4))], "blocks[0].hi"),
+    ("bodies", None, "bodies"), ("bodies", [{"name": "b"}], "bodies[0]"),
+    ("tank", (2.0, 1.0), "tank"),
+])
+def test_scene_parts_of_the_wrong_kind_are_named(no_kernels, field, value, parameter):
+    """A Scene built by hand whose tank, phases, blocks or bodies are not of their kind (None,
+    a text, a dict, a block corner that is not two finite numbers): one SceneError naming
+    the field, not a TypeError or AttributeError from inside validate."""
+    _raises(_tank(**{field: value}), parameter)

@@ -14,6 +14,8 @@ import numbers
 import warnings
 from dataclasses import dataclass, field, fields
 
+import numpy as np
+
 from ..core.errors import SceneError
 from .regions import FluidRegion, check_regions, regions_from_config
 
@@ -215,6 +217,7 @@ class Scene:
         """Raise SceneError on bad input; called before any kernel runs.  Each settable
         field is checked against its FieldSpec (SPECS), then the checks that tie fields
         together."""
+        _check_parts(self)
         for name, s in SPECS.items():
             s.check(name, getattr(self, name))
         if self.t_end <= self.start_time:
@@ -310,6 +313,40 @@ PHASE_SPECS = {"rho0": FieldSpec("kg/m^3", "reference density", low=0.0, low_ope
 
 def _unknown_phase(k, b, names):
     raise SceneError(f"blocks[{k}].phase", b.phase, f"one of the scene's phases {names}")
+
+
+_PARTS = (  # field, what its items are, the attributes an item must have
+    ("phases", "a Phase(name, rho0, c0, gamma) (ts.water(), ts.air())",
+     ("name", "rho0", "c0", "gamma")),
+    ("blocks", "a Block(phase, lo, hi)", ("phase", "lo", "hi")),
+    ("bodies", "a RigidBody(name, polygon, mass, inertia, position, ...)",
+     ("name", "polygon", "mass", "inertia", "position", "validate")))
+
+
+def _check_parts(scene):
+    """The scene's containers before anything reads them: tank a Tank, phases, blocks and
+    bodies lists of their kind, a block's corners two finite numbers each (a None or a
+    text there raised TypeError or AttributeError from the checks below)."""
+    t = scene.tank
+    if not all(hasattr(t, a) for a in ("width", "height", "walls")):
+        raise SceneError("tank", t, "a Tank(width, height, walls=True)")
+    for name, what, attrs in _PARTS:
+        items = getattr(scene, name)
+        if not isinstance(items, (list, tuple)):
+            raise SceneError(name, items, f"a list, each item {what}")
+        for k, item in enumerate(items):
+            if not all(hasattr(item, a) for a in attrs):
+                raise SceneError(f"{name}[{k}]", item, what)
+    for k, b in enumerate(scene.blocks):
+        for corner in ("lo", "hi"):
+            v = getattr(b, corner)
+            try:
+                a = np.asarray(v)
+                ok = a.dtype.kind in "iuf" and a.shape == (2,) and bool(np.isfinite(a).all())
+            except (TypeError, ValueError):  # a ragged list
+                ok = False
+            if not ok:
+                raise SceneError(f"blocks[{k}].{corner}", v, "two finite numbers (x, y)")
 
 
 def _positive(name, value):

@@ -111,6 +111,8 @@ def check_out_folder(out, overwrite=False, append=False, name="out"):
         path = os.path.abspath(os.fspath(out))
     except TypeError:
         raise SceneError(name, out, "a folder path (text)") from None
+    if not os.fspath(out):  # abspath('') is the current folder, os.makedirs('') fails
+        raise SceneError(name, out, "a folder path, not empty ('.' for the current folder)")
     if os.path.exists(path) and not os.path.isdir(path):
         raise SceneError(name, out, "a folder (this is a file)")
     link = dangling_link(path)

@@ -198,8 +198,29 @@ def test_out_folder_checks_write_nothing(tmp_path):
             check_out_folder(str(out))
         assert e.value.parameter == "out" and "which does not exist" in str(e.value), out
     os.remove(tmp_path / "dangling")
+    # an empty path passed (abspath('') is the current folder), then os.makedirs('')
+    # raised FileNotFoundError: a traceback from Simulation.run and `taichi-sph run --out ''`
+    with pytest.raises(ts.SceneError) as e:
+        check_out_folder("")
+    assert e.value.parameter == "out" and "not empty" in str(e.value)
     assert sorted(os.listdir(tmp_path)) == sorted(before + ["file", "run"])
     assert os.listdir(run) == ["run.h5"]
+
+
+def test_an_empty_out_is_refused_before_any_kernel(tmp_path, capsys, monkeypatch,
+                                                    no_kernels):
+    """--out '' (and out='' in Python): one line naming out, exit 2, nothing written (it
+    was a FileNotFoundError traceback from os.makedirs(''), exit 1, after the solver ran)."""
+    from taichi_sph import cli
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["run", "dam_break", "--set", "dx=0.1", "--set", "t_end=0.01",
+                     "--out", ""]) == 2
+    err = capsys.readouterr().err
+    assert "error: --out = '' is not allowed" in err and "Traceback" not in err
+    with pytest.raises(ts.SceneError) as e:
+        ts.run(ts.hydrostatic_tank(dx=0.1), out="")
+    assert e.value.parameter == "out"
+    assert os.listdir(tmp_path) == []
 
 
 def test_python_run_refuses_a_folder_holding_a_run(tmp_path, no_kernels):

@@ -76,6 +76,16 @@ def check_compression(value):
     return check(value)
 
 
+def check_progress_every(value):
+    """--progress-every: finite seconds > 0 (checked before anything runs, --quiet or not:
+    sim.run would refuse it only after the solver is built, naming its own `progress`)."""
+    import math
+    if not (value > 0 and math.isfinite(value)):
+        raise SceneError("--progress-every", value, "seconds > 0 between progress lines "
+                         "(finite)")
+    return value
+
+
 def cmd_status(args):
     """Where the run in DIR stands (io/status.py), from its files, running or not."""
     from .io.status import describe
@@ -127,6 +137,7 @@ def cmd_restart(args):
         raise SceneError("scene", args.scene, "no scene with --restart (the run's scene is "
                          "read from DIR/run.h5)")
     from .scenes.library import parse_value
+    from .io.runfile import run_file
     over = {}
     for pair in args.set or []:
         if "=" not in pair:
@@ -136,14 +147,20 @@ def cmd_restart(args):
             raise SceneError(k, v, f"one of {sorted(RESTART_SETTINGS)} (a continued run keeps "
                              f"its scene)")
         over[k] = parse_value(k, v, RESTART_SETTINGS[k])
+    check_compression(args.compression)
+    check_progress_every(args.progress_every)
+    # --out before the run is loaded (loading builds the solver); a --restart without a
+    # run.h5 is left to from_snapshot, which names --restart
+    src = os.path.abspath(run_file(args.restart))
+    out = args.out or os.path.dirname(src)
+    same = _same_file(os.path.join(out, "run.h5"), src)
+    if os.path.isfile(src):
+        from .preflight import check_out_folder
+        check_out_folder(out, overwrite=args.overwrite, append=same, name="--out")
     from .simulation import Simulation
     sim = Simulation.from_snapshot(args.restart, arch=args.arch, **over)
     sim.scene.validate()
-    out = args.out or os.path.dirname(sim.restarted["path"])
     t_end, src = sim.scene.t_end, sim.restarted["path"]
-    same = os.path.abspath(os.path.join(out, "run.h5")) == src
-    from .preflight import check_out_folder
-    check_out_folder(out, overwrite=args.overwrite, append=same, name="--out")
     if sim.time >= t_end - 1e-12 and same:
         if not args.quiet:
             print(f"{src} is already at t = {sim.time:.4f} s >= t_end = {t_end:.4f} s: "
@@ -181,6 +198,7 @@ def cmd_run(args):
     check_out_folder(out, overwrite=args.overwrite, name="--out")
     from .simulation import Simulation
     check_compression(args.compression)
+    check_progress_every(args.progress_every)
     sim = Simulation(scene, arch=args.arch)
     sim.run(out=out, progress=_progress(args), overwrite=args.overwrite,
             compression=args.compression)
@@ -194,6 +212,13 @@ def cmd_run(args):
             kept = ", ".join(f"{k} {v}" for k, v in c["kept_out"].items())
             print(f"corrections: particles put back out of bodies: {kept}")
     return 0
+
+
+def _same_file(a, b):
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return os.path.abspath(a) == os.path.abspath(b)
 
 
 def _progress(args):

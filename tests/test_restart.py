@@ -320,6 +320,40 @@ def test_restart_bad_arguments(tmp_path, capsys):
     assert _listing(tmp_path) == before
 
 
+def test_run_and_restart_options_are_checked_before_the_solver(tmp_path, capsys,
+                                                               monkeypatch):
+    """--progress-every, --compression and --out of `run --restart` are refused (one line
+    naming the option, exit 2, nothing written) before the run is loaded: loading builds
+    the solver.  They were checked after it, --progress-every named `progress` (sim.run's
+    argument), and --compression was not checked at all when the run was already at t_end."""
+    d = str(tmp_path / "run")
+    other = tmp_path / "other"
+    base = ["run", "hydrostatic_tank", "--set", "dx=0.1", "--set", "t_end=0.01", "--quiet"]
+    assert cli.main(base + ["--out", d]) == 0
+    assert cli.main(base + ["--out", str(other)]) == 0
+    capsys.readouterr()
+    before = _listing(tmp_path)
+    from taichi_sph import simulation
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("a solver was requested: bad input was not caught first")
+    monkeypatch.setattr(simulation, "get_solver", refuse)
+    cases = [(base + ["--out", str(tmp_path / "new"), "--progress-every", v], "--progress-every")
+             for v in ("0", "-1", "nan", "inf")]
+    cases += [(["run", "--restart", d, "--set", "t_end=0.02", "--progress-every", "0"],
+               "--progress-every"),
+              (["run", "--restart", d, "--compression", "lzf"], "compression"),  # at t_end
+              (["run", "--restart", d, "--set", "t_end=0.02", "--compression", "lzf"],
+               "compression"),
+              (["run", "--restart", d, "--set", "t_end=0.02", "--out", str(other)], "--out")]
+    for argv, word in cases:
+        assert cli.main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert f"error: {word} = " in err and "Traceback" not in err, (argv, err)
+        assert len(err.strip().splitlines()) == 1, err
+        assert _listing(tmp_path) == before, argv
+
+
 if __name__ == "__main__":
     if len(sys.argv) == 3 and sys.argv[1] == "child":
         child(sys.argv[2])

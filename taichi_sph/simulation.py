@@ -372,9 +372,8 @@ class Simulation:
         compression: 'gzip' (gzip + shuffle on the snapshot datasets) or 'none'."""
         scene = self.scene
         t_end = scene.t_end if t_end is None else t_end
-        if self.restarted is None and self.steps == 0 and not t_end > self.time:
-            raise SceneError("t_end", t_end, f"a time after the run's start t0 = "
-                             f"{self.time:.6g} s")
+        if self.restarted is None and self.steps == 0:
+            _check_t_end(t_end, self.time)
         progress_mode(progress)  # a bad progress argument: SceneError before any file
         check_compression(compression)
         writer = None
@@ -495,6 +494,11 @@ def run(scene, out=None, arch="cpu", progress=None, t_end=None, overwrite=False,
     already holding a run.h5 only with overwrite=True: checked before anything runs)."""
     scene.validate()
     preflight.check_out_folder(out, overwrite=overwrite)
+    # Simulation.run's own checks, before the Simulation builds the solver
+    if t_end is not None:
+        _check_t_end(t_end, float(scene.info.get("t0", 0.0)))
+    progress_mode(progress)
+    check_compression(compression)
     return Simulation(scene, arch=arch).run(out=out, t_end=t_end, progress=progress,
                                             overwrite=overwrite, compression=compression)
 
@@ -503,10 +507,22 @@ def restart(run_dir, arch="cpu", progress=None, t_end=None, output_interval=None
             compression="gzip"):
     """Continue the run in run_dir from the last snapshot of its run.h5 to its t_end (or
     `t_end`), appending to that file."""
+    progress_mode(progress)  # before from_snapshot builds the solver
+    check_compression(compression)
     sim = Simulation.from_snapshot(run_dir, arch=arch, t_end=t_end,
                                    output_interval=output_interval)
     return sim.run(out=os.path.dirname(sim.restarted["path"]), progress=progress,
                    compression=compression)
+
+
+def _check_t_end(t_end, start):
+    """SceneError unless t_end is a finite time after a fresh run's start."""
+    try:
+        ok = t_end > start and math.isfinite(t_end)
+    except TypeError:
+        ok = False
+    if not ok:
+        raise SceneError("t_end", t_end, f"a time after the run's start t0 = {start:.6g} s")
 
 
 def _same_file(a, b):

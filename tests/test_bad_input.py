@@ -223,6 +223,24 @@ def test_an_empty_out_is_refused_before_any_kernel(tmp_path, capsys, monkeypatch
     assert os.listdir(tmp_path) == []
 
 
+def test_python_run_arguments_are_checked_before_the_solver(tmp_path, no_kernels):
+    """ts.run's compression, progress and t_end were checked by Simulation.run, after the
+    Simulation had built its solver and run its first kernels; t_end='1' was a TypeError
+    and t_end=inf ran for ever."""
+    out = tmp_path / "never"
+    for kw, name in ((dict(compression="lzf"), "compression"),
+                     (dict(progress="bars"), "progress"), (dict(progress=-1), "progress"),
+                     (dict(t_end=0.0), "t_end"), (dict(t_end="1"), "t_end"),
+                     (dict(t_end=float("inf")), "t_end"), (dict(t_end=float("nan")), "t_end")):
+        with pytest.raises(ts.SceneError) as e:
+            ts.run(ts.hydrostatic_tank(dx=0.1), out=str(out), **kw)
+        assert e.value.parameter == name, kw
+    with pytest.raises(ts.SceneError) as e:  # zhao1996 starts at t0 = 0.62 s
+        ts.run(ts.build("zhao1996", dx=0.03), out=str(out), t_end=0.5)
+    assert e.value.parameter == "t_end" and "0.6" in str(e.value)
+    assert not out.exists()
+
+
 def test_python_run_refuses_a_folder_holding_a_run(tmp_path, no_kernels):
     (tmp_path / "run.h5").write_text("")
     with pytest.raises(ts.SceneError) as e:

@@ -352,6 +352,11 @@ def test_run_and_restart_options_are_checked_before_the_solver(tmp_path, capsys,
         assert f"error: {word} = " in err and "Traceback" not in err, (argv, err)
         assert len(err.strip().splitlines()) == 1, err
         assert _listing(tmp_path) == before, argv
+    for kw, name in ((dict(compression="lzf"), "compression"), (dict(progress="x"), "progress")):
+        with pytest.raises(ts.SceneError) as e:  # the same in Python
+            ts.restart(d, t_end=0.02, **kw)
+        assert e.value.parameter == name
+    assert _listing(tmp_path) == before
 
 
 if __name__ == "__main__":

@@ -134,6 +134,14 @@ def check_out_folder(out, overwrite=False, append=False, name="out"):
     except OSError as e:
         raise SceneError(name, out, f"a folder that can be created and written "
                          f"({probe}: {e.strerror or e})") from None
+    if os.path.isdir(path):  # a run going on there: a second writer would mix the two
+        from .io.status import running_writer
+        live = running_writer(path)
+        if live:
+            raise SceneError(name, out, f"a folder no running process writes to (process "
+                             f"{live[0]} on {live[1]} is running the run there: wait for it "
+                             f"to end or stop it; if that process is not a taichi-sph run, "
+                             f"remove {os.path.join(os.fspath(out), 'status.json')})")
     if append or overwrite:
         return
     if os.path.exists(os.path.join(path, "run.h5")):

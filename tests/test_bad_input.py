@@ -241,6 +241,44 @@ def test_python_run_arguments_are_checked_before_the_solver(tmp_path, no_kernels
     assert not out.exists()
 
 
+def test_a_folder_whose_run_is_going_on_is_refused(tmp_path, capsys, no_kernels):
+    """A folder whose status.json says running, by a process alive on this host: refused
+    for --overwrite and --restart (run.h5 appended to) as for a new run, exit 2, nothing
+    written.  They were accepted: two processes then wrote one run.h5 and its snapshots,
+    the continuation truncating the live run's.  A writer that is gone is no obstacle."""
+    import json
+    import socket
+    import subprocess
+    import sys
+    from taichi_sph import cli
+    d = tmp_path / "run"
+    d.mkdir()
+    (d / "run.h5").write_text("")  # checked before the run is read
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        doc = {"state": "running", "pid": child.pid, "host": socket.gethostname()}
+        (d / "status.json").write_text(json.dumps(doc))
+        before = sorted(os.listdir(d))
+        for argv in (["run", "hydrostatic_tank", "--set", "dx=0.1", "--out", str(d),
+                      "--overwrite"], ["run", "--restart", str(d)]):
+            assert cli.main(argv) == 2, argv
+            err = capsys.readouterr().err
+            assert f"error: --out = '{d}' is not allowed" in err, err
+            assert f"process {child.pid}" in err and "Traceback" not in err
+        with pytest.raises(ts.SceneError) as e:
+            ts.run(ts.hydrostatic_tank(dx=0.1), out=str(d), overwrite=True)
+        assert e.value.parameter == "out"
+        assert sorted(os.listdir(d)) == before
+    finally:
+        child.kill()
+        child.wait()
+    from taichi_sph.preflight import check_out_folder
+    check_out_folder(str(d), overwrite=True)  # its process is gone: stopped, not running
+    doc["host"] = "another-host"  # cannot be looked at: not refused
+    (d / "status.json").write_text(json.dumps(doc))
+    check_out_folder(str(d), overwrite=True)
+
+
 def test_python_run_refuses_a_folder_holding_a_run(tmp_path, no_kernels):
     (tmp_path / "run.h5").write_text("")
     with pytest.raises(ts.SceneError) as e:

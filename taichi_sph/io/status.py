@@ -79,6 +79,25 @@ def _process_gone(pid, host):
     return False
 
 
+def running_writer(folder):
+    """(pid, host) of the process that status.json in `folder` says is running the run
+    there, if that process is alive on this host (not this process); else None.  A run on
+    another host cannot be looked at: it is not reported (a killed one would otherwise
+    block its folder for ever)."""
+    try:
+        with open(os.path.join(os.fspath(folder), STATUS_NAME)) as f:
+            st = json.load(f)
+    except (OSError, ValueError):
+        return None
+    if not isinstance(st, dict) or st.get("state") != "running":
+        return None
+    pid, host = st.get("pid"), st.get("host")
+    if host != socket.gethostname() or not isinstance(pid, int) or pid == os.getpid() \
+            or _process_gone(pid, host):
+        return None
+    return pid, host
+
+
 def read_status(folder):
     """What is known of the run in `folder`: status.json's fields, completed (or, without
     status.json, made) from run.h5: snapshots, last snapshot time, body rows, error.

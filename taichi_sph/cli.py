@@ -494,10 +494,10 @@ def main(argv=None):
         print(f"taichi-sph: simulation stopped: {e}", file=sys.stderr)
         return 3
     except BrokenPipeError:
-        if args.cmd != "scenes":  # a run, study or export cut off: not a success
-            raise
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # `scenes | head`:
-        return 0                                                      # the reader is done
+        if args.cmd not in ("scenes", "status"):  # a run, study or export cut off: not
+            raise                                    # a success
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # `scenes | head`,
+        return 0                                         # `status DIR | head`: the reader is done
     return 0
 
 

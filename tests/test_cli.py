@@ -212,6 +212,20 @@ def test_a_folder_holding_a_run_needs_overwrite(tmp_path, capsys):
         assert max(g.attrs["time"] for g in f["particles"].values()) >= 0.02 - 1e-12
 
 
+@pytest.mark.parametrize("cmd", ["scenes", "status"])
+def test_a_listing_whose_reader_closes_the_pipe_ends_quietly(tmp_path, cmd):
+    """`taichi-sph scenes | head`, `taichi-sph status DIR | head`: the reader is done, so
+    exit 0 and nothing on stderr (status printed a BrokenPipeError traceback)."""
+    argv = ["scenes"]
+    if cmd == "status":
+        (tmp_path / "status.json").write_text(json.dumps({"state": "finished", "time": 1.0}))
+        argv = ["status", str(tmp_path)]
+    p = subprocess.Popen(_cli() + argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdout.close()  # before it writes anything
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=120) == 0 and err == "", err
+
+
 def test_scenes_name_describes_every_key(capsys):
     """`taichi-sph scenes NAME`: every key --set accepts, with unit, allowed values and
     meaning; every key it lists is accepted by --set (so none is documented and refused)."""

@@ -21,6 +21,7 @@ specs and scenes/library.py's PARAMS (the same table `taichi-sph scenes SCENE` p
 import argparse
 import os
 import sys
+import warnings
 
 from .core.errors import SceneError, SimulationError
 
@@ -403,6 +404,17 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
+def _one_line_warning(seen):
+    """warnings.showwarning for the command line: 'taichi-sph: warning: <text>' on stderr,
+    each text once (no source line: the user did not write it)."""
+    def show(message, category, filename, lineno, file=None, line=None):
+        text = str(message)
+        if text not in seen:
+            seen.add(text)
+            print(f"taichi-sph: warning: {text}", file=sys.stderr)
+    return show
+
+
 def main(argv=None):
     ap = OneLineParser(prog="taichi-sph", description=__doc__.splitlines()[0])
     ap.add_argument("--version", action="version", version=version_text())
@@ -485,8 +497,10 @@ def main(argv=None):
                 "study": cmd_study, "validate": cmd_validate,
                 "convergence": cmd_convergence, "status": cmd_status, "export": cmd_export}
     try:
-        if args.cmd in commands:
-            return commands[args.cmd](args)
+        with warnings.catch_warnings():  # a warning as one line, once (the scene is validated
+            warnings.showwarning = _one_line_warning(set())  # by the CLI, then the run)
+            if args.cmd in commands:
+                return commands[args.cmd](args)
     except SceneError as e:
         print(f"taichi-sph: error: {e}", file=sys.stderr)
         return 2

@@ -299,3 +299,14 @@ def test_argparse_errors_are_one_line_exit_2(argv, capsys):
     assert e.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "error:" in err[0], err
+
+
+def test_a_warning_is_one_line_once(tmp_path, capsys):
+    """A scene warning (Mach number over 0.1) reaches the command line's stderr as one line,
+    once: the CLI validates the scene, then the run does again, and Python's warnings
+    printed it twice with the source line of each call."""
+    argv = ["run", "dam_break", "--set", "dx=0.1", "--set", "t_end=0.002", "--set",
+            "water.c0=5", "--out", str(tmp_path / "r"), "--quiet"]
+    assert cli.main(argv) == 0
+    err = [ln for ln in capsys.readouterr().err.splitlines() if "Mach" in ln or "validate" in ln]
+    assert len(err) == 1 and err[0].startswith("taichi-sph: warning: phase water: Mach"), err

@@ -1,5 +1,6 @@
 """Bad input raises taichi_sph.SceneError naming the parameter, before any kernel runs."""
 import dataclasses
+import math
 import os
 
 import pytest
@@ -444,3 +445,15 @@ def test_scene_parts_of_the_wrong_kind_are_named(no_kernels, field, value, param
     a text, a dict, a block corner that is not two finite numbers): one SceneError naming
     the field, not a TypeError or AttributeError from inside validate."""
     _raises(_tank(**{field: value}), parameter)
+
+
+def test_an_infinite_value_is_told_it_must_be_finite():
+    """inf satisfies 'dx > 0' (and a scene builder's 'dx >= 0'), the bound the refusal gave
+    as its reason: the refusal of a number with only a lower bound says it must be finite."""
+    from taichi_sph.scenes.model import SPECS
+    with pytest.raises(ts.SceneError) as e:
+        SPECS["dx"].check("dx", math.inf)
+    assert str(e.value).endswith("a finite number, dx > 0"), str(e.value)
+    with pytest.raises(ts.SceneError) as e:
+        SPECS["dx"].check("dx", -1.0)
+    assert str(e.value).endswith("not allowed: dx > 0"), str(e.value)

@@ -80,7 +80,11 @@ class FieldSpec:
                   and (self.high is None or (value < self.high if self.high_open
                                              else value <= self.high)))
         if not ok:
-            raise SceneError(name, value, self.allowed(name))
+            allowed = self.allowed(name)
+            if (self.kind == "number" and isinstance(value, numbers.Real)
+                    and not _finite(value) and self.low is not None and self.high is None):
+                allowed = f"a finite number, {allowed}"  # (inf is >= 0: say why it is not)
+            raise SceneError(name, value, allowed)
 
 
 def _finite(v):

@@ -968,7 +968,9 @@ def test_headline_convergence_bad_input(tmp_path, capsys, no_runs):
                        (["--runs", str(tmp_path), "--resolutions", ","], "--resolutions"),
                        (["--runs", str(tmp_path), "--resolutions", "fine,fine"], "distinct"),
                        # --run-missing writes under RUNS: a file there is refused first
-                       (["--runs", str(tmp_path / "f"), "--run-missing"], "--runs")):
+                       (["--runs", str(tmp_path / "f"), "--run-missing"], "--runs"),
+                       # a folder holding none of the runs: a table of nothing, refused
+                       (["--runs", str(tmp_path), "--resolutions", "coarse"], "holds none")):
         assert cli.main(["convergence", *argv, "--out", str(tmp_path / "o")]) == 2, argv
         assert word in capsys.readouterr().err
     assert not (tmp_path / "o").exists()

@@ -162,10 +162,10 @@ def cmd_restart(args):
     sim = Simulation.from_snapshot(args.restart, arch=args.arch, **over)
     sim.scene.validate()
     t_end, src = sim.scene.t_end, sim.restarted["path"]
-    if sim.time >= t_end - 1e-12 and same:
-        if not args.quiet:
+    if sim.time >= t_end - 1e-12:  # (into another --out too: a copy that ran no step,
+        if not args.quiet:          # its status 't = 0.40 of t_end = 0.3', is no continuation)
             print(f"{src} is already at t = {sim.time:.4f} s >= t_end = {t_end:.4f} s: "
-                  f"nothing to do (--set t_end=... continues it further)")
+                  f"nothing to do, nothing written (--set t_end=... continues it further)")
         return 0
     t_start, steps0, k = sim.time, sim.steps, sim.restarted["index"]
     sim.run(out=out, progress=_progress(args), overwrite=args.overwrite,

@@ -203,6 +203,11 @@ def test_cli_restart_appends_to_run_h5(tmp_path, capsys):
     assert cli.main(["run", "--restart", d]) == 0
     assert "nothing to do" in capsys.readouterr().out
     assert open(h5, "rb").read() == before
+    # ... into another --out too: no copy that ran no step (its status said 't = T of
+    # t_end = an earlier time')
+    assert cli.main(["run", "--restart", d, "--out", str(tmp_path / "copy")]) == 0
+    assert "nothing written" in capsys.readouterr().out
+    assert not (tmp_path / "copy").exists()
     # --out elsewhere: a new run.h5 that starts at the snapshot continued from
     other = str(tmp_path / "fork")
     assert cli.main(["run", "--restart", d, "--out", other, "--quiet",

@@ -50,6 +50,9 @@ def cmd_scenes(args):
     default, unit, allowed values and meaning."""
     from .scenes.library import SCENES, parameter_table, scene_builder, scenes_markdown
     if args.markdown:
+        if args.name is not None:  # it would print every scene, ignoring the name
+            raise SceneError("--markdown", args.name, "no scene name with it (it prints every "
+                             "scene: docs/scenes.md; `taichi-sph scenes NAME` prints one)")
         print(scenes_markdown(), end="")
         return 0
     if args.name is not None:

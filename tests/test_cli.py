@@ -239,6 +239,10 @@ def test_scenes_name_describes_every_key(capsys):
     for r in rows:
         cli.parse_settings("oger2005", [f"{r['key']}={_text(r['type_default'])}"])
     assert cli.main(["scenes", "nope"]) == 2
+    capsys.readouterr()
+    # --markdown prints every scene: with a name (ignored before) it is refused
+    assert cli.main(["scenes", "dam_break", "--markdown"]) == 2
+    assert "--markdown = 'dam_break' is not allowed" in capsys.readouterr().err
 
 
 def _text(v):

@@ -371,3 +371,18 @@ def test_oger2005_default_with_air_runs_to_0_40_s():
     m = _check_oger_peak(scene, sim.bodies()["wedge"], "oger2005 default with air")
     print(f"oger2005 default: {sim.info['n_total']} particles, {sim.steps} steps, corrections "
           f"{sim.corrections}; peak at {m['peak_time']:.4f} s (the paper's 0.365 s)")
+
+
+def test_momentum_theory_refuses_a_deadrise_it_has_no_answer_for():
+    """Flat bottom (deadrise 0: cot = inf, ZeroDivisionError before) and 90 deg or more:
+    one ValueError naming deadrise_deg; a numpy deadrise is taken as a number."""
+    import numpy as np
+    from taichi_sph.analysis import theory
+    for bad in (0.0, 0, 90.0, -5.0, float("nan")):
+        for f in (lambda b: theory.wagner_force(0.01, 5.0, b),
+                  lambda b: theory.peak_deceleration(5.0, 100.0, b),
+                  lambda b: theory.drop_velocity(0.01, 5.0, 100.0, b)):
+            with pytest.raises(ValueError, match="deadrise_deg"):
+                f(bad)
+    assert theory.wagner_force(0.01, 5.0, np.int64(30)) == pytest.approx(
+        theory.wagner_force(0.01, 5.0, 30.0))

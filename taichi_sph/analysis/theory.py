@@ -12,6 +12,7 @@ Free fall (mass M per metre, entry speed v0), momentum theory, penetration y:
     at y* = sqrt(M / (5 K)), time after contact t* = (16/15) y* / v0.
 """
 import math
+import numbers
 
 import numpy as np
 
@@ -24,14 +25,23 @@ def _gamma(theory):
     return THEORIES[theory]
 
 
+def _cot(deadrise_deg):
+    """cot(beta); ValueError unless 0 < beta < 90 deg: momentum theory is singular for a
+    flat bottom (beta = 0: an infinite load at contact) and has no entry at 90 deg."""
+    if not (isinstance(deadrise_deg, numbers.Real) and 0.0 < deadrise_deg < 90.0):
+        raise ValueError(f"deadrise_deg = {deadrise_deg!r}: 0 < deadrise_deg < 90 (momentum "
+                         f"theory is singular for a flat bottom)")
+    return 1.0 / math.tan(math.radians(deadrise_deg))
+
+
 def wetted_half_width(t, velocity, deadrise_deg, theory="wagner"):
-    return _gamma(theory) * velocity * np.asarray(t) / math.tan(math.radians(deadrise_deg))
+    return _gamma(theory) * velocity * np.asarray(t) * _cot(deadrise_deg)
 
 
 def entry_force(t, velocity, deadrise_deg, rho=1000.0, theory="wagner"):
     """Vertical force per metre on a wedge entering at constant velocity, t after contact."""
     g = _gamma(theory)
-    cot = 1.0 / math.tan(math.radians(deadrise_deg))
+    cot = _cot(deadrise_deg)
     return g * g * rho * math.pi * velocity**3 * np.asarray(t) * cot * cot
 
 
@@ -44,7 +54,7 @@ def wagner_force(t, velocity, deadrise_deg, rho=1000.0):
 
 
 def _K(deadrise_deg, rho, theory):
-    cot = 1.0 / math.tan(math.radians(deadrise_deg))
+    cot = _cot(deadrise_deg)
     return 0.5 * math.pi * rho * _gamma(theory) ** 2 * cot * cot
 
 
@@ -67,7 +77,7 @@ def drop_time(y, v0, mass, deadrise_deg, rho=1000.0, theory="wagner"):
 
 
 def peak_deceleration(v0, mass, deadrise_deg, rho=1000.0, theory="wagner"):
-    cot = 1.0 / math.tan(math.radians(deadrise_deg))
+    cot = _cot(deadrise_deg)
     return 125.0 / 108.0 * v0**2 * _gamma(theory) * cot * math.sqrt(math.pi * rho / (10 * mass))
 
 

@@ -255,3 +255,30 @@ def test_region_with_zones_is_refused(no_kernels):
     with pytest.raises(ts.SceneError) as e:
         ts.Simulation(scene)
     assert e.value.parameter == "regions"
+
+
+def test_user_guide_floating_box_example_runs_as_written(tmp_path, monkeypatch):
+    """docs/user-guide.md's body-and-zone example, as written there, for 0.02 s (not 2 s):
+    the zone's particles are seeded at dx/2 (their mass a quarter of the far field's), the
+    box's own particles too, and the box starts where the example puts it."""
+    import os
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    with open(os.path.join(here, DROP_EXAMPLE), encoding="utf-8") as f:
+        text = f.read()
+    code = text.split("<!-- example: a floating box -->")[1].split("```python")[1]
+    code = code.split("```")[0].replace("t_end=2.0", "t_end=0.02")
+    assert "t_end=0.02" in code
+    monkeypatch.chdir(tmp_path)
+    env = {}
+    exec(compile(code, DROP_EXAMPLE, "exec"), env)
+    sim, dx = env["sim"], env["dx"]
+    assert sim.time >= 0.02 - 1e-9 and sim.solver.n == 1756
+    p = sim.particles()
+    x, m, kind = p["position"], p["mass"], p["kind"]
+    fluid = kind == 0
+    inside = fluid & (x[:, 0] > 0.6) & (x[:, 0] < 1.4) & (x[:, 1] > 0.36) & (x[:, 1] < 1.0)
+    far = fluid & (x[:, 0] < 0.5)
+    assert inside.sum() > 0 and far.sum() > 0
+    np.testing.assert_allclose(m[inside], 1000.0 * (dx / 2) ** 2, rtol=0.02)
+    np.testing.assert_allclose(m[far], 1000.0 * dx ** 2, rtol=0.02)
+    assert abs(sim.bodies()["box"]["position"][0, 1] - 0.72) < 1e-3

@@ -408,7 +408,7 @@ class Simulation:
                 writer.del_attr("error")
                 runs = json.loads(writer.attrs.get("restarts", "[]"))
                 runs.append({"snapshot": restart["index"], "time": restart["time"],
-                             "step": restart["step"]})
+                             "step": restart["step"], "compression": compression})
                 writer.set_attr("restarts", json.dumps(runs))
             else:
                 writer = RunWriter(path, cfg, [b.name for b in scene.bodies],

@@ -188,6 +188,7 @@ def test_cli_restart_appends_to_run_h5(tmp_path, capsys):
         assert times[n0 - 1] == t_first and times[-1] >= t_end - 1e-12
         assert json.loads(f.attrs["config"])["t_end"] == t_end
         assert json.loads(f.attrs["restarts"])[0]["snapshot"] == n0 - 1
+        assert json.loads(f.attrs["restarts"])[0]["compression"] == "gzip"  # its writer's
         bt = f["bodies/wedge/time"][()]
         assert len(bt) > rows0 and np.all(np.diff(bt) > 0)  # one row per step, no gap
         assert bt[-1] == times[-1]

@@ -102,7 +102,10 @@ def cmd_export(args):
     if not args.csv:
         raise SceneError("format", None, "--csv (the export format there is)")
     from .io.export import export_csv
-    paths = export_csv(args.dir, out=args.out)
+    if args.out is not None:  # a file, under a file, a link to nothing: before anything
+        from .preflight import check_out_folder
+        check_out_folder(args.out, overwrite=True, name="--out")
+    paths = export_csv(args.dir, out=args.out, overwrite=args.overwrite)
     if not args.quiet:
         print("wrote " + ", ".join(paths))
     return 0
@@ -131,6 +134,8 @@ def add_io_commands(sub):
     e.add_argument("dir", metavar="DIR", help="run folder holding run.h5")
     e.add_argument("--csv", action="store_true", help="CSV files, one per body")
     e.add_argument("--out", metavar="FOLDER", help="output folder (default DIR/export)")
+    e.add_argument("--overwrite", action="store_true", help="replace files of the same names "
+                   "in --out (those of an earlier export in DIR/export are replaced anyway)")
     e.add_argument("--quiet", action="store_true")
 
 

@@ -168,6 +168,20 @@ def test_export_csv_columns_and_sensors(tmp_path, capsys):
     np.testing.assert_array_equal(np.array(rows[1:], float), np.column_stack([np.arange(3),
                                                                               pos]))
     assert not os.path.exists(os.path.join(d, "export", "plate_sensors.csv"))
+    # again into DIR/export (export's own folder): its files are replaced
+    assert cli.main(["export", d, "--csv", "--quiet"]) == 0
+    # into a folder of the user's holding a file of one of those names: refused, the file
+    # kept; --overwrite replaces it
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "wedge.csv").write_text("my own table")
+    assert cli.main(["export", d, "--csv", "--out", str(mine)]) == 2
+    err = capsys.readouterr().err
+    assert "--out = " in err and "wedge.csv" in err and "--overwrite" in err, err
+    assert sorted(os.listdir(mine)) == ["wedge.csv"]
+    assert (mine / "wedge.csv").read_text() == "my own table"
+    assert cli.main(["export", d, "--csv", "--out", str(mine), "--overwrite", "--quiet"]) == 0
+    assert (mine / "wedge.csv").read_text().startswith("time [s],")
 
 
 def test_export_bad_input_writes_nothing(tmp_path, capsys):
@@ -177,6 +191,8 @@ def test_export_bad_input_writes_nothing(tmp_path, capsys):
     for argv, word in ((["export", d], "format"),
                        (["export", str(tmp_path / "missing"), "--csv"], "DIR"),
                        (["export", d, "--csv", "--out", os.path.join(d, "run.h5")], "--out"),
+                       (["export", d, "--csv", "--out", os.path.join(d, "run.h5", "x")],
+                        "--out"),  # under a file: os.makedirs raised a traceback
                        (["status", str(tmp_path / "missing")], "DIR"),
                        (["run", "dam_break", "--out", str(tmp_path / "x"),
                          "--compression", "lzf"], "compression")):

@@ -56,15 +56,17 @@ def body_table(g):
     return header, cols
 
 
-def export_csv(run_dir, out=None):
-    """Write the CSV files of run_dir's bodies into out (default run_dir/export); returns
-    their paths.  SceneError (nothing written) if run_dir holds no readable run.h5 or the
-    run has no body."""
+def export_csv(run_dir, out=None, overwrite=False):
+    """Write the CSV files of run_dir's bodies into out (default run_dir/export, where an
+    earlier export's files are replaced); returns their paths.  SceneError (nothing
+    written) if run_dir holds no readable run.h5, the run has no body, or a folder `out`
+    given holds files of those names (replaced only with overwrite: they may be a user's)."""
     run_dir = os.fspath(run_dir)
     h5 = run_file(run_dir)
     if not os.path.isfile(h5):
         raise SceneError("DIR", run_dir, "a run folder containing run.h5")
-    out = os.fspath(out) if out is not None else os.path.join(os.path.dirname(h5), "export")
+    given = out is not None  # (the default folder is export's own)
+    out = os.fspath(out) if given else os.path.join(os.path.dirname(h5), "export")
     if os.path.exists(out) and not os.path.isdir(out):
         raise SceneError("--out", out, "a folder (this is a file)")
     try:
@@ -86,6 +88,10 @@ def export_csv(run_dir, out=None):
                     ["sensor", "x [m]", "y [m]"],
                     [np.arange(len(pos)), pos[:, 0].astype(np.float64),
                      pos[:, 1].astype(np.float64)])
+    there = sorted(fn for fn in files if os.path.lexists(os.path.join(out, fn)))
+    if there and given and not overwrite:
+        raise SceneError("--out", out, f"a folder without {', '.join(there)} (they would be "
+                         f"replaced: --overwrite replaces them)")
     try:
         os.makedirs(out, exist_ok=True)
         return [write_atomic(os.path.join(out, fn), text) for fn, text in files.items()]

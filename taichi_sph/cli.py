@@ -146,7 +146,7 @@ def cmd_restart(args):
         raise SceneError("scene", args.scene, "no scene with --restart (the run's scene is "
                          "read from DIR/run.h5)")
     from .scenes.library import parse_value
-    from .io.runfile import run_file
+    from .io.runfile import run_file, same_file
     over = {}
     for pair in args.set or []:
         if "=" not in pair:
@@ -162,10 +162,10 @@ def cmd_restart(args):
     # run.h5 is left to from_snapshot, which names --restart
     src = os.path.abspath(run_file(args.restart))
     out = args.out or os.path.dirname(src)
-    same = _same_file(os.path.join(out, "run.h5"), src)
     if os.path.isfile(src):
         from .preflight import check_out_folder
-        check_out_folder(out, overwrite=args.overwrite, append=same, name="--out")
+        check_out_folder(out, overwrite=args.overwrite, name="--out",
+                         append=same_file(os.path.join(out, "run.h5"), src))
     from .simulation import Simulation
     sim = Simulation.from_snapshot(args.restart, arch=args.arch, **over)
     sim.scene.validate()
@@ -221,13 +221,6 @@ def cmd_run(args):
             kept = ", ".join(f"{k} {v}" for k, v in c["kept_out"].items())
             print(f"corrections: particles put back out of bodies: {kept}")
     return 0
-
-
-def _same_file(a, b):
-    try:
-        return os.path.samefile(a, b)
-    except OSError:
-        return os.path.abspath(a) == os.path.abspath(b)
 
 
 def _progress(args):

@@ -23,6 +23,7 @@ from . import preflight
 from .progress import choose_mode as progress_mode, reporter as progress_reporter
 from .io.hdf5 import RunWriter, check_compression, scene_config
 from .io.restart import BODY_STATE, RESTART_VERSION, read_snapshot
+from .io.runfile import same_file
 from .io.status import RunStatus
 from .scenes.seeding import build_particles, wall_layers
 from .core.kinds import (ERR_BODY_OUT, ERR_ESCAPE, ERR_IN_BODY, ERR_NAN, ERR_NEIGHBOURS,
@@ -379,7 +380,7 @@ class Simulation:
         writer = None
         restart = self.restarted
         append = (restart is not None and out is not None
-                  and _same_file(os.path.join(out, "run.h5"), restart["path"]))
+                  and same_file(os.path.join(out, "run.h5"), restart["path"]))
         if append and not restart["last"]:
             raise SceneError("out", out, f"another folder: appending the continuation of "
                              f"snapshot {restart['index']} to {restart['path']} would drop "
@@ -523,10 +524,3 @@ def _check_t_end(t_end, start):
         ok = False
     if not ok:
         raise SceneError("t_end", t_end, f"a time after the run's start t0 = {start:.6g} s")
-
-
-def _same_file(a, b):
-    try:
-        return os.path.samefile(a, b)
-    except OSError:
-        return False

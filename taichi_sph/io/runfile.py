@@ -15,6 +15,14 @@ def run_file(path):
     return os.path.join(path, "run.h5") if os.path.isdir(path) else path
 
 
+def same_file(a, b):
+    """Whether paths a and b name one existing file (False if either does not exist)."""
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
 def open_run(path):
     """The run's run.h5 (path: the file or its folder) opened for reading, the way every
     reader should: read-only, HDF5's defaults otherwise (nothing writes run.h5 in place, so

@@ -22,7 +22,7 @@ MAX_VERTICES = 16
 MAX_SENSORS = 24  # core.solver.MAX_SENSORS
 
 
-def _finite_numbers(value, shape):
+def finite_numbers(value, shape):
     """value as a float array of `shape` (None: any) with every entry finite, else None."""
     try:
         a = np.asarray(value)
@@ -73,13 +73,13 @@ class RigidBody:
         # the start state: a NaN position or an infinite speed passed the checks below (a
         # comparison with NaN is false) and the run started from it; a text raised TypeError
         for key in ("position", "velocity"):
-            if _finite_numbers(getattr(self, key), (2,)) is None:
+            if finite_numbers(getattr(self, key), (2,)) is None:
                 raise SceneError(f"{nm}.{key}", getattr(self, key), "two finite numbers (x, y)")
         for key in ("angle", "angular_velocity"):
             val = getattr(self, key)
-            if _finite_numbers(val, ()) is None:
+            if finite_numbers(val, ()) is None:
                 raise SceneError(f"{nm}.{key}", val, "a finite number")
-        ring = _finite_numbers(self.polygon, None)
+        ring = finite_numbers(self.polygon, None)
         if ring is None:
             raise SceneError(f"{nm}.polygon", self.polygon,
                              "a closed ring of finite (x, y) vertices")
@@ -96,15 +96,11 @@ class RigidBody:
             raise SceneError(f"{nm}.polygon", self.polygon, "a simple polygon (it self-intersects)")
         if abs(_signed_area(v)) < 1e-12:
             raise SceneError(f"{nm}.polygon", self.polygon, "a polygon with non-zero area")
-        sens = _finite_numbers(self.sensors, None) if len(self.sensors) else np.zeros((0, 2))
+        sens = finite_numbers(self.sensors, None) if len(self.sensors) else np.zeros((0, 2))
         if sens is None or sens.ndim != 2 or sens.shape[1] != 2:
             raise SceneError(f"{nm}.sensors", self.sensors, "a list of finite (x, y) points")
-        if len(self.sensors) and (sens.ndim != 2 or len(sens) != len(self.sensors)):
-            raise SceneError(f"{nm}.sensors", self.sensors, "a list of (x, y) points")
         if len(sens) > MAX_SENSORS:
             raise SceneError(f"{nm}.sensors", len(sens), f"at most {MAX_SENSORS} sensors")
-        if len(sens) and not np.all(np.isfinite(sens)):
-            raise SceneError(f"{nm}.sensors", self.sensors, "finite (x, y) points")
         if len(sens):
             far = _distance_to_ring(sens, v).max()
             if far > 1e-6:

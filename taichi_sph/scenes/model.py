@@ -14,9 +14,8 @@ import numbers
 import warnings
 from dataclasses import dataclass, field, fields
 
-import numpy as np
-
 from ..core.errors import SceneError
+from .body import finite_numbers
 from .regions import FluidRegion, check_regions, regions_from_config
 
 FORMULATIONS = ("standard", "multiphase", "acoustic_interface")
@@ -344,12 +343,7 @@ def _check_parts(scene):
     for k, b in enumerate(scene.blocks):
         for corner in ("lo", "hi"):
             v = getattr(b, corner)
-            try:
-                a = np.asarray(v)
-                ok = a.dtype.kind in "iuf" and a.shape == (2,) and bool(np.isfinite(a).all())
-            except (TypeError, ValueError):  # a ragged list
-                ok = False
-            if not ok:
+            if finite_numbers(v, (2,)) is None:
                 raise SceneError(f"blocks[{k}].{corner}", v, "two finite numbers (x, y)")
 
 

@@ -151,14 +151,20 @@ def test_sideways_gravity_accelerates_a_free_drop():
 DROP_EXAMPLE = "docs/user-guide.md"
 
 
+def _guide_example(marker):
+    """The Python block that follows `<!-- example: MARKER -->` in the user guide."""
+    import os
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    with open(os.path.join(here, DROP_EXAMPLE), encoding="utf-8") as f:
+        text = f.read()
+    return text.split(f"<!-- example: {marker} -->")[1].split("```python")[1].split("```")[0]
+
+
 def test_user_guide_example_drop_onto_a_pool(tmp_path, monkeypatch):
     """The user guide's complete example (a circular drop thrown at 3 m/s onto a pool), run
     as written there but to 0.12 s: the drop reaches the pool, whose water then moves."""
     import os
-    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    text = open(os.path.join(here, DROP_EXAMPLE), encoding="utf-8").read()
-    code = text.split("<!-- example: drop onto a pool -->")[1].split("```python")[1]
-    code = code.split("```")[0]
+    code = _guide_example("drop onto a pool")
     monkeypatch.chdir(tmp_path)
     code = code.replace("t_end=0.3", "t_end=0.12")
     assert "t_end=0.12" in code
@@ -261,12 +267,7 @@ def test_user_guide_floating_box_example_runs_as_written(tmp_path, monkeypatch):
     """docs/user-guide.md's body-and-zone example, as written there, for 0.02 s (not 2 s):
     the zone's particles are seeded at dx/2 (their mass a quarter of the far field's), the
     box's own particles too, and the box starts where the example puts it."""
-    import os
-    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    with open(os.path.join(here, DROP_EXAMPLE), encoding="utf-8") as f:
-        text = f.read()
-    code = text.split("<!-- example: a floating box -->")[1].split("```python")[1]
-    code = code.split("```")[0].replace("t_end=2.0", "t_end=0.02")
+    code = _guide_example("a floating box").replace("t_end=2.0", "t_end=0.02")
     assert "t_end=0.02" in code
     monkeypatch.chdir(tmp_path)
     env = {}

@@ -150,9 +150,9 @@ def headline_convergence(runs, resolutions=RESOLUTIONS, out=None, run_missing=Fa
     are run first when run_missing (else left out, and said so).  Returns {'rows': {(res,
     air): metrics}, 'table': [...], 'missing': [...], 'files': {...}}."""
     resolutions = check_arguments(runs, resolutions, out, run_missing)
-    if not run_missing and not any(
-            os.path.exists(os.path.join(run_folder(runs, r, air), "run.h5"))
-            for r in resolutions for air in (True, False)):  # a table of nothing: refused
+    there = {(r, air): os.path.exists(os.path.join(run_folder(runs, r, air), "run.h5"))
+             for r in resolutions for air in (True, False)}
+    if not run_missing and not any(there.values()):  # a table of nothing: refused
         raise SceneError("--runs", runs, f"a folder holding run folders "
                          f"oger2005_<resolution>_<air|water>/run.h5 of {resolutions} (it "
                          f"holds none of them; --run-missing runs them)")
@@ -160,7 +160,7 @@ def headline_convergence(runs, resolutions=RESOLUTIONS, out=None, run_missing=Fa
     for r in resolutions:
         for air in (True, False):
             folder = run_folder(runs, r, air)
-            if not os.path.exists(os.path.join(folder, "run.h5")):
+            if not there[(r, air)]:
                 if not run_missing:
                     missing.append(folder)
                     continue

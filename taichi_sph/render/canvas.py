@@ -280,16 +280,12 @@ class Canvas:
             vr = r if r is not None else (centre - 1.0, centre + 1.0)
         return Scale(kind, vr[0], vr[1], centre, self.linthresh), auto
 
-    def _pixel_scale(self, scale, v):
-        """An automatic range from the visible pixels' values v: the fraction `clip` of the
-        phase's area may lie outside it (not of its particles: a spike at a keel covers few
-        pixels, and must not wash out the cushion around it)."""
-        r = self._pixel_range(scale, v)
-        return scale if r is None else Scale(scale.kind, *r, scale.centre, self.linthresh)
-
     def _pixel_range(self, scale, v):
-        """(lo, hi) of _pixel_scale before the Scale widens a zero-width one (a uniform field:
-        all at rest), None without finite values."""
+        """An automatic range (lo, hi) from the visible pixels' values v: the fraction `clip`
+        of the phase's area may lie outside it (not of its particles: a spike at a keel
+        covers few pixels, and must not wash out the cushion around it); as the pixels give
+        it, before a Scale widens a zero-width one (a uniform field: all at rest); None
+        without finite values."""
         v = v[np.isfinite(v)]
         if not v.size:
             return None

@@ -241,8 +241,8 @@ class Simulation:
     # -------------------------------------------------------------------- stepping
     def _check(self):
         s = self.solver
-        dt = s.dt[None]
-        if s.fault[None] or not (dt > 0) or not math.isfinite(dt):  # one scalar read
+        dt = self._dt_next = s.dt[None]  # the next step's dt (Simulation.step reads it here)
+        if s.fault[None] or not (dt > 0) or not math.isfinite(dt):
             err = s.err.to_numpy()
             pid = s.err_pid.to_numpy()
             where = self._where
@@ -293,12 +293,12 @@ class Simulation:
         return f" at x = ({x[0]:.4g}, {x[1]:.4g})"
 
     def step(self):
-        dt = self.solver.dt[None]
-        self.step_fn(self.solver, self.solver.n)
+        dt = self._dt_next  # as _check read it after the last step (one scalar read fewer)
+        self.step_fn(self.solver, self.solver.n, self._hist_rows)  # the bodies' row too
         self.steps += 1
         self.time += dt
         self._check()
-        self._record_bodies()
+        self._count_body_row()
 
     def advance_to(self, t, on_step=None):
         """Step until the clock reaches t."""
@@ -317,13 +317,18 @@ class Simulation:
         return self.solver.particles()
 
     def _record_bodies(self):
-        """Body state after each step into the device history; downloaded when full."""
-        if not self.scene.bodies:
-            return
-        self.solver.record_bodies(self._hist_rows)
-        self._hist_rows += 1
-        if self._hist_rows == HIST:
-            self._download_history()
+        """Body state now into the device history (the initial state: a step's kernel
+        writes the row of its own end state itself)."""
+        if self.scene.bodies:
+            self.solver.record_bodies(self._hist_rows)
+            self._count_body_row()
+
+    def _count_body_row(self):
+        """One more row of the device history written; downloaded when full."""
+        if self.scene.bodies:
+            self._hist_rows += 1
+            if self._hist_rows == HIST:
+                self._download_history()
 
     def _download_history(self):
         if self._hist_rows:

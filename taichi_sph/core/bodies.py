@@ -20,9 +20,11 @@ class BodyPasses:
         delta = ti.cast(self.prm.delta[None], self.real)
         rep = ti.cast(self.prm.repulsion_radius[None], self.real)
         gr = self.gravity()
+        ti.loop_config(serialize=True)  # a loop over the bodies: no dispatch
         for b in range(self.n_bodies[None]):
             self.bforce[b] = ti.Vector([0.0, 0.0], dt=ti.f64)
             self.btorque[b] = 0.0
+        ti.loop_config(serialize=self.serial)
         for w in range(n):
             b = self.body_id[w]
             if b >= 0:
@@ -44,6 +46,7 @@ class BodyPasses:
         dt = self.dt[None]
         rel = ti.min(dt / ti.max(self.prm.contact_release_time[None], 1e-30), 1.0)
         g = self.gravity64()
+        ti.loop_config(serialize=True)  # a loop over the bodies: no dispatch
         for b in range(self.n_bodies[None]):
             if dt > 0.0:
                 self.bforce[b] += rel / dt * self.bimp[b]
@@ -61,6 +64,7 @@ class BodyPasses:
         """Body particles rigidly placed from their body's state, with its velocity (no loop
         at all in a scene without bodies)."""
         if ti.static(self.max_bodies > 0):
+            ti.loop_config(serialize=self.serial)
             for i in range(n):
                 b = self.body_id[i]
                 if b >= 0:
@@ -126,6 +130,7 @@ class BodyPasses:
         t = 0.3577 s with an air particle in the hull without it).  n_kept_out counts them
         per phase (docs/design.md gives the counts per run)."""
         d = self.prm.body_tolerance[None]
+        ti.loop_config(serialize=self.serial)
         for i in range(n):
             if self.phase[i] >= 0:
                 for b in range(self.n_bodies[None]):
@@ -154,6 +159,7 @@ class BodyPasses:
     @ti.func
     def f_record_bodies(self, row):
         """Body state into row `row` of the device-side history buffer."""
+        ti.loop_config(serialize=True)  # a loop over the bodies: no dispatch
         for b in range(self.n_bodies[None]):
             vals = ti.Vector([self.t[None], self.bpos[b][0], self.bpos[b][1], self.bang[b],
                               self.bvel[b][0], self.bvel[b][1], self.bomg[b],

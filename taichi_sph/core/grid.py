@@ -57,6 +57,8 @@ import math
 
 import taichi as ti
 
+from . import runtime
+
 N_BANDS = 6  # bands of h (factors of 2) in the reach bound; the last takes the rest
 BLOCK = 2    # cells per side of a block of the reach bound (module docstring)
 REACH = 2    # R: cells scanned on each side with uniform h (module docstring)
@@ -75,6 +77,7 @@ def cell_side(h_min, h_max, skin, variable):
 class NeighbourGrid:
     def __init__(self, capacity: int, cell_capacity: int, reach: int = REACH, h=None):
         self.R = reach  # cells scanned on each side: cell = largest support / R (static)
+        self.serial = runtime.serial_loops()  # one CPU thread: serial loops (static)
         self.variable = h is not None  # per-particle reach from the local largest h (static)
         if self.variable:
             self.h_of = h                                  # the solver's smoothing lengths
@@ -175,8 +178,10 @@ class NeighbourGrid:
         """Per cell, the particles whose x falls in it (n = 0: nothing is touched, the cell
         list stays as it was -- a step that keeps its neighbour lists)."""
         ncell = self.gdim[0] * self.gdim[1] * ti.select(n > 0, 1, 0)
+        ti.loop_config(serialize=self.serial)
         for c in range(ncell):
             self.count[c] = 0
+        ti.loop_config(serialize=self.serial)
         for i in range(n):
             cx, cy = self.cell_xy(x[i])
             c = cy * self.gdim[0] + cx
@@ -195,6 +200,7 @@ class NeighbourGrid:
             acc += self.count[c]
         if n > 0:
             self.start[ncell] = acc
+        ti.loop_config(serialize=self.serial)
         for i in range(n):
             self.perm[self.start[self.cell_of[i]] + self.rank[i]] = i
         if ti.static(self.variable):
@@ -219,6 +225,7 @@ class NeighbourGrid:
         for b in ti.static(range(N_BANDS)):  # serial, once per rebuild
             low, top, kd = self.band(b, skin)
             self.bands[b] = ti.Vector([low, top, ti.cast((kd + B - 1) // B, ti.f64)])
+        ti.loop_config(serialize=self.serial)
         for c in range(nblock):  # largest h per block
             bx, by = c % bnx, c // bnx
             m = ti.cast(0.0, ti.f64)
@@ -228,6 +235,7 @@ class NeighbourGrid:
                 for k in range(begin, end):
                     m = ti.max(m, ti.cast(self.h_of[self.perm[k]], ti.f64))
             self.hblock[c] = m
+        ti.loop_config(serialize=self.serial)
         for c in range(nblock):  # along x, every band
             bx, by = c % bnx, c // bnx
             for b in ti.static(range(N_BANDS)):
@@ -240,6 +248,7 @@ class NeighbourGrid:
                         if v > low and v <= top:
                             m = ti.max(m, v)
                 self.hrow[b, c] = m
+        ti.loop_config(serialize=self.serial)
         for c in range(nblock):  # along y, max over the bands
             bx, by = c % bnx, c // bnx
             m = ti.cast(0.0, ti.f64)

@@ -93,19 +93,23 @@ def _pc_rates(s: ti.template(), n, rebuild, reorder):
 
 
 @ti.kernel
-def step_symplectic(s: ti.template(), n: ti.i32):
+def step_symplectic(s: ti.template(), n: ti.i32, row: ti.i32):
     """One symplectic step of the first n particles: a single kernel launch (the sequence
-    above)."""
+    above), the bodies' state then written to row `row` of their history (bhist)."""
     _symplectic_motion(s, n)
     s.f_decide_rebuild(n, 0.5 * s.dt[None], True)  # skin: rebuild if a pair is missing
     _symplectic_rates(s, n, s.rebuild_now[None], s.reorder_now[None])
+    if ti.static(s.max_bodies > 0):
+        s.f_record_bodies(row)          # t, pose, velocities, loads, hull sensors
 
 
 @ti.kernel
-def step_predictor_corrector(s: ti.template(), n: ti.i32):
+def step_predictor_corrector(s: ti.template(), n: ti.i32, row: ti.i32):
     _pc_motion(s, n)
     s.f_decide_rebuild(n, 0.0, False)  # skin: the S/2 rule (neighbours.py)
     _pc_rates(s, n, s.rebuild_now[None], s.reorder_now[None])
+    if ti.static(s.max_bodies > 0):
+        s.f_record_bodies(row)
 
 
 def initialise(s):

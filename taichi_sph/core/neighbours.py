@@ -66,6 +66,7 @@ CHECK_UP_TO = 2.0  # skins: past this displacement the lists are rebuilt without
 class NeighbourPasses:
     @ti.func
     def f__gather(self, n):
+        ti.loop_config(serialize=self.serial)
         for k in range(n):  # (n = 0: no re-order this step)
             i = self.grid.perm[k]
             self._tv[0][k] = self.x[i]
@@ -87,6 +88,7 @@ class NeighbourPasses:
 
     @ti.func
     def f__scatter_back(self, n):
+        ti.loop_config(serialize=self.serial)
         for k in range(n):
             self.grid.perm[k] = k  # the fields are in cell order now
             self.x[k] = self._tv[0][k]
@@ -115,6 +117,7 @@ class NeighbourPasses:
         uninterrupted run).  Scans read particle perm[k] for slot k, so the fields need not
         be re-ordered at every build (module docstring).  The rates acc and drho are not
         carried: both schemes recompute them after the rebuild before reading them."""
+        ti.loop_config(serialize=self.serial)
         for i in range(n * set_ref):
             self.x_ref[i] = self.x[i]
         self.grid.f__count(self.x_ref, n)
@@ -153,6 +156,7 @@ class NeighbourPasses:
         back_r = ti.cast(back, self.real)
         self.moved[None] = 0.0
         self.n_far[None] = 0
+        ti.loop_config(serialize=self.serial)
         for i in range(n * on):
             d = self.x[i] - self.x_ref[i]
             m = ti.max(d.norm(), (d - back_r * self.v[i]).norm())
@@ -167,6 +171,7 @@ class NeighbourPasses:
         if ti.static(not look):
             check = 0
         self.missing[None] = 0
+        ti.loop_config(serialize=self.serial)
         for k in range(self.n_far[None] * check):
             self.f_find_missing_pair(self.far[k], skin, moved, back)
         rebuild = ti.select(on == 0 or moved > 0.5 * skin, 1, 0)
@@ -227,6 +232,7 @@ class NeighbourPasses:
         skin = ti.cast(self.prm.skin_length[None], self.real)
         if n > 0:
             self.build_spent[None] = 0
+        ti.loop_config(serialize=self.serial)
         for i in range(n):
             nf, nb, nc = scan_cells(self.grid, self.x_ref, self.h, self.phase, self.nbr,
                                     K, self.variable_h, i, skin)

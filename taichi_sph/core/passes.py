@@ -16,6 +16,7 @@ class FluidPasses:
     @ti.func
     def f_equation_of_state(self, n):
         """P_i from rho_i for every fluid particle (eq. 3)."""
+        ti.loop_config(serialize=self.serial)
         for i in range(n):
             k = self.phase[i]
             if k >= 0:
@@ -31,6 +32,7 @@ class FluidPasses:
     def f_wall_pressure(self, n):
         """Adami extrapolation onto every wall and body particle (boundary.py)."""
         g = self.gravity()
+        ti.loop_config(serialize=self.serial)
         for w in range(n):
             if self.phase[w] < 0:
                 boundary.extrapolate(self, w, g)
@@ -49,6 +51,7 @@ class FluidPasses:
         delta = ti.cast(self.prm.delta[None], self.real)
         rep = ti.cast(self.prm.repulsion_radius[None], self.real)
         back_r = ti.cast(back, self.real)
+        ti.loop_config(serialize=self.serial)
         for i in range(n):
             phi = self.phase[i]
             if phi >= 0:
@@ -81,6 +84,7 @@ class FluidPasses:
     def f_advance_density(self, n):
         """rho += dt drho, then P = Tait(rho) (symplectic scheme: density moves with x)."""
         h = ti.cast(self.dt[None], self.real)
+        ti.loop_config(serialize=self.serial)
         for i in range(n):
             k = self.phase[i]
             if k >= 0:
@@ -94,6 +98,7 @@ class FluidPasses:
     def f_kick_bodies(self, frac):
         if ti.static(self.max_bodies > 0):  # no loop at all in a scene without bodies
             hb = frac * self.dt[None]
+            ti.loop_config(serialize=True)  # a loop over the bodies: no dispatch
             for b in range(self.n_bodies[None]):
                 self.bvel[b] += hb * self.bacc[b]
                 self.bomg[b] += hb * self.balp[b]
@@ -105,6 +110,7 @@ class FluidPasses:
         particles placed once."""
         hk = ti.cast(frac * self.dt[None], self.real)
         h = ti.cast(self.dt[None], self.real)
+        ti.loop_config(serialize=self.serial)
         for i in range(n):
             if self.phase[i] >= 0:
                 v = self.v[i] + hk * self.acc[i]
@@ -117,6 +123,7 @@ class FluidPasses:
     @ti.func
     def f_drift_bodies(self):
         if ti.static(self.max_bodies > 0):
+            ti.loop_config(serialize=True)  # a loop over the bodies: no dispatch
             for b in range(self.n_bodies[None]):
                 self.bpos[b] += self.dt[None] * self.bvel[b]
                 self.bang[b] += self.dt[None] * self.bomg[b]
@@ -129,6 +136,7 @@ class FluidPasses:
     def f_predict(self, n):
         """Predictor: save state n, then half-step with the previous rates."""
         h = ti.cast(0.5 * self.dt[None], self.real)
+        ti.loop_config(serialize=self.serial)
         for i in range(n):
             if ti.static(self.keep_saved):
                 self.xn[i] = self.x[i]
@@ -140,6 +148,7 @@ class FluidPasses:
                     self.rho[i] += h * self.drho[i]
         if ti.static(self.max_bodies > 0):
             hb = 0.5 * self.dt[None]
+            ti.loop_config(serialize=True)  # a loop over the bodies: no dispatch
             for b in range(self.n_bodies[None]):
                 self.bpos0[b] = self.bpos[b]
                 self.bvel0[b] = self.bvel[b]
@@ -159,6 +168,7 @@ class FluidPasses:
     def f_correct(self, n):
         """Corrector: v = v_n + dt a*, rho = rho_n + dt drho*, x = x_n + dt (v_n + v)/2."""
         h = ti.cast(self.dt[None], self.real)
+        ti.loop_config(serialize=self.serial)
         for i in range(n):
             if ti.static(self.keep_saved):
                 if self.phase[i] >= 0:
@@ -168,6 +178,7 @@ class FluidPasses:
                     self.rho[i] = self.rhon[i] + h * self.drho[i]
         if ti.static(self.max_bodies > 0):
             hb = self.dt[None]
+            ti.loop_config(serialize=True)  # a loop over the bodies: no dispatch
             for b in range(self.n_bodies[None]):
                 vb = self.bvel0[b] + hb * self.bacc[b]
                 ob = self.bomg0[b] + hb * self.balp[b]
@@ -199,6 +210,7 @@ class FluidPasses:
         lo_d, hi_d = self.prm.domain_lo[None], self.prm.domain_hi[None]
         hk = ti.cast(0.5 * self.dt[None], self.real)
         self.dtmin[None] = 1e30
+        ti.loop_config(serialize=self.serial)
         for i in range(n):
             k = self.phase[i]
             if k >= 0:
@@ -228,6 +240,7 @@ class FluidPasses:
             self.f_kick_bodies(0.5)  # with this step's dt, before it is replaced below
             self.place_bodies(n)
         if ti.static(self.max_bodies > 0):
+            ti.loop_config(serialize=True)  # a loop over the bodies: no dispatch
             for b in range(self.n_bodies[None]):
                 p = self.bpos[b]
                 if (p[0] < lo_d[0] or p[0] > hi_d[0] or p[1] < lo_d[1] or p[1] > hi_d[1]):

@@ -15,8 +15,8 @@ recompilation.
 import numpy as np
 import taichi as ti
 
+from . import runtime
 from .grid import NeighbourGrid
-
 from .kinds import (BODY, ERR_BODY_OUT, ERR_ESCAPE, ERR_IN_BODY, ERR_NAN,  # noqa: F401
                     ERR_NEIGHBOURS, ERR_SPEED, FLUID, HIST, HIST_COLS, KIND_NAMES, MAX_SENSORS,
                     MAX_VERTICES, N_ERR, WALL)
@@ -51,6 +51,7 @@ class Solver(NeighbourPasses, FluidPasses, BodyPasses):
                  max_phases=4, max_bodies=0, kernel="cubic_spline", max_neighbours=48):
         self.capacity = capacity
         self.K = max_neighbours  # neighbour-list slots per fluid particle (static)
+        self.serial = runtime.serial_loops()  # one CPU thread: serial loops (static)
         self.wendland = kernel == "wendland_c2"  # smoothing kernel (kernel.py), static
         self.real = ti.f32 if precision == "f32" else ti.f64
         self.precision = precision

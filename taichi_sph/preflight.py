@@ -51,9 +51,11 @@ def grid_cells(scene):
 
 
 def estimated_bytes(scene, n, grid=True):
-    cap = 1 << int(math.ceil(math.log2(max(n, 1024))))  # simulation._bucket
+    from .core import grid as cell_grid
+    cap = cell_grid.capacity(n, cell_grid.SMALLEST_PARTICLES)  # the solver's (get_solver)
     cells = grid_cells(scene)  # (inf: a tank of 1e300 cells, more than any memory)
-    cells = 1 << (int(math.ceil(math.log2(max(cells, 256)))) if math.isfinite(cells) else 1000)
+    cells = (cell_grid.capacity(math.ceil(cells), cell_grid.SMALLEST_CELLS)
+             if math.isfinite(cells) else 1 << 1000)
     return cap * device_bytes_per_particle(scene.precision) + n * HOST_BYTES \
         + (cells * CELL_BYTES if grid else 0)
 

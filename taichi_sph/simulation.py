@@ -39,10 +39,6 @@ def _body_fields(s):
             s.bimp_t)
 
 
-def _bucket(n, lo=1024):
-    return max(lo, 1 << int(math.ceil(math.log2(max(n, 1)))))
-
-
 def neighbour_slots(arrays, skin=0.0):
     """Neighbour-list slots K per fluid particle: 1.6 times the most neighbours a particle
     can have on the finest lattice, pi (h_max + h_min)^2 / dx_min^2 (variable h: a coarse
@@ -69,7 +65,8 @@ def contact_release_time(scene, dx_min):
 
 def get_solver(n, n_cells, precision, formulation, variable_h, delta_on, pc, n_bodies,
                kernel="cubic_spline", n_phases=1, max_neighbours=48):
-    key = (_bucket(n), _bucket(n_cells, 256), precision, formulation, bool(variable_h),
+    key = (grid.capacity(n, grid.SMALLEST_PARTICLES), grid.capacity(n_cells, grid.SMALLEST_CELLS),
+           precision, formulation, bool(variable_h),
            int(delta_on), bool(pc), 0 if n_bodies == 0 else max(4, n_bodies), kernel,
            1 if n_phases == 1 else max(4, n_phases), max_neighbours)
     if key not in _CACHE:

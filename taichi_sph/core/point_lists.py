@@ -21,15 +21,11 @@ import numpy as np
 import taichi as ti
 
 from . import runtime
-from .grid import REACH, NeighbourGrid, cell_side
+from .grid import REACH, SMALLEST_CELLS, SMALLEST_PARTICLES, NeighbourGrid, capacity, cell_side
 from .neighbours import scan_cells
 
 SLOTS = (48, 96, 192, 384)
 _CACHE = {}
-
-
-def _bucket(n, lo=1024):
-    return max(lo, 1 << int(math.ceil(math.log2(max(n, 1)))))
 
 
 def _slots(k):
@@ -132,7 +128,8 @@ def lists_for(x, h, phase=None, skin=0.0):
     nxy = np.ceil(span / cell).astype(np.int64) + 1  # bounds NeighbourGrid.configure's
     k = 0
     while True:
-        key = (_bucket(n), _bucket(int(nxy[0] * nxy[1]), 256), _slots(k), variable)
+        key = (capacity(n, SMALLEST_PARTICLES), capacity(int(nxy[0] * nxy[1]), SMALLEST_CELLS),
+               _slots(k), variable)
         if key not in _CACHE:
             _CACHE[key] = PointLists(*key)
         pl = _CACHE[key]

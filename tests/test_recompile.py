@@ -77,3 +77,33 @@ def test_neighbour_skin_is_runtime_within_the_solvers_sizes():
     scene.neighbour_skin = 0.3
     c = _run_steps(scene, 2)
     assert c.solver is not s and c.solver.K > s.K
+
+
+def test_another_dx_below_the_capacity_floor_compiles_nothing():
+    """A user who refines a small scene and runs it again in the same session (dam break
+    dx 0.1 -> 0.05 -> 0.03: 716, 1,796 and 3,843 particles, walls included) gets the same
+    solver back and compiles no kernel: every count up to grid.SMALLEST_PARTICLES shares
+    one capacity (before the floor, each power of two from 1,024 was a solver of its own,
+    25-30 s of compiling each).  Beyond the floor it is another capacity."""
+    from taichi_sph.core import grid
+    a = _run_steps(ts.dam_break(dx=0.1), 2)
+    s, count = a.solver, a.solver.compiled_kernel_count()
+    sizes = [a.info["n_total"]]
+    for dx in (0.05, 0.03):
+        b = _run_steps(ts.dam_break(dx=dx), 2)
+        assert b.solver is s and s.compiled_kernel_count() == count, dx
+        sizes.append(b.info["n_total"])
+    assert sizes[2] > 4 * sizes[0]  # the old buckets: 1,024, 2,048 and 4,096
+    assert s.capacity == grid.SMALLEST_PARTICLES
+    assert grid.capacity(grid.SMALLEST_PARTICLES + 1, grid.SMALLEST_PARTICLES) \
+        == 2 * grid.SMALLEST_PARTICLES
+
+
+def test_one_thread_compiles_serial_loops():
+    """The session runs Taichi on one CPU thread (conftest), where the solver's loops are
+    compiled serial (core.runtime.serial_loops: no thread-pool dispatch per loop); the
+    tests therefore run the serial path, and tests/test_golden.py holds it to the stored
+    states of the parallel one."""
+    from taichi_sph.core import runtime
+    s = _run_steps(ts.dam_break(dx=0.1), 1).solver
+    assert runtime.serial_loops() and s.serial and s.grid.serial

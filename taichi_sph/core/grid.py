@@ -66,7 +66,7 @@ REACH = 2    # R: cells scanned on each side with uniform h (module docstring)
 
 # Capacities (particles, cells) in powers of two from these floors up: the fields' sizes
 # are compiled into the kernels, and a solver (or point lists) of another capacity compiles
-# every kernel again, 25-30 s per solver on this machine (core.runtime's measurements in
+# every kernel again, 25-30 s per solver on this machine (the measurements:
 # docs/performance.md, "Compile time").  Every scene up to 16,384 particles shares one
 # capacity, so tweaking dx and re-running in a session does not recompile; the cost is
 # memory, ~0.5-2 kB per particle slot (8-32 MB at the floor).

@@ -7,8 +7,8 @@ raising SceneError with one line that names the parameter, its value and what is
 
 Memory: a particle costs about 42 real-sized slots (positions, velocities, rates, per-phase
 wall values, integrator copies), 13 int32 slots and K = 48 int32 neighbour slots in the
-solver's fields (core/solver.py, core/grid.py), for a capacity rounded up to a power of two,
-plus ~200 bytes of NumPy arrays while seeding: 412 B (f32) or 580 B (f64) per slot, plus
+solver's fields (core/solver.py, core/grid.py), for a capacity rounded up to a power of two (core/kinds.py:
+capacity), plus ~200 bytes of NumPy arrays while seeding: 412 B (f32) or 580 B (f64) per slot, plus
 16 B per cell of the neighbour grid over the tank; the estimate is refused when it exceeds
 the memory available now (psutil).
 """
@@ -17,6 +17,7 @@ import os
 import tempfile
 
 from .core.errors import SceneError
+from .core.kinds import SMALLEST_CELLS, SMALLEST_PARTICLES, capacity
 
 HOST_BYTES = 200          # NumPy arrays per particle while seeding (x, v, rho, m, h, ...)
 NEIGHBOUR_SLOTS = 48      # simulation.neighbour_slots on a uniform lattice
@@ -51,11 +52,9 @@ def grid_cells(scene):
 
 
 def estimated_bytes(scene, n, grid=True):
-    from .core import grid as cell_grid
-    cap = cell_grid.capacity(n, cell_grid.SMALLEST_PARTICLES)  # the solver's (get_solver)
+    cap = capacity(n, SMALLEST_PARTICLES)  # the solver's (simulation.get_solver)
     cells = grid_cells(scene)  # (inf: a tank of 1e300 cells, more than any memory)
-    cells = (cell_grid.capacity(math.ceil(cells), cell_grid.SMALLEST_CELLS)
-             if math.isfinite(cells) else 1 << 1000)
+    cells = capacity(math.ceil(cells), SMALLEST_CELLS) if math.isfinite(cells) else 1 << 1000
     return cap * device_bytes_per_particle(scene.precision) + n * HOST_BYTES \
         + (cells * CELL_BYTES if grid else 0)
 

@@ -27,7 +27,8 @@ from .io.runfile import same_file
 from .io.status import RunStatus
 from .scenes.seeding import build_particles, wall_layers
 from .core.kinds import (ERR_BODY_OUT, ERR_ESCAPE, ERR_IN_BODY, ERR_NAN, ERR_NEIGHBOURS,
-                         ERR_SPEED, HIST, HIST_COLS, MAX_SENSORS)
+                         ERR_SPEED, HIST, HIST_COLS, MAX_SENSORS, SMALLEST_CELLS,
+                         SMALLEST_PARTICLES, capacity)
 from .core.solver import Solver
 
 _CACHE = {}
@@ -65,7 +66,7 @@ def contact_release_time(scene, dx_min):
 
 def get_solver(n, n_cells, precision, formulation, variable_h, delta_on, pc, n_bodies,
                kernel="cubic_spline", n_phases=1, max_neighbours=48):
-    key = (grid.capacity(n, grid.SMALLEST_PARTICLES), grid.capacity(n_cells, grid.SMALLEST_CELLS),
+    key = (capacity(n, SMALLEST_PARTICLES), capacity(n_cells, SMALLEST_CELLS),
            precision, formulation, bool(variable_h),
            int(delta_on), bool(pc), 0 if n_bodies == 0 else max(4, n_bodies), kernel,
            1 if n_phases == 1 else max(4, n_phases), max_neighbours)

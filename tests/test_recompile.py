@@ -82,10 +82,10 @@ def test_neighbour_skin_is_runtime_within_the_solvers_sizes():
 def test_another_dx_below_the_capacity_floor_compiles_nothing():
     """A user who refines a small scene and runs it again in the same session (dam break
     dx 0.1 -> 0.05 -> 0.03: 716, 1,796 and 3,843 particles, walls included) gets the same
-    solver back and compiles no kernel: every count up to grid.SMALLEST_PARTICLES shares
+    solver back and compiles no kernel: every count up to kinds.SMALLEST_PARTICLES shares
     one capacity (before the floor, each power of two from 1,024 was a solver of its own,
     25-30 s of compiling each).  Beyond the floor it is another capacity."""
-    from taichi_sph.core import grid
+    from taichi_sph.core import kinds
     a = _run_steps(ts.dam_break(dx=0.1), 2)
     s, count = a.solver, a.solver.compiled_kernel_count()
     sizes = [a.info["n_total"]]
@@ -94,9 +94,9 @@ def test_another_dx_below_the_capacity_floor_compiles_nothing():
         assert b.solver is s and s.compiled_kernel_count() == count, dx
         sizes.append(b.info["n_total"])
     assert sizes[2] > 4 * sizes[0]  # the old buckets: 1,024, 2,048 and 4,096
-    assert s.capacity == grid.SMALLEST_PARTICLES
-    assert grid.capacity(grid.SMALLEST_PARTICLES + 1, grid.SMALLEST_PARTICLES) \
-        == 2 * grid.SMALLEST_PARTICLES
+    assert s.capacity == kinds.SMALLEST_PARTICLES
+    assert kinds.capacity(kinds.SMALLEST_PARTICLES + 1, kinds.SMALLEST_PARTICLES) \
+        == 2 * kinds.SMALLEST_PARTICLES
 
 
 def test_one_thread_compiles_serial_loops():

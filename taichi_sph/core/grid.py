@@ -64,21 +64,6 @@ BLOCK = 2    # cells per side of a block of the reach bound (module docstring)
 REACH = 2    # R: cells scanned on each side with uniform h (module docstring)
 
 
-# Capacities (particles, cells) in powers of two from these floors up: the fields' sizes
-# are compiled into the kernels, and a solver (or point lists) of another capacity compiles
-# every kernel again, 25-30 s per solver on this machine (the measurements:
-# docs/performance.md, "Compile time").  Every scene up to 16,384 particles shares one
-# capacity, so tweaking dx and re-running in a session does not recompile; the cost is
-# memory, ~0.5-2 kB per particle slot (8-32 MB at the floor).
-SMALLEST_PARTICLES = 16384
-SMALLEST_CELLS = 32768
-
-
-def capacity(count, floor):
-    """The power of two >= count, at least floor: the size of the fields that hold it."""
-    return max(int(floor), 1 << int(math.ceil(math.log2(max(count, 1)))))
-
-
 def cell_side(h_min, h_max, skin, variable):
     """The cells' side for smoothing lengths h_min .. h_max and a list skin S: (2 h_max + S) / R
     with uniform h; with variable h (2 h_min + S) / R, widened by 1e-5 so that a finest

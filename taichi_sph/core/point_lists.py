@@ -21,7 +21,8 @@ import numpy as np
 import taichi as ti
 
 from . import runtime
-from .grid import REACH, SMALLEST_CELLS, SMALLEST_PARTICLES, NeighbourGrid, capacity, cell_side
+from .grid import REACH, NeighbourGrid, cell_side
+from .kinds import SMALLEST_CELLS, SMALLEST_PARTICLES, capacity
 from .neighbours import scan_cells
 
 SLOTS = (48, 96, 192, 384)

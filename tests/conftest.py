@@ -36,11 +36,3 @@ def no_kernels(monkeypatch):
     monkeypatch.setattr(simulation_module, "get_solver", refuse)
     monkeypatch.setattr(simulation_module.integrator, "initialise", refuse)
     return refuse
-
-
-def pytest_collection_modifyitems(config, items):
-    """The long validation runs (marked slow) first, each file's order kept: pytest-xdist
-    hands the tests out in this order, so the two workers start on the long runs and end
-    on the short tests (longest first packs the workers tighter; an oger2005 medium run of
-    ~140 s handed out last would be the suite's tail alone)."""
-    items.sort(key=lambda item: item.get_closest_marker("slow") is None)

@@ -19,6 +19,7 @@ grows without bound).  This costs a density pass and a force pass per step:
     body loads
     v       += dt/2 * a_{n+1}                       kick
     dt_{n+1} from CFL / force / viscous limits; fault checks
+    the bodies' row of their time series (t, pose, velocities, loads, hull sensors)
 The density pass is the midpoint rule of the drift, x_{n+1/2} = x_{n+1} - dt/2 v_{n+1/2}
 (each pair's separation r_ij - dt/2 v_ij, on the x_{n+1} neighbour lists: the shift is at
 most cfl h |v_ij| / 2c, a few % of h): rho_{n+1} - rho_n = dt drho(x_{n+1/2}, v_{n+1/2}) +
@@ -34,7 +35,7 @@ previous step's rates):
     x*, v*, rho* = (x, v, rho)_n + dt/2 * (v, a, drho)_{n-1/2}     predict
     cell list, neighbour lists, EOS, wall pressure, fluid rates, body loads  (predicted state)
     v_{n+1} = v_n + dt a*,  rho_{n+1} = rho_n + dt drho*,  x_{n+1} = x_n + dt (v_n + v_{n+1})/2
-    dt_{n+1}; fault checks
+    dt_{n+1}; fault checks; the bodies' row of their time series
 
 Neighbour skin (Scene.neighbour_skin > 0, neighbours.py): the lists are rebuilt only when a
 pair they lack would be inside the support (looked for once a particle has moved more than

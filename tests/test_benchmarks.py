@@ -150,6 +150,9 @@ def _script(name, *args, cwd=None):
     ("where_time_goes.py", ["--steps", "0"], "--steps"),
     ("where_time_goes.py", ["--warm", "-1"], "--warm"),
     ("where_time_goes.py", ["--steps", "x"], "--steps"),          # argparse's own, one line
+    ("loop_dispatch.py", ["--threads", "0"], "--threads"),
+    ("loop_dispatch.py", ["--n", "0"], "--n"),
+    ("loop_dispatch.py", ["--repeats", "-3"], "--repeats"),
     ("segment.py", ["{missing}"], "RUN_DIR"),
     ("segment.py", ["{folder}"], "RUN_DIR"),                      # no run.h5 there
     ("segment.py", ["{folder}", "--span", "0"], "--span"),

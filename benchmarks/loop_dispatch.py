@@ -23,31 +23,26 @@ from bench import Parser, check_count, refused  # benchmarks/
 LOOPS = 8
 
 
-def kernels(a):
+def loops(a, serialize):
+    """A kernel of LOOPS loops over a's first n elements, parallel or serial (the way the
+    solver's loops are configured: ti.loop_config(serialize=...) before each)."""
     @ti.kernel
-    def parallel(n: ti.i32):
+    def kernel(n: ti.i32):
         for k in ti.static(range(LOOPS)):
+            ti.loop_config(serialize=serialize)
             for i in range(n):
                 if ti.static(k % 2 == 0):
                     a[i] += 1.0
                 else:
                     a[i] *= 0.5
+    return kernel
 
-    @ti.kernel
-    def serial(n: ti.i32):
-        for k in ti.static(range(LOOPS)):
-            ti.loop_config(serialize=True)
-            for i in range(n):
-                if ti.static(k % 2 == 0):
-                    a[i] += 1.0
-                else:
-                    a[i] *= 0.5
 
+def no_loop(a):
     @ti.kernel
-    def no_loop(n: ti.i32):
+    def kernel(n: ti.i32):
         a[0] += ti.cast(n, ti.f32)
-
-    return parallel, serial, no_loop
+    return kernel
 
 
 def per_launch(fn, n, repeats):
@@ -71,11 +66,11 @@ def main(argv=None):
     check_count("--repeats", a.repeats)
     ts.init("cpu", threads=a.threads)
     field = ti.field(ti.f32, a.n)
-    parallel, serial, no_loop = kernels(field)
+    parallel, serial = loops(field, False), loops(field, True)
     print(f"# {LOOPS} loops per kernel, {a.threads} thread(s), us per launch")
     for name, fn, n in (("parallel", parallel, a.n), ("serial", serial, a.n),
                         ("parallel", parallel, 0), ("serial", serial, 0),
-                        ("no loop", no_loop, 0)):
+                        ("no loop", no_loop(field), 0)):
         print(f"{name:>9} over {n:>7} elements: {per_launch(fn, n, a.repeats):8.1f}")
 
 

@@ -7,10 +7,10 @@ raising SceneError with one line that names the parameter, its value and what is
 
 Memory: a particle costs about 42 real-sized slots (positions, velocities, rates, per-phase
 wall values, integrator copies), 13 int32 slots and K = 48 int32 neighbour slots in the
-solver's fields (core/solver.py, core/grid.py), for a capacity rounded up to a power of two (core/kinds.py:
-capacity), plus ~200 bytes of NumPy arrays while seeding: 412 B (f32) or 580 B (f64) per slot, plus
-16 B per cell of the neighbour grid over the tank; the estimate is refused when it exceeds
-the memory available now (psutil).
+solver's fields (core/solver.py, core/grid.py), for a capacity rounded up to a power of
+two from a floor (core/kinds.py: capacity), plus ~200 bytes of NumPy arrays while seeding:
+412 B (f32) or 580 B (f64) per slot, plus 16 B per cell of the neighbour grid over the
+tank; the estimate is refused when it exceeds the memory available now (psutil).
 """
 import math
 import os

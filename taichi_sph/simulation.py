@@ -66,9 +66,9 @@ def contact_release_time(scene, dx_min):
 
 def get_solver(n, n_cells, precision, formulation, variable_h, delta_on, pc, n_bodies,
                kernel="cubic_spline", n_phases=1, max_neighbours=48):
-    key = (capacity(n, SMALLEST_PARTICLES), capacity(n_cells, SMALLEST_CELLS),
-           precision, formulation, bool(variable_h),
-           int(delta_on), bool(pc), 0 if n_bodies == 0 else max(4, n_bodies), kernel,
+    key = (capacity(n, SMALLEST_PARTICLES), capacity(n_cells, SMALLEST_CELLS), precision,
+           formulation, bool(variable_h), int(delta_on), bool(pc),
+           0 if n_bodies == 0 else max(4, n_bodies), kernel,
            1 if n_phases == 1 else max(4, n_phases), max_neighbours)
     if key not in _CACHE:
         _CACHE[key] = Solver(key[0], key[1], precision=precision, formulation=formulation,

@@ -80,12 +80,12 @@ def serial_loops():
     """True where Taichi runs on the CPU with one thread (init(threads=1), as the tests and
     the bit-identical checks do): there the solver's loops over particles are compiled as
     serial loops (ti.loop_config(serialize=...)).  A parallel loop on the CPU is handed to
-    Taichi's thread pool, ~25 us per loop whether it has work or not (benchmarks: docs/
-    performance.md, "Where the time goes"), which on one thread buys nothing; a step has ~30
-    of them.  Each iteration's arithmetic and their order are those of the one-thread
-    parallel loop; the compiled code differs, and so do the results, by round-off (at most
-    2e-13 of a field's scale on tests/test_golden.py's two cases, against their states
-    stored from parallel loops, 2026-12-24).  Two serial runs are the same to the bit."""
+    Taichi's thread pool, ~25 us per loop whether it has work or not (benchmarks/
+    loop_dispatch.py; docs/performance.md, "What the step costs"), which on one thread buys
+    nothing; a step has ~30 of them.  Each iteration's arithmetic and their order are those
+    of the one-thread parallel loop; the compiled code differs, and so do the results, by
+    round-off (at most 2e-13 of a field's scale on tests/test_golden.py's two cases, against
+    their states stored from parallel loops, 2026-12-24).  Two serial runs are the same to the bit."""
     cfg = ti.lang.impl.current_cfg()
     return cfg.arch.name in ("x64", "arm64") and cfg.cpu_max_num_threads == 1
 
